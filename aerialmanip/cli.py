@@ -1,0 +1,157 @@
+"""The ``aerialmanip`` command line.
+
+Bad input (a missing file, a defective URDF, an invalid option value) is reported as
+one line on stderr with exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+import numpy as np
+
+from . import __version__
+from .errors import AerialManipError
+
+EXIT_BAD_INPUT = 2
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = _parser()
+    args = parser.parse_args(argv)
+    if not hasattr(args, "run"):
+        parser.print_help()
+        return EXIT_BAD_INPUT
+    try:
+        return args.run(args) or 0
+    except AerialManipError as error:
+        print(f"aerialmanip {args.command}: error: {error}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print(f"aerialmanip {args.command}: interrupted", file=sys.stderr)
+        return 130
+
+
+def _parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="aerialmanip",
+        description="Model, control, simulate and teleoperate aerial manipulators (Pinocchio).",
+    )
+    parser.add_argument("--version", action="version", version=f"aerialmanip {__version__}")
+    commands = parser.add_subparsers(dest="command", metavar="COMMAND")
+
+    info = commands.add_parser("info", help="describe a robot: DoF, joints, frames, masses, inertias, limits")
+    info.add_argument("source", nargs="?", default=None, help="URDF file or example-robot-data name (default: the shipped vehicle)")
+    info.add_argument("--json", action="store_true", help="print one JSON object")
+    info.set_defaults(run=_run_info)
+
+    check = commands.add_parser("check", help="validate a URDF file: prints OK or what is wrong")
+    check.add_argument("urdf", help="URDF file (or example-robot-data name)")
+    check.set_defaults(run=_run_check)
+    return parser
+
+
+def _run_check(args) -> int:
+    from .robot import load
+
+    robot = load(args.urdf)
+    print(f"OK {robot.urdf_path}: nq={robot.nq} nv={robot.nv}, {len(robot.arm_joint_names)} arm joints, "
+          f"{len(robot.rotors)} rotors, {robot.total_mass:.4g} kg")
+    return 0
+
+
+def _run_info(args) -> int:
+    from .robot import load
+
+    robot = load(args.source)
+    description = describe(robot)
+    if args.json:
+        print(json.dumps(description, indent=2))
+    else:
+        print(_format_description(description))
+    return 0
+
+
+def describe(robot) -> dict:
+    """A JSON-ready description of a robot (what ``aerialmanip info --json`` prints)."""
+    q0 = robot.neutral()
+    com_W = robot.center_of_mass(q0)
+    return {
+        "name": robot.name,
+        "urdf": str(robot.urdf_path),
+        "nq": robot.nq,
+        "nv": robot.nv,
+        "base_link": robot.base_link,
+        "base_mass": robot.base_mass,
+        "arm_mass": robot.arm_mass,
+        "total_mass": robot.total_mass,
+        "base_com_B": robot.base_com_B.tolist(),
+        "base_inertia_B": robot.base_inertia_B.tolist(),
+        "com_at_neutral_B": com_W.tolist(),
+        "arm_joints": [_joint_entry(robot, i, name) for i, name in enumerate(robot.arm_joint_names)],
+        "end_effector_frame": robot.ee_frame_name,
+        "frames": [frame.name for frame in robot.model.frames if frame.name != "universe"],
+        "rotors": [_rotor_entry(rotor) for rotor in robot.rotors],
+    }
+
+
+def _joint_entry(robot, index: int, name: str) -> dict:
+    joint_id = robot.model.getJointId(name)
+    inertia = robot.model.inertias[joint_id]
+    return {
+        "name": name,
+        "lower": float(robot.q_arm_lower[index]),
+        "upper": float(robot.q_arm_upper[index]),
+        "effort": float(robot.arm_effort_limit[index]),
+        "velocity": float(robot.arm_velocity_limit[index]),
+        "link_mass": float(inertia.mass),
+        "link_com": np.asarray(inertia.lever).tolist(),
+        "link_inertia_com": np.asarray(inertia.inertia).tolist(),
+    }
+
+
+def _rotor_entry(rotor) -> dict:
+    return {
+        "name": rotor.name,
+        "p_B": rotor.p_B.tolist(),
+        "axis_B": rotor.axis_B.tolist(),
+        "spin": "ccw" if rotor.spin > 0 else "cw",
+        "max_thrust": rotor.max_thrust,
+        "moment_coefficient": rotor.moment_coefficient,
+    }
+
+
+def _format_description(d: dict) -> str:
+    lines = [
+        f"{d['name']}  ({d['urdf']})",
+        f"  degrees of freedom: nq = {d['nq']}, nv = {d['nv']} (free-flyer base + {len(d['arm_joints'])} arm joints)",
+        f"  mass: base {d['base_mass']:.4g} kg, arm {d['arm_mass']:.4g} kg, total {d['total_mass']:.4g} kg",
+        f"  base link '{d['base_link']}': CoM {_vec(d['base_com_B'])} m, inertia diag {_vec(np.diag(d['base_inertia_B']))} kg m^2",
+        f"  whole-system CoM at the neutral configuration: {_vec(d['com_at_neutral_B'])} m (B)",
+        f"  end effector frame: {d['end_effector_frame']}",
+    ]
+    for joint in d["arm_joints"]:
+        lines.append(
+            f"  joint {joint['name']}: [{joint['lower']:.4g}, {joint['upper']:.4g}] rad, "
+            f"effort {joint['effort']:.4g} N m, velocity {joint['velocity']:.4g} rad/s, "
+            f"link {joint['link_mass']:.4g} kg, CoM {_vec(joint['link_com'])} m"
+        )
+    for rotor in d["rotors"]:
+        lines.append(
+            f"  rotor {rotor['name']}: at {_vec(rotor['p_B'])} m, {rotor['spin']}, "
+            f"max thrust {rotor['max_thrust']:.4g} N, moment coefficient {rotor['moment_coefficient']:.4g} m"
+        )
+    if not d["rotors"]:
+        lines.append("  rotors: none declared in the URDF")
+    lines.append(f"  frames: {', '.join(d['frames'])}")
+    return "\n".join(lines)
+
+
+def _vec(values) -> str:
+    return "(" + ", ".join(f"{float(x):.4g}" for x in values) + ")"
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,310 @@
+"""Validation of a URDF file before Pinocchio sees it.
+
+Pinocchio accepts negative masses and inconsistent inertias silently, and reports a
+missing parent link only on stderr.  Every check here names the file and the link or
+joint at fault, in one line (:class:`~aerialmanip.errors.ModelError`).
+
+Physical consistency of an inertia follows Wensing et al. (2017): the pseudo-inertia
+is positive semi-definite, i.e. the mass is positive and the principal moments about
+the centre of mass are non-negative and satisfy the triangle inequality
+``I_a <= I_b + I_c``.  Degenerate bodies (point masses, thin rods) sit on the boundary
+and are accepted.  A link with mass 0 and zero inertia is a massless frame (as
+example-robot-data writes end-effector links); mass 0 with a non-zero inertia is not.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import ModelError
+
+JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+INERTIA_RELATIVE_TOLERANCE = 1e-9
+"""Round-off allowed in the triangle inequality, relative to the largest moment."""
+
+
+@dataclass(frozen=True)
+class RotorSpec:
+    """A rotor as declared by a RotorS motor-model block (``<gazebo><plugin>``)."""
+
+    link: str
+    spin: int  # +1 ccw, -1 cw, seen from above (along the rotor's +z)
+    thrust_coefficient: float  # N / (rad/s)^2
+    moment_coefficient: float  # m: yaw reaction torque per newton of thrust
+    max_rotor_speed: float  # rad/s
+    number: int
+
+
+@dataclass
+class UrdfSummary:
+    """What validation read from the file (names only; Pinocchio builds the model)."""
+
+    path: Path
+    robot_name: str
+    root_link: str
+    links: list[str] = field(default_factory=list)
+    joints: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # type, parent, child
+    masses: dict[str, float] = field(default_factory=dict)
+    rotors: list[RotorSpec] = field(default_factory=list)
+
+
+def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
+    """Check a URDF file; return its summary or raise :class:`ModelError`.
+
+    Checks, in order: the file exists and is readable; the XML is well formed with a
+    ``<robot>`` root; link and joint names are present and unique; every joint's
+    parent and child links exist; each link has at most one parent; there is exactly
+    one root link and every link is reachable from it; masses are finite and
+    positive; inertias are physically consistent; revolute and prismatic joints carry
+    a ``<limit>`` with effort and velocity; rotor blocks name existing links.
+    """
+    path = Path(path)
+    root = _parse_xml(path)
+    where = str(path)
+    summary = UrdfSummary(path=path, robot_name=root.get("name", ""), root_link="")
+    _read_links(root, where, summary)
+    _read_joints(root, where, summary)
+    summary.root_link = _find_single_root(where, summary)
+    summary.rotors = _read_rotors(root, where, summary)
+    return summary
+
+
+def _parse_xml(path: Path) -> ET.Element:
+    if not path.exists():
+        raise ModelError(f"{path}: no such file")
+    if path.is_dir():
+        raise ModelError(f"{path}: is a directory, not a URDF file")
+    try:
+        text = path.read_bytes()
+    except OSError as error:
+        raise ModelError(f"{path}: cannot read: {error.strerror}") from None
+    if not text.strip():
+        raise ModelError(f"{path}: file is empty")
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as error:
+        line, column = error.position
+        raise ModelError(f"{path}:{line}:{column}: malformed XML: {_parse_reason(error)}") from None
+    if root.tag != "robot":
+        raise ModelError(f"{path}: root element is <{root.tag}>, expected <robot>")
+    return root
+
+
+def _parse_reason(error: ET.ParseError) -> str:
+    # ParseError's text ends with ": line L, column C", which we already print.
+    return str(error).split(":")[0]
+
+
+def _read_links(root: ET.Element, where: str, summary: UrdfSummary) -> None:
+    for element in root.findall("link"):
+        name = element.get("name")
+        if not name:
+            raise ModelError(f"{where}: a <link> has no name")
+        if name in summary.masses:
+            raise ModelError(f"{where}: link '{name}' is defined twice")
+        summary.links.append(name)
+        summary.masses[name] = _read_inertial(element, f"{where}: link '{name}'")
+    if not summary.links:
+        raise ModelError(f"{where}: no <link> in the robot")
+
+
+def _read_inertial(link: ET.Element, where: str) -> float:
+    inertial = link.find("inertial")
+    if inertial is None:
+        return 0.0
+    mass_element = inertial.find("mass")
+    if mass_element is None:
+        raise ModelError(f"{where}: <inertial> has no <mass>")
+    mass = _float(mass_element.get("value"), f"{where}: mass")
+    if mass < 0.0:
+        raise ModelError(f"{where}: mass {mass:g} kg is negative")
+    inertia = _read_inertia_matrix(inertial, where)
+    if mass == 0.0:
+        if np.any(inertia != 0.0):
+            raise ModelError(f"{where}: mass is 0 kg but the inertia is not zero")
+        return 0.0
+    _check_inertia(inertia, where)
+    _vector(inertial.find("origin"), "xyz", f"{where}: inertial origin")
+    _vector(inertial.find("origin"), "rpy", f"{where}: inertial origin")
+    return mass
+
+
+def _read_inertia_matrix(inertial: ET.Element, where: str) -> np.ndarray:
+    element = inertial.find("inertia")
+    if element is None:
+        raise ModelError(f"{where}: <inertial> has no <inertia>")
+    values = {}
+    for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
+        values[key] = _float(element.get(key, "0"), f"{where}: inertia {key}")
+    v = values
+    return np.array(
+        [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
+    )
+
+
+def _check_inertia(inertia: np.ndarray, where: str) -> None:
+    moments = np.linalg.eigvalsh(inertia)  # ascending; a rotation of the inertial frame keeps them
+    scale = max(float(np.max(np.abs(moments))), 1e-300)
+    tolerance = INERTIA_RELATIVE_TOLERANCE * scale
+    if moments[0] < -tolerance:
+        raise ModelError(
+            f"{where}: inertia is not physically consistent: negative principal moment "
+            f"{moments[0]:.6g} kg m^2 (principal moments {_moments(moments)})"
+        )
+    if moments[2] > moments[0] + moments[1] + tolerance:
+        raise ModelError(
+            f"{where}: inertia is not physically consistent: principal moments "
+            f"{_moments(moments)} kg m^2 violate the triangle inequality "
+            f"({moments[2]:.6g} > {moments[0]:.6g} + {moments[1]:.6g})"
+        )
+
+
+def _moments(moments: np.ndarray) -> str:
+    return "(" + ", ".join(f"{m:.6g}" for m in moments) + ")"
+
+
+def _read_joints(root: ET.Element, where: str, summary: UrdfSummary) -> None:
+    children_seen: dict[str, str] = {}
+    for element in root.findall("joint"):
+        name = element.get("name")
+        if not name:
+            raise ModelError(f"{where}: a <joint> has no name")
+        at = f"{where}: joint '{name}'"
+        if name in summary.joints:
+            raise ModelError(f"{at} is defined twice")
+        joint_type = element.get("type")
+        if joint_type not in JOINT_TYPES:
+            raise ModelError(f"{at}: type '{joint_type}' is not one of {', '.join(JOINT_TYPES)}")
+        parent = _link_reference(element, "parent", at, summary)
+        child = _link_reference(element, "child", at, summary)
+        if parent == child:
+            raise ModelError(f"{at}: parent and child are the same link '{child}'")
+        if child in children_seen:
+            raise ModelError(
+                f"{at}: link '{child}' already has the parent joint '{children_seen[child]}'"
+            )
+        children_seen[child] = name
+        _check_joint_details(element, joint_type, at)
+        summary.joints[name] = (joint_type, parent, child)
+
+
+def _link_reference(joint: ET.Element, role: str, at: str, summary: UrdfSummary) -> str:
+    element = joint.find(role)
+    link = element.get("link") if element is not None else None
+    if not link:
+        raise ModelError(f"{at}: no <{role} link=...>")
+    if link not in summary.masses:
+        raise ModelError(f"{at}: {role} link '{link}' does not exist")
+    return link
+
+
+def _check_joint_details(joint: ET.Element, joint_type: str, at: str) -> None:
+    _vector(joint.find("origin"), "xyz", f"{at}: origin")
+    _vector(joint.find("origin"), "rpy", f"{at}: origin")
+    if joint_type in ("revolute", "continuous", "prismatic", "planar"):
+        axis = _vector(joint.find("axis"), "xyz", f"{at}: axis", default=(1.0, 0.0, 0.0))
+        if np.linalg.norm(axis) == 0.0:
+            raise ModelError(f"{at}: axis is the zero vector")
+    for tag in ("limit", "dynamics", "calibration", "safety_controller"):
+        element = joint.find(tag)
+        for key, text in ({} if element is None else element.attrib).items():
+            _float(text, f"{at}: <{tag}> {key}")
+    if joint_type in ("revolute", "prismatic"):
+        limit = joint.find("limit")
+        if limit is None:
+            raise ModelError(f"{at}: a {joint_type} joint needs a <limit> (effort, velocity)")
+        for key in ("effort", "velocity"):
+            if limit.get(key) is None:
+                raise ModelError(f"{at}: <limit> has no '{key}'")
+            if _float(limit.get(key), f"{at}: limit {key}") < 0.0:
+                raise ModelError(f"{at}: limit {key} {limit.get(key)} is negative")
+        lower = _float(limit.get("lower", "0"), f"{at}: limit lower")
+        upper = _float(limit.get("upper", "0"), f"{at}: limit upper")
+        if lower > upper:
+            raise ModelError(f"{at}: limit lower {lower:g} is above upper {upper:g}")
+
+
+def _find_single_root(where: str, summary: UrdfSummary) -> str:
+    children = {child for _, _, child in summary.joints.values()}
+    roots = [link for link in summary.links if link not in children]
+    if len(roots) != 1:
+        listed = ", ".join(f"'{r}'" for r in roots) or "none (the joints form a cycle)"
+        raise ModelError(f"{where}: expected exactly one root link, found {len(roots)}: {listed}")
+    reachable = _reachable_links(roots[0], summary)
+    stranded = [link for link in summary.links if link not in reachable]
+    if stranded:
+        raise ModelError(f"{where}: link '{stranded[0]}' is not connected to the root '{roots[0]}' (a joint cycle)")
+    return roots[0]
+
+
+def _reachable_links(root_link: str, summary: UrdfSummary) -> set[str]:
+    children_of: dict[str, list[str]] = {}
+    for _, parent, child in summary.joints.values():
+        children_of.setdefault(parent, []).append(child)
+    seen, stack = {root_link}, [root_link]
+    while stack:
+        for child in children_of.get(stack.pop(), []):
+            if child not in seen:
+                seen.add(child)
+                stack.append(child)
+    return seen
+
+
+def _read_rotors(root: ET.Element, where: str, summary: UrdfSummary) -> list[RotorSpec]:
+    rotors = []
+    for plugin in root.iter("plugin"):
+        if plugin.find("motorConstant") is None:
+            continue  # not a motor model
+        at = f"{where}: rotor plugin '{plugin.get('name', '?')}'"
+        link = (plugin.findtext("linkName") or "").strip()
+        if link not in summary.masses:
+            raise ModelError(f"{at}: linkName '{link}' is not a link of the robot")
+        direction = (plugin.findtext("turningDirection") or "").strip().lower()
+        if direction not in ("ccw", "cw"):
+            raise ModelError(f"{at}: turningDirection '{direction}' is not 'ccw' or 'cw'")
+        rotors.append(
+            RotorSpec(
+                link=link,
+                spin=1 if direction == "ccw" else -1,
+                thrust_coefficient=_positive(plugin, "motorConstant", at),
+                moment_coefficient=_positive(plugin, "momentConstant", at),
+                max_rotor_speed=_positive(plugin, "maxRotVelocity", at),
+                number=int(_float(plugin.findtext("motorNumber", str(len(rotors))), f"{at}: motorNumber")),
+            )
+        )
+    return sorted(rotors, key=lambda rotor: rotor.number)
+
+
+def _positive(plugin: ET.Element, tag: str, at: str) -> float:
+    text = plugin.findtext(tag)
+    if text is None:
+        raise ModelError(f"{at}: no <{tag}>")
+    value = _float(text, f"{at}: {tag}")
+    if value <= 0.0:
+        raise ModelError(f"{at}: {tag} {value:g} is not positive")
+    return value
+
+
+def _float(text: str | None, what: str) -> float:
+    try:
+        value = float(text)  # type: ignore[arg-type]
+    except (TypeError, ValueError):
+        raise ModelError(f"{what}: '{text}' is not a number") from None
+    if not math.isfinite(value):
+        raise ModelError(f"{what}: '{text}' is not finite")
+    return value
+
+
+def _vector(element: ET.Element | None, key: str, what: str, default=(0.0, 0.0, 0.0)) -> np.ndarray:
+    if element is None or element.get(key) is None:
+        return np.array(default, dtype=float)
+    parts = element.get(key, "").split()
+    if len(parts) != 3:
+        raise ModelError(f"{what}: {key}='{element.get(key)}' needs three numbers")
+    return np.array([_float(part, f"{what}: {key}") for part in parts])

@@ -1,0 +1,42 @@
+"""Shared fixtures: the robots are loaded once per session (loading takes ~10 ms each)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import aerialmanip
+
+
+@pytest.fixture(scope="session")
+def robot() -> aerialmanip.Robot:
+    """The shipped vehicle: 2.5 kg quadrotor with the thesis's 2-DoF arm."""
+    return aerialmanip.load()
+
+
+@pytest.fixture(scope="session")
+def borinot() -> aerialmanip.Robot:
+    """example-robot-data's borinot: a real 2.65 kg multirotor with a 2-DoF arm."""
+    return aerialmanip.load("borinot")
+
+
+@pytest.fixture
+def rng() -> np.random.Generator:
+    return np.random.default_rng(20261212)
+
+
+def _random_state(robot, rng, moving_base: bool = True):
+    """A random (q, v, a) with joint positions inside their limits."""
+    q = robot.random_configuration(rng)
+    v = rng.normal(size=robot.nv)
+    a = rng.normal(size=robot.nv)
+    if not moving_base:
+        v[:6] = 0.0
+        a[:6] = 0.0
+    return q, v, a
+
+
+@pytest.fixture
+def random_state():
+    """``random_state(robot, rng, moving_base=True) -> (q, v, a)``."""
+    return _random_state

@@ -1,0 +1,1 @@
+"""Data package: the shipped URDF robot descriptions (installed as ``aerialmanip.urdf``)."""
