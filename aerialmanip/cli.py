@@ -50,7 +50,115 @@ def _parser() -> argparse.ArgumentParser:
     check = commands.add_parser("check", help="validate a URDF file: prints OK or what is wrong")
     check.add_argument("urdf", help="URDF file (or example-robot-data name)")
     check.set_defaults(run=_run_check)
+
+    scenarios = commands.add_parser("scenarios", help="list the built-in scenarios")
+    scenarios.set_defaults(run=_run_scenarios)
+
+    simulate = commands.add_parser(
+        "simulate",
+        help="run a scenario on the coupled model; write result.npz, summary.json and figures",
+        description="Run a scenario (a built-in name or a scenario file) on the coupled Pinocchio model. "
+        "Writes DIR/result.npz, DIR/summary.json and DIR/fig_*.png. Exit code 0 when the run completes, "
+        "1 when it diverges or is interrupted (what was computed is saved), 2 on bad input.",
+    )
+    simulate.add_argument("scenario", help="scenario name (see 'aerialmanip scenarios') or a .toml/.yaml file")
+    simulate.add_argument("--out", metavar="DIR", help="output folder (default: results/<scenario>[-literal])")
+    simulate.add_argument("--dt", type=float, metavar="DT", help="physics step, s (control and log periods are kept as multiples of it)")
+    simulate.add_argument("--duration", type=float, metavar="S", help="simulated time, s")
+    simulate.add_argument("--literal", action="store_true", help="the thesis's literal form: step references, unlimited actuators, Table 4.1 gains")
+    simulate.add_argument("--gains", metavar="NAME", help="gain set: default or table-4.1")
+    simulate.add_argument("--integrator", choices=("rk4", "euler"), help="integrator (default: the scenario's)")
+    simulate.add_argument("--no-plots", action="store_true", help="skip the figures")
+    simulate.add_argument("--quiet", action="store_true", help="no progress line")
+    simulate.set_defaults(run=_run_simulate)
     return parser
+
+
+def _run_scenarios(args) -> int:
+    from . import scenarios
+
+    for name, description in scenarios.describe():
+        print(f"{name:14s} {description}")
+    return 0
+
+
+def _run_simulate(args) -> int:
+    from pathlib import Path
+
+    from .runner import run_scenario, scenario_from_arguments
+
+    scenario = scenario_from_arguments(
+        args.scenario, literal=args.literal, dt=args.dt, duration=args.duration, gains=args.gains, integrator=args.integrator
+    )
+    out = Path(args.out) if args.out else Path("results") / (scenario.name + ("-literal" if scenario.literal else ""))
+    progress = None if args.quiet else _ProgressLine(scenario.name)
+    outcome = run_scenario(scenario, out, plots=not args.no_plots, progress=progress)
+    if progress is not None:
+        progress.close()
+    print(format_summary(outcome.summary))
+    for path in outcome.files:
+        print(f"wrote {path}")
+    if outcome.result.status.value != "completed":
+        print(f"aerialmanip simulate: {outcome.result.message}; what was computed is saved in {out}", file=sys.stderr)
+        return 1
+    return 0
+
+
+class _ProgressLine:
+    """A one-line progress report on stderr (updated in place on a terminal)."""
+
+    def __init__(self, name: str):
+        import time
+
+        self.name, self.started, self.clock, self.last = name, time.perf_counter(), time.perf_counter, -1
+        self.tty = sys.stderr.isatty()
+
+    def __call__(self, t: float, duration: float) -> None:
+        percent = int(100 * t / duration)
+        if percent == self.last or (not self.tty and percent % 10):
+            return
+        self.last = percent
+        elapsed = self.clock() - self.started
+        eta = elapsed * (duration - t) / t if t > 0 else float("nan")
+        line = f"{self.name}: t = {t:6.2f} / {duration:g} s  {percent:3d}%  elapsed {elapsed:5.1f} s  eta {eta:5.1f} s"
+        print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.tty and self.last >= 0:
+            print(file=sys.stderr)
+
+
+SUMMARY_ROWS = (
+    ("status", "status", "{}"),
+    ("position_rmse_controlled_axes_m", "position RMSE, controlled axes", "{:.4g} m"),
+    ("position_final_error_controlled_axes_m", "final position error, controlled axes", "{:.4g} m"),
+    ("position_rmse_m", "position RMSE, 3D", "{:.4g} m"),
+    ("joint_rmse_deg", "joint RMSE", "{} deg"),
+    ("joint_max_error_deg", "joint max error", "{} deg"),
+    ("angular_velocity_rmse_rad_s", "angular-velocity RMSE after transient", "{:.4g} rad/s"),
+    ("max_tilt_deg", "max tilt", "{:.4g} deg"),
+    ("force_observer_rmse_m_s2", "force observer RMSE after transient", "{:.4g} m/s^2"),
+    ("torque_observer_rmse_rad_s2", "torque observer RMSE after transient", "{:.4g} rad/s^2"),
+    ("peak_thrust_N", "peak thrust", "{:.4g} N"),
+    ("peak_rotor_thrust_N", "peak rotor thrust", "{:.4g} N"),
+    ("rotor_saturation_fraction", "time with a rotor saturated", "{:.1%}"),
+    ("arm_saturation_fraction", "time with a joint at its effort limit", "{:.1%}"),
+    ("wall_time_s", "wall time", "{:.2f} s"),
+    ("steps_per_second", "physics steps per second", "{:,.0f}"),
+)
+
+
+def format_summary(summary: dict) -> str:
+    """The summary as a two-column table."""
+    lines = [f"{summary.get('scenario')}: {summary.get('message')}"]
+    for key, label, form in SUMMARY_ROWS:
+        if summary.get(key) is None:
+            continue
+        value = summary[key]
+        if isinstance(value, list):
+            value = ", ".join(f"{x:.3g}" for x in value)
+        lines.append(f"  {label:40s} {form.format(value)}")
+    return "\n".join(lines)
 
 
 def _run_check(args) -> int:

@@ -88,11 +88,12 @@ def arm_reaction(robot: RobotModel, q, v, a) -> tuple[np.ndarray, np.ndarray]:
     return arm_reaction_from_rnea(robot)
 
 
-def arm_reaction_from_rnea(robot: RobotModel) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`arm_reaction` from the forces of the last ``pin.rnea`` on ``robot.data``."""
+def arm_reaction_from_rnea(robot: RobotModel, data: pin.Data | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`arm_reaction` from the forces of the last ``pin.rnea`` on ``data`` (default ``robot.data``)."""
+    data = robot.data if data is None else data
     wrench = pin.Force.Zero()
     for joint_id in robot.arm_root_joint_ids:
-        wrench += robot.data.liMi[joint_id].act(robot.data.f[joint_id])
+        wrench += data.liMi[joint_id].act(data.f[joint_id])
     return -np.array(wrench.linear), -np.array(wrench.angular)
 
 

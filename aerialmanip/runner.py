@@ -1,0 +1,102 @@
+"""Run a scenario and write what a user asked for: ``result.npz``, ``summary.json``, figures.
+
+What the command line's ``simulate`` does, as functions a script can call too.  A run
+that diverges or is interrupted still writes everything it computed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+from .errors import ConfigError
+from .sim.gains import GAIN_SETS
+from .sim.result import SimResult
+from .sim.scenario import Scenario, SimConfig
+
+SCENARIO_FILE_SUFFIXES = (".toml", ".yaml", ".yml", ".json")
+
+
+@dataclass
+class Outcome:
+    """A finished (or stopped) run: its result, its summary and the files written."""
+
+    result: SimResult
+    summary: dict
+    files: list[Path]
+
+
+def load_scenario(source: str | os.PathLike, literal: bool = False) -> Scenario:
+    """A built-in scenario by name, or a scenario file (.toml, .yaml, .json)."""
+    from . import scenarios
+
+    text = os.fspath(source)
+    if text.endswith(SCENARIO_FILE_SUFFIXES) or os.sep in text:
+        from .scenarios.files import load_scenario_file
+
+        if literal:
+            raise ConfigError("--literal applies to the thesis's built-in scenarios, not to scenario files")
+        return load_scenario_file(text)
+    return scenarios.get(text, literal=literal)
+
+
+def scenario_from_arguments(source, literal=False, dt=None, duration=None, gains=None, integrator=None) -> Scenario:
+    """A scenario with the command line's overrides applied (each checked, one-line errors)."""
+    scenario = load_scenario(source, literal=literal)
+    changes: dict = {}
+    if duration is not None:
+        changes["duration"] = duration
+    if gains is not None:
+        if gains not in GAIN_SETS:
+            raise ConfigError(f"unknown gain set '{gains}': choose one of {', '.join(GAIN_SETS)}")
+        changes["gains"] = gains
+    sim = scenario.sim
+    if dt is not None:
+        sim = with_physics_step(sim, dt)
+    if integrator is not None:
+        sim = dataclasses.replace(sim, integrator=integrator)
+    return scenario.replace(sim=sim, **changes)
+
+
+def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:
+    """``sim`` with physics step ``dt``; control, joint-control and log periods become the
+    nearest whole multiples of it (at least one step)."""
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ConfigError(f"--dt must be a positive number of seconds, got {dt!r}")
+
+    def multiple(period: float) -> float:
+        return max(1, round(period / dt)) * dt
+
+    control_dt = multiple(sim.control_dt)
+    joint_dt = multiple(min(sim.joint_control_dt, control_dt))
+    while round(control_dt / dt) % round(joint_dt / dt):
+        joint_dt = dt
+    return dataclasses.replace(sim, dt=dt, control_dt=control_dt, joint_control_dt=joint_dt, log_dt=multiple(sim.log_dt))
+
+
+def run_scenario(scenario: Scenario, out_dir: str | os.PathLike, plots: bool = True, progress=None, robot=None) -> Outcome:
+    """Simulate ``scenario``; write ``result.npz``, ``summary.json`` and, unless ``plots`` is
+    False, ``fig_*.png`` into ``out_dir``."""
+    from .sim.simulator import Simulator
+    from .sim.summary import summarize
+
+    simulator = Simulator(scenario, robot=robot)
+    result = simulator.run(progress=progress)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    summary = summarize(result)
+    files = [result.save(out / "result.npz"), _write_json(out / "summary.json", summary)]
+    if plots:
+        from .plots import save_all
+
+        files += save_all(result, out, robot=simulator.robot)
+    return Outcome(result=result, summary=summary, files=files)
+
+
+def _write_json(path: Path, data: dict) -> Path:
+    path.write_text(json.dumps(data, indent=2, allow_nan=True) + "\n")
+    return path

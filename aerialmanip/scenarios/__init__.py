@@ -1,0 +1,37 @@
+"""Named scenarios, built from the same data types a user's scenario file uses.
+
+>>> from aerialmanip import scenarios
+>>> scenarios.names()
+['thesis-4.1', 'thesis-4.2']
+>>> scenario = scenarios.get("thesis-4.1", literal=True)
+"""
+
+from __future__ import annotations
+
+from ..errors import ConfigError
+from ..sim.scenario import Scenario
+from . import thesis
+
+_BUILDERS = {
+    "thesis-4.1": thesis.section_4_1,
+    "thesis-4.2": thesis.section_4_2,
+}
+
+
+def names() -> list[str]:
+    """The built-in scenario names."""
+    return list(_BUILDERS)
+
+
+def get(name: str, literal: bool = False) -> Scenario:
+    """A built-in scenario by name; ``literal`` gives the thesis's literal form where one exists."""
+    try:
+        builder = _BUILDERS[name]
+    except KeyError:
+        raise ConfigError(f"unknown scenario '{name}': choose one of {', '.join(names())} or give a scenario file") from None
+    return builder(literal=literal)
+
+
+def describe() -> list[tuple[str, str]]:
+    """(name, one-line description) of each built-in scenario."""
+    return [(name, get(name).description) for name in names()]

@@ -1,0 +1,70 @@
+"""Named gain sets: every controller's and observer's gains under one name.
+
+``default``
+    aerialmanip's gains (docs/observers.md gives each reason).
+``table-4.1``
+    the thesis's Table 4.1 throughout, observers integrated explicitly as the thesis
+    did (forward Euler).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from ..control import AngularVelocityGains, JointPDGains, PositionGains
+from ..errors import ConfigError
+from ..observers import ForceObserverGains, TorqueObserverGains
+
+GAIN_SETS = ("default", "table-4.1")
+
+
+@dataclass(frozen=True)
+class GainSet:
+    """The gains of one control stack (each a frozen dataclass with units)."""
+
+    name: str
+    position: PositionGains
+    angular_velocity: AngularVelocityGains
+    joint: JointPDGains
+    force_observer: ForceObserverGains
+    torque_observer: TorqueObserverGains
+    observer_integrator: str = "implicit"
+
+    def to_dict(self) -> dict:
+        def plain(value):
+            return {key: list(v) if isinstance(v, tuple) else v for key, v in dataclasses.asdict(value).items()}
+
+        return {
+            "name": self.name,
+            "position": plain(self.position),
+            "angular_velocity": plain(self.angular_velocity),
+            "joint": plain(self.joint),
+            "force_observer": plain(self.force_observer),
+            "torque_observer": plain(self.torque_observer),
+            "observer_integrator": self.observer_integrator,
+        }
+
+
+def gain_set(name: str, robot) -> GainSet:
+    """The gain set called ``name`` for ``robot`` (arm gains depend on its inertia)."""
+    if name == "default":
+        return GainSet(
+            name=name,
+            position=PositionGains.default(),
+            angular_velocity=AngularVelocityGains.default(),
+            joint=JointPDGains.for_payload(robot) if robot.n_arm else JointPDGains.default(),
+            force_observer=ForceObserverGains.default(),
+            torque_observer=TorqueObserverGains.default(),
+        )
+    if name == "table-4.1":
+        return GainSet(
+            name=name,
+            position=PositionGains.table_4_1(),
+            angular_velocity=AngularVelocityGains.table_4_1(),
+            joint=JointPDGains.table_4_1(),
+            force_observer=ForceObserverGains.table_4_1(),
+            torque_observer=TorqueObserverGains.table_4_1(),
+            observer_integrator="explicit",
+        )
+    raise ConfigError(f"unknown gain set '{name}': choose one of {', '.join(GAIN_SETS)}")

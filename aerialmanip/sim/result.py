@@ -1,0 +1,112 @@
+"""Simulation results: time-first arrays, saved as ``result.npz`` with a JSON ``meta``.
+
+Keys (SI units; frames as named; N logged samples):
+
+=================  ========  ==========================================================
+key                shape     meaning
+=================  ========  ==========================================================
+t                  (N,)      time, s
+q                  (N, nq)   configuration [p_WB, quat_WB (x, y, z, w), q_arm]
+v                  (N, nv)   velocity [v_B, w_B, dq_arm]
+p_ref_W            (N, 3)    position reference, m
+q_arm_ref          (N, n)    arm joint reference, rad
+w_ref_B            (N, 3)    angular velocity reference, rad/s
+thrust             (N,)      total rotor thrust applied (achieved), N
+torque_B           (N, 3)    rotor torque on the body applied (achieved), N m
+tau_arm            (N, n)    arm joint torques applied (after effort limits), N m
+rotor_thrusts      (N, r)    each rotor's thrust, N
+F_hat_W, F_true_W  (N, 3)    force disturbance F_a, estimate and truth, m/s^2 (world)
+T_hat_B, T_true_B  (N, 3)    torque disturbance T, estimate and truth, rad/s^2 (body)
+v_hat_W            (N, 3)    force observer's velocity estimate, m/s
+w_hat_B            (N, 3)    torque observer's angular-velocity estimate, rad/s
+f_arm_B, tau_arm_B (N, 3)    the arm's reaction on the body (truth), N and N m
+payload_mass       (N,)      mass attached at the end effector, kg
+rotor_saturated    (N,)      the allocation clipped a rotor at this sample
+arm_saturated      (N,)      an arm joint torque hit its effort limit
+=================  ========  ==========================================================
+
+``meta`` holds the scenario, its parameters, dt, gains, the robot, the package
+version, the exit status and its message.
+"""
+
+from __future__ import annotations
+
+import enum
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import AerialManipError
+
+REQUIRED_KEYS = (
+    "t", "q", "v", "p_ref_W", "q_arm_ref", "w_ref_B", "thrust", "torque_B", "tau_arm", "rotor_thrusts",
+    "F_hat_W", "F_true_W", "T_hat_B", "T_true_B", "v_hat_W", "w_hat_B",
+)
+
+
+class ExitStatus(str, enum.Enum):
+    """Why a run ended."""
+
+    RUNNING = "running"
+    COMPLETED = "completed"
+    DIVERGED = "diverged"
+    INTERRUPTED = "interrupted"
+
+
+class SimResult:
+    """Logged channels of a run (attributes named as the keys above) and its ``meta``."""
+
+    def __init__(self, channels: dict[str, np.ndarray], meta: dict):
+        missing = [key for key in REQUIRED_KEYS if key not in channels]
+        if missing:
+            raise AerialManipError(f"simulation result lacks the channels {', '.join(missing)}")
+        self.channels = channels
+        self.meta = meta
+
+    def __getattr__(self, name: str) -> np.ndarray:
+        channels = self.__dict__.get("channels", {})
+        if name in channels:
+            return channels[name]
+        raise AttributeError(name)
+
+    def __len__(self) -> int:
+        return len(self.channels["t"])
+
+    @property
+    def status(self) -> ExitStatus:
+        return ExitStatus(self.meta.get("status", ExitStatus.COMPLETED.value))
+
+    @property
+    def message(self) -> str:
+        return self.meta.get("message", "")
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """Write ``path`` (.npz): every channel plus ``meta`` as a JSON string."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        with open(path, "wb") as stream:
+            np.savez_compressed(stream, meta=np.array(json.dumps(self.meta)), **self.channels)
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "SimResult":
+        """Read a result written by :meth:`save`; a bad file gives one clear line."""
+        path = Path(path)
+        if not path.is_file():
+            raise AerialManipError(f"{path}: no such result file")
+        try:
+            with np.load(path, allow_pickle=False) as archive:
+                channels = {key: archive[key] for key in archive.files if key != "meta"}
+                meta = json.loads(str(archive["meta"])) if "meta" in archive.files else None
+        except (OSError, ValueError, EOFError) as error:
+            raise AerialManipError(f"{path}: not a readable result file ({error.__class__.__name__}: {error})") from None
+        except Exception as error:  # zipfile.BadZipFile and friends
+            raise AerialManipError(f"{path}: not a readable result file ({error.__class__.__name__})") from None
+        if meta is None:
+            raise AerialManipError(f"{path}: result file has no 'meta' entry")
+        try:
+            return cls(channels, meta)
+        except AerialManipError as error:
+            raise AerialManipError(f"{path}: {error}") from None

@@ -1,0 +1,283 @@
+"""Scenarios are data: a robot, references, events, a controller, gains and rates.
+
+Named scenarios (``aerialmanip.scenarios``) and scenario files are built from these
+frozen dataclasses; the :class:`~aerialmanip.sim.simulator.Simulator` runs one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import ConfigError
+from ..trajectories import Constant, Profile
+
+CONTROLLERS = ("thesis", "se3")
+COMPENSATIONS = ("none", "observer", "model")
+
+
+def _finite(values, what: str) -> tuple[float, ...]:
+    try:
+        numbers = tuple(float(x) for x in np.atleast_1d(values))
+    except (TypeError, ValueError):
+        raise ConfigError(f"{what}: {values!r} is not a list of numbers") from None
+    if not all(math.isfinite(x) for x in numbers):
+        raise ConfigError(f"{what}: {values!r} is not finite")
+    return numbers
+
+
+def _positive(value, what: str) -> float:
+    number = _finite(value, what)[0]
+    if number <= 0.0:
+        raise ConfigError(f"{what} must be positive, got {value!r}")
+    return number
+
+
+@dataclass(frozen=True)
+class Payload:
+    """At ``time`` (s) a mass (kg) attaches at ``frame`` (default: the end effector).
+
+    Modelled as a solid sphere of ``radius`` (m) centred on the frame: the plant's
+    inertia changes, the controllers are not told.
+    """
+
+    time: float
+    mass: float
+    frame: str | None = None
+    radius: float = 0.02
+
+    def __post_init__(self):
+        object.__setattr__(self, "time", _finite(self.time, "payload time")[0])
+        object.__setattr__(self, "mass", _positive(self.mass, "payload mass"))
+        object.__setattr__(self, "radius", _positive(self.radius, "payload radius"))
+
+
+@dataclass(frozen=True)
+class Gust:
+    """An external wrench on the body between ``start`` and ``end`` (s).
+
+    force_W (3,) N in the world frame, torque_B (3,) N m in the body frame, both at
+    the base origin.
+    """
+
+    start: float
+    end: float
+    force_W: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    torque_B: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        object.__setattr__(self, "start", _finite(self.start, "gust start")[0])
+        object.__setattr__(self, "end", _finite(self.end, "gust end")[0])
+        if self.end <= self.start:
+            raise ConfigError(f"gust end {self.end} s must be after its start {self.start} s")
+        object.__setattr__(self, "force_W", _vector3(self.force_W, "gust force_W"))
+        object.__setattr__(self, "torque_B", _vector3(self.torque_B, "gust torque_B"))
+
+
+def _vector3(values, what: str) -> tuple[float, float, float]:
+    numbers = _finite(values, what)
+    if len(numbers) != 3:
+        raise ConfigError(f"{what}: needs 3 components, got {len(numbers)}")
+    return numbers  # type: ignore[return-value]
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """Initial pose and velocity: p_WB (m), rpy (rad, roll-pitch-yaw of R_WB), q_arm (rad,
+    default zeros), v_W (m/s, world), w_B (rad/s, body)."""
+
+    p_WB: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    q_arm: tuple[float, ...] | None = None
+    v_W: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    w_B: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+    def __post_init__(self):
+        for name in ("p_WB", "rpy", "v_W", "w_B"):
+            object.__setattr__(self, name, _vector3(getattr(self, name), f"initial {name}"))
+        if self.q_arm is not None:
+            object.__setattr__(self, "q_arm", _finite(self.q_arm, "initial q_arm"))
+
+
+@dataclass(frozen=True)
+class References:
+    """What the controllers track.
+
+    position : Profile (3,) p_ref_W, m.  arm : Profile (n,) q_arm_ref, rad (None: hold
+    zero).  angular_velocity : Profile (3,) w_ref_B, rad/s, for the thesis's
+    angular-velocity controller (None: zero).  yaw : Profile (1,) heading, rad, for SE(3).
+    """
+
+    position: Profile
+    arm: Profile | None = None
+    angular_velocity: Profile | None = None
+    yaw: Profile = field(default_factory=lambda: Constant((0.0,)))
+
+    def __post_init__(self):
+        if self.position.dim != 3:
+            raise ConfigError(f"position reference has {self.position.dim} components, expected 3")
+        if self.angular_velocity is not None and self.angular_velocity.dim != 3:
+            raise ConfigError(f"angular-velocity reference has {self.angular_velocity.dim} components, expected 3")
+        if self.yaw.dim != 1:
+            raise ConfigError(f"yaw reference has {self.yaw.dim} components, expected 1")
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Rates and integration, in s.
+
+    dt : physics step.  control_dt : observers and UAV controllers (a multiple of dt).
+    joint_control_dt : the arm's joint controller (a multiple of dt dividing
+    control_dt; default control_dt): a stiff arm loop can run faster than the rest.
+    log_dt : logging (a multiple of dt).  integrator : 'rk4' or 'euler'.
+    """
+
+    dt: float = 5e-4
+    control_dt: float = 1e-3
+    log_dt: float = 1e-2
+    integrator: str = "rk4"
+    joint_control_dt: float | None = None
+
+    def __post_init__(self):
+        if self.joint_control_dt is None:
+            object.__setattr__(self, "joint_control_dt", self.control_dt)
+        for name in ("dt", "control_dt", "log_dt", "joint_control_dt"):
+            object.__setattr__(self, name, _positive(getattr(self, name), name))
+        if self.control_every % self.joint_control_every:
+            raise ConfigError(f"joint_control_dt = {self.joint_control_dt:g} s must divide control_dt = {self.control_dt:g} s")
+        for name in ("control_dt", "log_dt", "joint_control_dt"):
+            ratio = getattr(self, name) / self.dt
+            if abs(ratio - round(ratio)) > 1e-6 * ratio or round(ratio) < 1:
+                raise ConfigError(f"{name} = {getattr(self, name):g} s must be a whole multiple of dt = {self.dt:g} s")
+        if self.integrator not in ("rk4", "euler"):
+            raise ConfigError(f"unknown integrator '{self.integrator}': choose rk4 or euler")
+
+    @property
+    def control_every(self) -> int:
+        return int(round(self.control_dt / self.dt))
+
+    @property
+    def joint_control_every(self) -> int:
+        return max(1, int(round(self.joint_control_dt / self.dt)))
+
+    @property
+    def log_every(self) -> int:
+        return int(round(self.log_dt / self.dt))
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Everything a run needs, as data.
+
+    robot : load() source (None: the shipped vehicle).  controller : 'thesis' or
+    'se3'.  compensation : 'none', 'observer' or 'model' (the model's exact arm
+    reaction, an oracle for comparison).  gains : a gain-set name ('default' or
+    'table-4.1').  actuator_limits : rotor thrusts in [0, f_max] and joint efforts
+    clipped.  transient : s, excluded from the observer-error summary.
+    position_axes : which axes the thesis's thrust controller regulates (its §4.1: z).
+    rotor_layout : for robots whose URDF declares no rotors, e.g.
+    ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``.
+    """
+
+    name: str
+    duration: float
+    references: References
+    description: str = ""
+    robot: str | None = None
+    initial: InitialState = field(default_factory=InitialState)
+    events: tuple = ()
+    controller: str = "thesis"
+    compensation: str = "observer"
+    gains: str = "default"
+    actuator_limits: bool = True
+    sim: SimConfig = field(default_factory=SimConfig)
+    transient: float = 2.0
+    position_axes: tuple[bool, bool, bool] = (False, False, True)
+    rotor_layout: dict | None = None
+    literal: bool = False
+
+    def __post_init__(self):
+        if not self.name:
+            raise ConfigError("a scenario needs a name")
+        object.__setattr__(self, "duration", _positive(self.duration, "duration"))
+        object.__setattr__(self, "transient", _finite(self.transient, "transient")[0])
+        if self.controller not in CONTROLLERS:
+            raise ConfigError(f"unknown controller '{self.controller}': choose one of {', '.join(CONTROLLERS)}")
+        if self.compensation not in COMPENSATIONS:
+            raise ConfigError(f"unknown compensation '{self.compensation}': choose one of {', '.join(COMPENSATIONS)}")
+        for event in self.events:
+            if not isinstance(event, (Payload, Gust)):
+                raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
+
+    def replace(self, **changes) -> "Scenario":
+        """A copy with some fields changed (``sim=...`` accepts a dict of SimConfig fields)."""
+        if isinstance(changes.get("sim"), dict):
+            changes["sim"] = dataclasses.replace(self.sim, **changes["sim"])
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """A JSON-ready record of the scenario (stored in each result's meta)."""
+        refs = self.references
+        return {
+            "name": self.name,
+            "description": self.description,
+            "duration": self.duration,
+            "robot": self.robot,
+            "controller": self.controller,
+            "compensation": self.compensation,
+            "gains": self.gains,
+            "actuator_limits": self.actuator_limits,
+            "literal": self.literal,
+            "transient": self.transient,
+            "position_axes": list(self.position_axes),
+            "rotor_layout": self.rotor_layout,
+            "sim": dataclasses.asdict(self.sim),
+            "initial": dataclasses.asdict(self.initial),
+            "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],
+            "references": {
+                "position": refs.position.to_dict(),
+                "arm": None if refs.arm is None else refs.arm.to_dict(),
+                "angular_velocity": None if refs.angular_velocity is None else refs.angular_velocity.to_dict(),
+                "yaw": refs.yaw.to_dict(),
+            },
+        }
+
+
+@dataclass
+class ReferenceSample:
+    """References at one instant: position p_W (5, 3) with derivatives up to snap,
+    yaw (5,), w_B and dw_B (3,) for the angular-velocity controller, and q_arm,
+    dq_arm, ddq_arm (n,)."""
+
+    p_W: np.ndarray
+    yaw: np.ndarray
+    w_B: np.ndarray
+    dw_B: np.ndarray
+    q_arm: np.ndarray
+    dq_arm: np.ndarray
+    ddq_arm: np.ndarray
+
+
+def sample_references(references: References, t: float, n_arm: int) -> ReferenceSample:
+    """Evaluate every reference profile at time t (s)."""
+    if references.angular_velocity is None:
+        w, dw = np.zeros(3), np.zeros(3)
+    else:
+        w_derivatives = references.angular_velocity.derivatives(t)
+        w, dw = w_derivatives[0], w_derivatives[1]
+    if references.arm is None:
+        arm = np.zeros((3, n_arm))
+    else:
+        arm = references.arm.derivatives(t)[:3]
+    return ReferenceSample(
+        p_W=references.position.derivatives(t),
+        yaw=references.yaw.derivatives(t)[:, 0],
+        w_B=w,
+        dw_B=dw,
+        q_arm=arm[0],
+        dq_arm=arm[1],
+        ddq_arm=arm[2],
+    )

@@ -1,0 +1,297 @@
+"""The coupled simulator: ``pin.aba`` on the free-flyer model, nothing approximated.
+
+One physics step k (t = k dt), read top to bottom:
+
+1. on a control tick: references at t, then the control stack (observers,
+   controllers, allocation, limits) gives the generalized force tau (nv,): the
+   achieved rotor wrench on the base and the arm's joint torques, held until the
+   next tick (zero-order hold);
+2. events: a payload due attaches to the plant (the controllers are not told); a
+   gust adds an external wrench on the body;
+3. the integrator advances (q, v) on the manifold and returns the acceleration at
+   the step's start;
+4. on a log tick: the state, the commands, the estimates and the truth the
+   observers are after (the arm's reaction from ``pin.rnea`` at that state and its
+   actual acceleration) are logged.
+
+Divergence (NaN, inf, or a runaway state) stops the run with status ``diverged``
+and a message; what was logged is kept.  Ctrl-C stops it with status
+``interrupted``, also keeping the data.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from .. import __version__, frames
+from ..dynamics import arm_reaction_from_rnea
+from ..errors import ConfigError
+from .integrators import make_integrator
+from .result import ExitStatus, SimResult
+from .scenario import Gust, Payload, Scenario, sample_references
+
+
+@dataclass(frozen=True)
+class DivergenceLimits:
+    """A state beyond these is a runaway: position (m), speed (m/s), angular rate (rad/s),
+    joint rate (rad/s)."""
+
+    position: float = 1e4
+    speed: float = 1e3
+    angular_rate: float = 1e3
+    joint_rate: float = 1e4
+
+
+class Simulator:
+    """Run a :class:`Scenario` on the coupled model. ``step()`` / ``run(until=...)``."""
+
+    def __init__(self, scenario: Scenario, robot=None, stack=None, limits: DivergenceLimits = DivergenceLimits()):
+        from ..robot import load
+        from .stacks import make_stack
+
+        self.scenario = scenario
+        self.robot = robot if robot is not None else load(scenario.robot)
+        self.config = scenario.sim
+        self.limits = limits
+        # The plant owns a copy of the model: a payload changes its inertia, not the robot's.
+        self.model = self.robot.model.copy()
+        self.data = self.model.createData()
+        self.truth_data = self.model.createData()
+        self.integrator = make_integrator(self.config.integrator, self.model, self.data)
+        self.stack = stack if stack is not None else make_stack(scenario, self.robot)
+        self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
+        self._gusts = [e for e in scenario.events if isinstance(e, Gust)]
+        self._payload_mass = 0.0
+        self._next_payload_step = self._payload_step()
+        self.step_index = 0
+        self.total_steps = int(round(scenario.duration / self.config.dt))
+        self.q, self.v = self._initial_state()
+        self.tau = np.zeros(self.model.nv)
+        self.stack.reset(0.0, self.q, self.v)
+        self.status: ExitStatus | None = None
+        self.message = ""
+        self.wall_time = 0.0
+        self._log = _Log(self.robot, self.total_steps // self.config.log_every + 2, len(self.stack.rotor_thrusts))
+        self._m_B, self._J_B_inv = self.robot.base_mass, np.linalg.inv(self.robot.base_inertia_B)
+
+    # -- state -----------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulated time, s (an integer number of physics steps)."""
+        return self.step_index * self.config.dt
+
+    @property
+    def done(self) -> bool:
+        return self.status is not None
+
+    def _initial_state(self):
+        init = self.scenario.initial
+        q_arm = init.q_arm if init.q_arm is not None else np.zeros(self.robot.n_arm)
+        if len(q_arm) != self.robot.n_arm:
+            raise ConfigError(f"initial q_arm has {len(q_arm)} entries, robot '{self.robot.name}' has {self.robot.n_arm} arm joints")
+        R_WB = pin.rpy.rpyToMatrix(*init.rpy)
+        q = self.robot.configuration(p_WB=init.p_WB, R_WB=R_WB, q_arm=q_arm)
+        v = self.robot.velocity(v_B=R_WB.T @ np.array(init.v_W), w_B=init.w_B)
+        return q, v
+
+    # -- stepping ------------------------------------------------------------------------
+    def step(self) -> bool:
+        """Advance one physics step. Returns False once the run has ended."""
+        if self.status is None and self.step_index >= self.total_steps:
+            self._finish(ExitStatus.COMPLETED, f"completed {self.scenario.duration:g} s")
+        if self.status is not None:
+            return False
+        self._advance(self.step_index + 1)
+        return self.status is None
+
+    def run(self, until: float | None = None, progress=None) -> SimResult:
+        """Step until ``until`` (s; default the scenario's end) or until the run stops.
+
+        progress : optional callable ``progress(t, duration)``, called about 100 times.
+        """
+        end_step = self.total_steps if until is None else min(self.total_steps, int(round(until / self.config.dt)))
+        report_every = max(1, self.total_steps // 100)
+        started = time.perf_counter()
+        try:
+            while self.status is None and self.step_index < end_step:
+                self._advance(min(end_step, (self.step_index // report_every + 1) * report_every))
+                if progress is not None:
+                    progress(self.t, self.scenario.duration)
+            if self.status is None and self.step_index >= self.total_steps:
+                self._finish(ExitStatus.COMPLETED, f"completed {self.scenario.duration:g} s")
+        except KeyboardInterrupt:
+            self._finish(ExitStatus.INTERRUPTED, f"interrupted at t = {self.t:.4g} s")
+        finally:
+            self.wall_time += time.perf_counter() - started
+        return self.result()
+
+    def _advance(self, end_step: int) -> None:
+        """Physics steps up to ``end_step`` (the hot loop: locals only, see the module doc)."""
+        config, stack = self.config, self.stack
+        dt, control_every, joint_every, log_every = config.dt, config.control_every, config.joint_control_every, config.log_every
+        integrate = self.integrator.step
+        q, v, k = self.q, self.v, self.step_index
+        try:
+            while k < end_step:
+                t = k * dt
+                if k % control_every == 0:
+                    self.q, self.v = q, v
+                    self._control(t)
+                elif k % joint_every == 0:
+                    self.tau = stack.update_joints(q, v, self._reference)
+                if k >= self._next_payload_step:
+                    self._apply_due_payloads(t)
+                q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t) if self._gusts else None, dt)
+                if k % log_every == 0:
+                    self.q, self.v = q, v
+                    self._record(t, a)
+                    if self._diverged(q_next, v_next, t + dt):
+                        return
+                q, v, k = q_next, v_next, k + 1
+        finally:
+            self.q, self.v, self.step_index = q, v, k
+
+    # -- pieces of a step ----------------------------------------------------------------------
+    def _control(self, t: float) -> None:
+        reference = sample_references(self.scenario.references, t, self.robot.n_arm)
+        self.tau = self.stack.update(t, self.q, self.v, reference)
+        self._reference = reference
+
+    def _payload_step(self) -> float:
+        """Index of the physics step at which the next payload attaches (inf: none left)."""
+        if not self._payloads:
+            return math.inf
+        return math.ceil(self._payloads[0].time / self.config.dt - 1e-9)
+
+    def _apply_due_payloads(self, t: float) -> None:
+        while self._payloads and self._payloads[0].time <= t + 1e-12:
+            payload = self._payloads.pop(0)
+            frame_name = payload.frame or self.robot.ee_frame_name
+            if frame_name is None or not self.model.existFrame(frame_name):
+                raise ConfigError(f"payload frame '{frame_name}' is not a frame of robot '{self.robot.name}'")
+            frame = self.model.frames[self.model.getFrameId(frame_name)]
+            sphere = pin.Inertia.FromSphere(payload.mass, payload.radius)
+            self.model.inertias[frame.parentJoint] = self.model.inertias[frame.parentJoint] + frame.placement.act(sphere)
+            self._payload_mass += payload.mass
+        self._next_payload_step = self._payload_step()
+
+    def _external_wrench(self, t: float):
+        active = [g for g in self._gusts if g.start <= t < g.end]
+        if not active:
+            return None
+        R_WB = frames.rotation_from_quat_xyzw(self.q[frames.QUAT_WB])
+        force_B = R_WB.T @ np.sum([g.force_W for g in active], axis=0)
+        torque_B = np.sum([g.torque_B for g in active], axis=0)
+        f_ext = [pin.Force.Zero() for _ in range(self.model.njoints)]
+        f_ext[1] = pin.Force(force_B, torque_B)
+        return f_ext
+
+    def _record(self, t: float, a: np.ndarray) -> None:
+        pin.rnea(self.model, self.truth_data, self.q, self.v, a)
+        f_arm_B, tau_arm_B = arm_reaction_from_rnea(self.robot, self.truth_data)
+        R_WB = frames.rotation_from_quat_xyzw(self.q[frames.QUAT_WB])
+        truth = (R_WB @ f_arm_B / self._m_B, self._J_B_inv @ tau_arm_B, f_arm_B, tau_arm_B)
+        self._log.append(t, self.q, self.v, self._reference, self.stack, truth, self._payload_mass)
+
+    def _diverged(self, q: np.ndarray, v: np.ndarray, t: float) -> bool:
+        reason = _runaway(q, v, self.limits)
+        if reason is None:
+            return False
+        self._finish(ExitStatus.DIVERGED, f"diverged at t = {t:.6g} s: {reason}")
+        return True
+
+    def _finish(self, status: ExitStatus, message: str) -> None:
+        if status is ExitStatus.COMPLETED and self._log.size and self._log.last_time < self.t - 1e-12:
+            self._record_final_sample()
+        self.status, self.message = status, message
+
+    def _record_final_sample(self) -> None:
+        a = pin.aba(self.model, self.data, self.q, self.v, self.tau)
+        self._record(self.t, a)
+
+    # -- results --------------------------------------------------------------------------------
+    def result(self) -> SimResult:
+        """What has been logged so far, with meta (status, message, scenario, rates, robot)."""
+        meta = {
+            "scenario": self.scenario.name,
+            "parameters": self.scenario.to_dict(),
+            "dt": self.config.dt,
+            "control_dt": self.config.control_dt,
+            "log_dt": self.config.log_dt,
+            "integrator": self.config.integrator,
+            "gains": self.stack.gains_dict(),
+            "robot": {"name": self.robot.name, "urdf": str(self.robot.urdf_path), "nq": self.robot.nq, "nv": self.robot.nv,
+                      "arm_joints": list(self.robot.arm_joint_names), "base_mass": self.robot.base_mass},
+            "version": __version__,
+            "status": self.status.value if self.status else "running",
+            "message": self.message,
+            "steps": self.step_index,
+            "wall_time": self.wall_time,
+        }
+        return SimResult(self._log.channels(), meta)
+
+
+def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:
+    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+        return "the state is not finite (NaN or inf)"
+    checks = (
+        (float(np.linalg.norm(q[:3])), limits.position, "distance from the origin", "m"),
+        (float(np.linalg.norm(v[:3])), limits.speed, "speed", "m/s"),
+        (float(np.linalg.norm(v[3:6])), limits.angular_rate, "angular rate", "rad/s"),
+        (float(np.max(np.abs(v[6:]), initial=0.0)), limits.joint_rate, "joint rate", "rad/s"),
+    )
+    for value, limit, what, unit in checks:
+        if value > limit:
+            return f"{what} {value:.3g} {unit} exceeds {limit:g} {unit}"
+    return None
+
+
+class _Log:
+    """Preallocated time-first arrays: memory grows with duration x log rate only."""
+
+    def __init__(self, robot, capacity: int, n_rotors: int):
+        n, nq, nv = robot.n_arm, robot.nq, robot.nv
+        shapes = {
+            "t": (), "q": (nq,), "v": (nv,), "p_ref_W": (3,), "q_arm_ref": (n,), "w_ref_B": (3,),
+            "thrust": (), "torque_B": (3,), "tau_arm": (n,), "rotor_thrusts": (n_rotors,),
+            "F_hat_W": (3,), "F_true_W": (3,), "T_hat_B": (3,), "T_true_B": (3,), "v_hat_W": (3,), "w_hat_B": (3,),
+            "f_arm_B": (3,), "tau_arm_B": (3,), "payload_mass": (), "rotor_saturated": (), "arm_saturated": (),
+        }
+        self._arrays = {key: np.zeros((capacity,) + shape) for key, shape in shapes.items()}
+        self._arrays["rotor_saturated"] = np.zeros(capacity, dtype=bool)
+        self._arrays["arm_saturated"] = np.zeros(capacity, dtype=bool)
+        self.size = 0
+
+    @property
+    def last_time(self) -> float:
+        return float(self._arrays["t"][self.size - 1]) if self.size else -math.inf
+
+    def append(self, t, q, v, reference, stack, truth, payload_mass) -> None:
+        i, arrays = self.size, self._arrays
+        arrays["t"][i] = t
+        arrays["q"][i] = q
+        arrays["v"][i] = v
+        arrays["p_ref_W"][i] = reference.p_W[0]
+        arrays["q_arm_ref"][i] = reference.q_arm
+        arrays["w_ref_B"][i] = stack.w_ref_B
+        arrays["thrust"][i] = stack.thrust
+        arrays["torque_B"][i] = stack.torque_B
+        arrays["tau_arm"][i] = stack.tau_arm
+        arrays["rotor_thrusts"][i] = stack.rotor_thrusts
+        arrays["F_hat_W"][i] = stack.F_hat_W
+        arrays["T_hat_B"][i] = stack.T_hat_B
+        arrays["v_hat_W"][i] = stack.v_hat_W
+        arrays["w_hat_B"][i] = stack.w_hat_B
+        arrays["F_true_W"][i], arrays["T_true_B"][i], arrays["f_arm_B"][i], arrays["tau_arm_B"][i] = truth
+        arrays["payload_mass"][i] = payload_mass
+        arrays["rotor_saturated"][i] = stack.rotor_saturated
+        arrays["arm_saturated"][i] = stack.arm_saturated
+        self.size += 1
+
+    def channels(self) -> dict[str, np.ndarray]:
+        return {key: array[: self.size].copy() for key, array in self._arrays.items()}

@@ -1,0 +1,112 @@
+"""The numbers a run is judged by (``summary.json``), computed from a :class:`SimResult`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import frames
+from .result import SimResult
+
+
+def summarize(result: SimResult) -> dict:
+    """Errors, observer accuracy, actuator use and speed of a run.
+
+    Position errors are ``p_WB - p_ref_W``; "controlled axes" are those the
+    scenario's controller regulates (the thesis's: z only).  Observer errors are
+    taken after the scenario's transient.  Angles in degrees where the key says so.
+    """
+    meta, parameters = result.meta, result.meta.get("parameters", {})
+    after = result.t >= float(parameters.get("transient", 0.0))
+    if not np.any(after):
+        after = np.ones_like(result.t, dtype=bool)
+    summary = {
+        "scenario": meta.get("scenario"),
+        "status": meta.get("status"),
+        "message": meta.get("message"),
+        "duration_s": float(result.t[-1]) if len(result) else 0.0,
+        "samples": len(result),
+    }
+    if len(result) == 0:
+        return summary
+    summary.update(_position_errors(result, parameters))
+    summary.update(_joint_errors(result))
+    summary.update(_attitude(result, after))
+    summary.update(_observer_errors(result, after))
+    summary.update(_actuators(result))
+    summary.update(_speed(meta))
+    return summary
+
+
+def _rms(values: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(values)))) if values.size else 0.0
+
+
+def _position_errors(result: SimResult, parameters: dict) -> dict:
+    error = result.q[:, :3] - result.p_ref_W
+    norm = np.linalg.norm(error, axis=1)
+    controller = parameters.get("controller", "thesis")
+    axes = np.array(parameters.get("position_axes", [True] * 3), dtype=bool) if controller == "thesis" else np.ones(3, bool)
+    controlled = np.linalg.norm(error[:, axes], axis=1)
+    return {
+        "position_rmse_m": _rms(norm),
+        "position_rmse_xyz_m": [_rms(error[:, i]) for i in range(3)],
+        "position_max_error_m": float(np.max(norm)),
+        "position_final_error_m": float(norm[-1]),
+        "position_rmse_controlled_axes_m": _rms(controlled),
+        "position_final_error_controlled_axes_m": float(controlled[-1]),
+        "controlled_axes": "".join(name for name, on in zip("xyz", axes) if on),
+    }
+
+
+def _joint_errors(result: SimResult) -> dict:
+    if result.q_arm_ref.shape[1] == 0:
+        return {}
+    error = result.q[:, 7:] - result.q_arm_ref
+    return {
+        "joint_rmse_deg": [float(np.degrees(_rms(error[:, j]))) for j in range(error.shape[1])],
+        "joint_max_error_deg": [float(np.degrees(np.max(np.abs(error[:, j])))) for j in range(error.shape[1])],
+        "joint_final_error_deg": [float(np.degrees(abs(error[-1, j]))) for j in range(error.shape[1])],
+    }
+
+
+def _attitude(result: SimResult, after: np.ndarray) -> dict:
+    tilt = [np.degrees(np.arccos(np.clip(frames.rotation_from_quat_xyzw(quat)[2, 2], -1.0, 1.0))) for quat in result.q[:, 3:7]]
+    w_error = np.linalg.norm(result.v[:, 3:6] - result.w_ref_B, axis=1)
+    return {
+        "max_tilt_deg": float(np.max(tilt)),
+        "angular_velocity_rmse_rad_s": _rms(w_error[after]),
+        "angular_velocity_final_error_rad_s": float(w_error[-1]),
+    }
+
+
+def _observer_errors(result: SimResult, after: np.ndarray) -> dict:
+    force_error = np.linalg.norm(result.F_hat_W - result.F_true_W, axis=1)[after]
+    torque_error = np.linalg.norm(result.T_hat_B - result.T_true_B, axis=1)[after]
+    return {
+        "force_observer_rmse_m_s2": _rms(force_error),
+        "force_observer_max_error_m_s2": float(np.max(force_error)),
+        "torque_observer_rmse_rad_s2": _rms(torque_error),
+        "torque_observer_max_error_rad_s2": float(np.max(torque_error)),
+        "F_true_peak_m_s2": float(np.max(np.linalg.norm(result.F_true_W, axis=1))),
+        "T_true_peak_rad_s2": float(np.max(np.linalg.norm(result.T_true_B, axis=1))),
+    }
+
+
+def _actuators(result: SimResult) -> dict:
+    rotor_peak = float(np.max(result.rotor_thrusts)) if result.rotor_thrusts.size else 0.0
+    return {
+        "peak_thrust_N": float(np.max(result.thrust)),
+        "peak_rotor_thrust_N": rotor_peak,
+        "rotor_saturation_fraction": float(np.mean(result.rotor_saturated)),
+        "arm_saturation_fraction": float(np.mean(result.arm_saturated)),
+        "peak_joint_torque_N_m": [float(np.max(np.abs(result.tau_arm[:, j]))) for j in range(result.tau_arm.shape[1])],
+    }
+
+
+def _speed(meta: dict) -> dict:
+    wall, steps = float(meta.get("wall_time", 0.0)), int(meta.get("steps", 0))
+    return {
+        "wall_time_s": wall,
+        "steps": steps,
+        "steps_per_second": steps / wall if wall > 0 else None,
+    }
