@@ -69,8 +69,21 @@ def _parser() -> argparse.ArgumentParser:
     simulate.add_argument("--gains", metavar="NAME", help="gain set: default or table-4.1")
     simulate.add_argument("--integrator", choices=("rk4", "euler"), help="integrator (default: the scenario's)")
     simulate.add_argument("--no-plots", action="store_true", help="skip the figures")
+    simulate.add_argument("--html", action="store_true", help="also write DIR/flight.html, a self-contained 3D playback")
     simulate.add_argument("--quiet", action="store_true", help="no progress line")
     simulate.set_defaults(run=_run_simulate)
+
+    play = commands.add_parser(
+        "play",
+        help="replay a result in the browser (MeshCat on 127.0.0.1) or export it as one HTML file",
+        description="Replay RESULT.npz in MeshCat: without --html, serve it on 127.0.0.1, print the URL and play "
+        "until Ctrl-C; with --html, write one self-contained HTML file that plays offline.",
+    )
+    play.add_argument("result", help="a result.npz written by 'aerialmanip simulate'")
+    play.add_argument("--speed", type=float, default=1.0, metavar="X", help="playback speed factor (default 1)")
+    play.add_argument("--html", metavar="FILE", help="write a self-contained HTML animation instead of serving")
+    play.add_argument("--port", type=int, metavar="N", help="web port of the live viewer (default: the first free from 7000)")
+    play.set_defaults(run=_run_play)
     return parser
 
 
@@ -92,7 +105,7 @@ def _run_simulate(args) -> int:
     )
     out = Path(args.out) if args.out else Path("results") / (scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)
-    outcome = run_scenario(scenario, out, plots=not args.no_plots, progress=progress)
+    outcome = run_scenario(scenario, out, plots=not args.no_plots, html=args.html, progress=progress)
     if progress is not None:
         progress.close()
     print(format_summary(outcome.summary))
@@ -159,6 +172,12 @@ def format_summary(summary: dict) -> str:
             value = ", ".join(f"{x:.3g}" for x in value)
         lines.append(f"  {label:40s} {form.format(value)}")
     return "\n".join(lines)
+
+
+def _run_play(args) -> int:
+    from .viz import play_main
+
+    return play_main(args.result, speed=args.speed, html=args.html, port=args.port)
 
 
 def _run_check(args) -> int:

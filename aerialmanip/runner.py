@@ -78,9 +78,11 @@ def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:
     return dataclasses.replace(sim, dt=dt, control_dt=control_dt, joint_control_dt=joint_dt, log_dt=multiple(sim.log_dt))
 
 
-def run_scenario(scenario: Scenario, out_dir: str | os.PathLike, plots: bool = True, progress=None, robot=None) -> Outcome:
-    """Simulate ``scenario``; write ``result.npz``, ``summary.json`` and, unless ``plots`` is
-    False, ``fig_*.png`` into ``out_dir``."""
+def run_scenario(
+    scenario: Scenario, out_dir: str | os.PathLike, plots: bool = True, html: bool = False, progress=None, robot=None
+) -> Outcome:
+    """Simulate ``scenario``; write ``result.npz``, ``summary.json``, unless ``plots`` is
+    False ``fig_*.png``, and with ``html`` a self-contained ``flight.html`` into ``out_dir``."""
     from .sim.simulator import Simulator
     from .sim.summary import summarize
 
@@ -94,6 +96,10 @@ def run_scenario(scenario: Scenario, out_dir: str | os.PathLike, plots: bool = T
         from .plots import save_all
 
         files += save_all(result, out, robot=simulator.robot)
+    if html:
+        from .viz import write_flight_html
+
+        files.append(write_flight_html(result, simulator.robot, out / "flight.html"))
     return Outcome(result=result, summary=summary, files=files)
 
 
