@@ -109,9 +109,8 @@ class Waypoints(Profile):
             if t < end:  # inside a smooth transition
                 duration = end - start
                 blend = _septic_blend((t - start) / duration)
-                out = np.empty((ORDERS, self.dim))
-                for order in range(ORDERS):
-                    out[order] = blend[order] * delta / duration**order
+                scale = np.array(blend) * self._time_scales[index]  # d^k s / dt^k = s^(k)(tau) / duration^k
+                out = np.multiply.outer(scale, delta)
                 out[0] += origin
                 return out
             hold = self._holds[index + 1]
@@ -124,6 +123,10 @@ class Waypoints(Profile):
             (tr.start, tr.end, values[i], values[i + 1] - values[i]) for i, tr in enumerate(self.transitions)
         )
         object.__setattr__(self, "_moves", moves)
+        scales = tuple(
+            np.array([1.0 if tr.end == tr.start else (tr.end - tr.start) ** -k for k in range(ORDERS)]) for tr in self.transitions
+        )
+        object.__setattr__(self, "_time_scales", scales)
         object.__setattr__(self, "_holds", tuple(_held(value) for value in values))
 
     def to_dict(self) -> dict:

@@ -73,3 +73,49 @@ def test_bad_joint_attribute_is_named(tmp_path, capsys):
     bad.write_text(shipped_urdf().read_text().replace('<axis xyz="0 -1 0"/>', '<axis xyz="0 -1 0"/><dynamics damping="abc"/>', 1))
     assert main(["check", str(bad)]) == 2
     assert "joint 'arm_joint_1': <dynamics> damping: 'abc' is not a number" in capsys.readouterr().err
+
+
+def test_scenarios_lists_the_thesis_runs(capsys):
+    assert main(["scenarios"]) == 0
+    out = capsys.readouterr().out
+    assert "thesis-4.1" in out and "thesis-4.2" in out
+
+
+def test_simulate_writes_result_summary_and_figures(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "thesis-4.2", "--duration", "0.5", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "position RMSE, controlled axes" in printed and "wrote" in printed
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["duration_s"] == pytest.approx(0.5)
+    from aerialmanip.sim import SimResult
+
+    assert len(SimResult.load(out / "result.npz")) == 101
+    assert {p.name for p in out.glob("fig_*.png")} >= {"fig_4_1_position_velocity.png", "fig_4_4_torque_disturbance.png"}
+
+
+def test_simulate_saves_a_diverging_run_and_exits_1(tmp_path, capsys):
+    out = tmp_path / "diverged"
+    code = main(["simulate", "thesis-4.1", "--literal", "--dt", "1e-3", "--duration", "1", "--out", str(out), "--no-plots", "--quiet"])
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "diverged at t = " in err and "what was computed is saved" in err
+    assert json.loads((out / "summary.json").read_text())["status"] == "diverged"
+
+
+@pytest.mark.parametrize(
+    "arguments, message",
+    [
+        (["simulate", "thesis-9"], "unknown scenario 'thesis-9'"),
+        (["simulate", "thesis-4.1", "--dt", "-1"], "--dt must be a positive number of seconds"),
+        (["simulate", "thesis-4.1", "--dt", "nan"], "--dt must be a positive number of seconds"),
+        (["simulate", "thesis-4.1", "--duration", "0"], "duration must be positive"),
+        (["simulate", "thesis-4.1", "--gains", "fast"], "unknown gain set 'fast'"),
+        (["play", "missing.npz"], "missing.npz: no such result file"),
+    ],
+)
+def test_bad_simulate_input_is_one_line_with_exit_2(arguments, message, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert main(arguments) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0]

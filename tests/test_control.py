@@ -233,13 +233,18 @@ def test_table_4_1_arm_gains_need_a_tiny_step(robot, fixed_arm):
     assert demand[0] > 40 * robot.arm_effort_limit[0]  # ~70 N m asked from a 1.5 N m servo
 
 
-def test_default_arm_gains_come_from_the_inertia(robot):
-    derived = JointPDGains.from_inertia(robot)
-    np.testing.assert_allclose(derived.Kp, JointPDGains.default().Kp, rtol=0.02)
-    np.testing.assert_allclose(derived.Kd, JointPDGains.default().Kd, rtol=0.02)
+def test_default_arm_gains_hold_a_payload(robot):
+    """Defaults = for_payload: 100 g at the stretched-out tip sags 2 deg; each joint critically damped."""
+    derived = JointPDGains.for_payload(robot)
+    np.testing.assert_allclose(derived.Kp, JointPDGains.default().Kp, rtol=0.01)
+    np.testing.assert_allclose(derived.Kd, JointPDGains.default().Kd, rtol=0.01)
     np.testing.assert_allclose(JointPDController(robot).Kp, derived.Kp)
+    lever_arms = np.array([0.225, 0.10])  # m: shoulder and elbow to the tip, arm straight
+    np.testing.assert_allclose(np.array(derived.Kp) * np.radians(2.0), 0.1 * 9.81 * lever_arms, rtol=1e-9)
     M = robot.mass_matrix(robot.neutral())[6:, 6:]
-    assert derived.Kp[1] / M[1, 1] == pytest.approx(15.0**2)
+    np.testing.assert_allclose(np.array(derived.Kd), 2.0 * np.sqrt(np.array(derived.Kp) * np.diag(M)), rtol=1e-12)
+    gentle = JointPDGains.from_inertia(robot)
+    assert gentle.Kp[1] / M[1, 1] == pytest.approx(15.0**2)
     thesis = JointPDController(robot, JointPDGains.table_4_1())
     np.testing.assert_array_equal(thesis.Kp, [100.0, 100.0])
     np.testing.assert_array_equal(thesis.Kd, [20.0, 20.0])

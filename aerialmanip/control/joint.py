@@ -50,16 +50,16 @@ def _gains(name: str, value) -> tuple[float, ...]:
 class JointPDGains:
     """Diagonal joint gains of eq 3.65; a scalar applies to every joint.
 
-    The defaults are for the shipped vehicle (2 joints), chosen from its inertia by
-    :meth:`from_inertia` (15 rad/s, critically damped per joint, at q_arm = 0):
-    Kp = (0.83, 0.076) N m/rad, Kd = (0.11, 0.010) N m s/rad.  Table 4.1's set
+    The defaults are for the shipped vehicle (2 joints), from :meth:`for_payload`
+    (a 100 g payload sags less than 2 deg; critically damped per joint at q_arm = 0):
+    Kp = (6.32, 2.81) N m/rad, Kd = (0.305, 0.0614) N m s/rad.  Table 4.1's set
     (:meth:`table_4_1`, Kp = 100, Kd = 20) needs dt <= 1e-5 s and asks 70 N m for a
     40 deg step from servos rated 1-1.5 N m; see docs/observers.md.
     """
 
-    Kp: float | tuple = (0.83, 0.076)
+    Kp: float | tuple = (6.32, 2.81)
     """Stiffness Kp per joint, N m/rad; > 0."""
-    Kd: float | tuple = (0.11, 0.010)
+    Kd: float | tuple = (0.305, 0.0614)
     """Damping Kd per joint, N m s/rad; > 0."""
 
     def __post_init__(self):
@@ -86,7 +86,7 @@ class JointPDGains:
         effector (the stretched-out worst case), so the sag stays below ``max_sag_deg``
         in any pose.  Kd gives each joint alone (M_ii at q_arm = 0) the damping ratio
         ``damping``.  For the shipped vehicle: Kp = (6.32, 2.81) N m/rad,
-        Kd = (0.30, 0.062) N m s/rad, natural frequencies 41 and 91 rad/s.
+        Kd = (0.305, 0.0614) N m s/rad, natural frequencies 41 and 91 rad/s.
         """
         for name, value in (("payload_mass", payload_mass), ("max_sag_deg", max_sag_deg), ("damping", damping)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
@@ -133,7 +133,7 @@ def _payload_lever_arms(robot: RobotModel) -> np.ndarray:
 class JointPDController:
     """Joint-space PD with gravity compensation (eq 3.65, correct sign) for a robot's arm.
 
-    ``JointPDController(robot)`` uses ``JointPDGains.from_inertia(robot)``; pass
+    ``JointPDController(robot)`` uses ``JointPDGains.for_payload(robot)``; pass
     ``gains`` (e.g. ``JointPDGains.default()`` or ``.table_4_1()``) to override.
     Attributes ``Kp`` and ``Kd`` are the per-joint gains, (n_arm,).
     """
@@ -147,7 +147,7 @@ class JointPDController:
                 "only revolute/prismatic joints are supported"
             )
         self.robot = robot
-        self.gains = JointPDGains.from_inertia(robot) if gains is None else gains
+        self.gains = JointPDGains.for_payload(robot) if gains is None else gains
         if not isinstance(self.gains, JointPDGains):
             raise ConfigError(f"JointPDController: gains must be JointPDGains, got {type(gains).__name__}")
         n = robot.n_arm

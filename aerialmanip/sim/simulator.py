@@ -21,6 +21,7 @@ and a message; what was logged is kept.  Ctrl-C stops it with status
 
 from __future__ import annotations
 
+import json
 import math
 import time
 from dataclasses import dataclass
@@ -233,7 +234,8 @@ class Simulator:
             "steps": self.step_index,
             "wall_time": self.wall_time,
         }
-        return SimResult(self._log.channels(), meta)
+        # JSON-plain (lists, not tuples), so that a saved and reloaded meta compares equal.
+        return SimResult(self._log.channels(), json.loads(json.dumps(meta)))
 
 
 def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:
