@@ -10,6 +10,7 @@ Controllers take disturbance estimates as arguments and never import an observer
 """
 
 from .joint import JointPDController, JointPDGains
+from .se3 import SE3Controller, SE3Gains, attitude_error_deg, reference_attitude
 from .thesis import AngularVelocityController, AngularVelocityGains, PositionGains, ThrustController
 
 __all__ = [
@@ -18,5 +19,9 @@ __all__ = [
     "JointPDController",
     "JointPDGains",
     "PositionGains",
+    "SE3Controller",
+    "SE3Gains",
     "ThrustController",
+    "attitude_error_deg",
+    "reference_attitude",
 ]
