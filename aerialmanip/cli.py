@@ -67,6 +67,11 @@ def _parser() -> argparse.ArgumentParser:
     simulate.add_argument("--duration", type=float, metavar="S", help="simulated time, s")
     simulate.add_argument("--literal", action="store_true", help="the thesis's literal form: step references, unlimited actuators, Table 4.1 gains")
     simulate.add_argument("--gains", metavar="NAME", help="gain set: default or table-4.1")
+    simulate.add_argument("--controller", choices=("thesis", "se3"), help="thesis (eqs 3.5-3.6) or se3 (geometric tracking on SE(3))")
+    simulate.add_argument("--compensation", choices=("none", "observer", "model"),
+                          help="what the controllers get for the arm's reaction: nothing, the observers' estimates, "
+                          "or the model's exact reaction (an oracle, for comparison)")
+    simulate.add_argument("--robot", metavar="SOURCE", help="fly another robot: a URDF file or an example-robot-data name (e.g. borinot)")
     simulate.add_argument("--integrator", choices=("rk4", "euler"), help="integrator (default: the scenario's)")
     simulate.add_argument("--no-plots", action="store_true", help="skip the figures")
     simulate.add_argument("--html", action="store_true", help="also write DIR/flight.html, a self-contained 3D playback")
@@ -101,7 +106,8 @@ def _run_simulate(args) -> int:
     from .runner import run_scenario, scenario_from_arguments
 
     scenario = scenario_from_arguments(
-        args.scenario, literal=args.literal, dt=args.dt, duration=args.duration, gains=args.gains, integrator=args.integrator
+        args.scenario, literal=args.literal, dt=args.dt, duration=args.duration, gains=args.gains, integrator=args.integrator,
+        controller=args.controller, compensation=args.compensation, robot=args.robot,
     )
     out = Path(args.out) if args.out else Path("results") / (scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)

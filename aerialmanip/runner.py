@@ -44,10 +44,14 @@ def load_scenario(source: str | os.PathLike, literal: bool = False) -> Scenario:
     return scenarios.get(text, literal=literal)
 
 
-def scenario_from_arguments(source, literal=False, dt=None, duration=None, gains=None, integrator=None) -> Scenario:
+def scenario_from_arguments(
+    source, literal=False, dt=None, duration=None, gains=None, integrator=None, controller=None, compensation=None, robot=None
+) -> Scenario:
     """A scenario with the command line's overrides applied (each checked, one-line errors)."""
     scenario = load_scenario(source, literal=literal)
-    changes: dict = {}
+    changes: dict = {
+        key: value for key, value in (("controller", controller), ("compensation", compensation), ("robot", robot)) if value is not None
+    }
     if duration is not None:
         changes["duration"] = duration
     if gains is not None:

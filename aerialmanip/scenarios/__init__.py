@@ -2,7 +2,7 @@
 
 >>> from aerialmanip import scenarios
 >>> scenarios.names()
-['thesis-4.1', 'thesis-4.2']
+['thesis-4.1', 'thesis-4.2', 'arm-sweep', 'figure8-grasp']
 >>> scenario = scenarios.get("thesis-4.1", literal=True)
 """
 
@@ -10,12 +10,19 @@ from __future__ import annotations
 
 from ..errors import ConfigError
 from ..sim.scenario import Scenario
-from . import thesis
+from . import beyond, thesis
 
 _BUILDERS = {
     "thesis-4.1": thesis.section_4_1,
     "thesis-4.2": thesis.section_4_2,
+    "arm-sweep": lambda literal=False: _no_literal("arm-sweep", literal) or beyond.arm_sweep(),
+    "figure8-grasp": lambda literal=False: _no_literal("figure8-grasp", literal) or beyond.figure8_grasp(),
 }
+
+
+def _no_literal(name: str, literal: bool) -> None:
+    if literal:
+        raise ConfigError(f"scenario '{name}' has no literal form (only the thesis's scenarios do)")
 
 
 def names() -> list[str]:

@@ -4,7 +4,7 @@
     aerialmanip's gains (docs/observers.md gives each reason).
 ``table-4.1``
     the thesis's Table 4.1 throughout, observers integrated explicitly as the thesis
-    did (forward Euler).
+    did (forward Euler).  The thesis has no SE(3) controller: its gains stay ours.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import dataclasses
 from dataclasses import dataclass
 
-from ..control import AngularVelocityGains, JointPDGains, PositionGains
+from ..control import AngularVelocityGains, JointPDGains, PositionGains, SE3Gains
 from ..errors import ConfigError
 from ..observers import ForceObserverGains, TorqueObserverGains
 
@@ -29,6 +29,7 @@ class GainSet:
     joint: JointPDGains
     force_observer: ForceObserverGains
     torque_observer: TorqueObserverGains
+    se3: SE3Gains
     observer_integrator: str = "implicit"
 
     def to_dict(self) -> dict:
@@ -42,6 +43,7 @@ class GainSet:
             "joint": plain(self.joint),
             "force_observer": plain(self.force_observer),
             "torque_observer": plain(self.torque_observer),
+            "se3": plain(self.se3),
             "observer_integrator": self.observer_integrator,
         }
 
@@ -56,6 +58,7 @@ def gain_set(name: str, robot) -> GainSet:
             joint=JointPDGains.for_payload(robot) if robot.n_arm else JointPDGains.default(),
             force_observer=ForceObserverGains.default(),
             torque_observer=TorqueObserverGains.default(),
+            se3=SE3Gains.for_robot(robot),
         )
     if name == "table-4.1":
         return GainSet(
@@ -65,6 +68,7 @@ def gain_set(name: str, robot) -> GainSet:
             joint=JointPDGains.table_4_1(),
             force_observer=ForceObserverGains.table_4_1(),
             torque_observer=TorqueObserverGains.table_4_1(),
+            se3=SE3Gains.for_robot(robot),  # the thesis has no SE(3) controller: ours
             observer_integrator="explicit",
         )
     raise ConfigError(f"unknown gain set '{name}': choose one of {', '.join(GAIN_SETS)}")

@@ -23,6 +23,8 @@ f_arm_B, tau_arm_B (N, 3)    the arm's reaction on the body (truth), N and N m
 payload_mass       (N,)      mass attached at the end effector, kg
 rotor_saturated    (N,)      the allocation clipped a rotor at this sample
 arm_saturated      (N,)      an arm joint torque hit its effort limit
+attitude_error_deg (N,)      angle between R_WB and the controller's attitude reference
+                             (SE(3): R_d; thesis: the start turned by w_ref_B), deg
 =================  ========  ==========================================================
 
 ``meta`` holds the scenario, its parameters, dt, gains, the robot, the package

@@ -64,7 +64,8 @@ class Simulator:
         self.data = self.model.createData()
         self.truth_data = self.model.createData()
         self.integrator = make_integrator(self.config.integrator, self.model, self.data)
-        self.stack = stack if stack is not None else make_stack(scenario, self.robot)
+        self._last_a = np.zeros(self.model.nv)
+        self.stack = stack if stack is not None else make_stack(scenario, self.robot, oracle=self._true_disturbance)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
         self._gusts = [e for e in scenario.events if isinstance(e, Gust)]
         self._payload_mass = 0.0
@@ -148,6 +149,7 @@ class Simulator:
                 if k >= self._next_payload_step:
                     self._apply_due_payloads(t)
                 q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t) if self._gusts else None, dt)
+                self._last_a = a
                 if k % log_every == 0:
                     self.q, self.v = q, v
                     self._record(t, a)
@@ -192,11 +194,20 @@ class Simulator:
         f_ext[1] = pin.Force(force_B, torque_B)
         return f_ext
 
-    def _record(self, t: float, a: np.ndarray) -> None:
-        pin.rnea(self.model, self.truth_data, self.q, self.v, a)
+    def _true_reaction(self, q, v, a):
+        """The arm's reaction on the body and the thesis's F_a, T for the plant (payload included)."""
+        pin.rnea(self.model, self.truth_data, q, v, a)
         f_arm_B, tau_arm_B = arm_reaction_from_rnea(self.robot, self.truth_data)
-        R_WB = frames.rotation_from_quat_xyzw(self.q[frames.QUAT_WB])
-        truth = (R_WB @ f_arm_B / self._m_B, self._J_B_inv @ tau_arm_B, f_arm_B, tau_arm_B)
+        R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
+        return R_WB @ f_arm_B / self._m_B, self._J_B_inv @ tau_arm_B, f_arm_B, tau_arm_B
+
+    def _true_disturbance(self, q, v):
+        """The oracle of 'model' compensation: (F_a_W, T_B) at (q, v) with the last step's acceleration."""
+        F_a_W, T_B, _, _ = self._true_reaction(q, v, self._last_a)
+        return F_a_W, T_B
+
+    def _record(self, t: float, a: np.ndarray) -> None:
+        truth = self._true_reaction(self.q, self.v, a)
         self._log.append(t, self.q, self.v, self._reference, self.stack, truth, self._payload_mass)
 
     def _diverged(self, q: np.ndarray, v: np.ndarray, t: float) -> bool:
@@ -263,6 +274,7 @@ class _Log:
             "thrust": (), "torque_B": (3,), "tau_arm": (n,), "rotor_thrusts": (n_rotors,),
             "F_hat_W": (3,), "F_true_W": (3,), "T_hat_B": (3,), "T_true_B": (3,), "v_hat_W": (3,), "w_hat_B": (3,),
             "f_arm_B": (3,), "tau_arm_B": (3,), "payload_mass": (), "rotor_saturated": (), "arm_saturated": (),
+            "attitude_error_deg": (),
         }
         self._arrays = {key: np.zeros((capacity,) + shape) for key, shape in shapes.items()}
         self._arrays["rotor_saturated"] = np.zeros(capacity, dtype=bool)
@@ -293,6 +305,7 @@ class _Log:
         arrays["payload_mass"][i] = payload_mass
         arrays["rotor_saturated"][i] = stack.rotor_saturated
         arrays["arm_saturated"][i] = stack.arm_saturated
+        arrays["attitude_error_deg"][i] = getattr(stack, "attitude_error_deg", math.nan)
         self.size += 1
 
     def channels(self) -> dict[str, np.ndarray]:

@@ -8,6 +8,14 @@ attributes hold what the logger records (commands, estimates, saturation flags).
 The observers advance over the interval that just ended, with the measurement at its
 end and the thrust and torque that were achieved during it, so that an estimate is
 never fed with a command the plant did not receive.
+
+Compensation of the arm's reaction (``scenario.compensation``):
+
+``observer``  the observers' F_hat and T_hat go to the controllers (the thesis);
+``none``      zeros go to the controllers (the observers still run and are logged);
+``model``     an ORACLE: the arm's true reaction, from ``pin.rnea`` on the plant
+              (payload included) at the current state and the acceleration of the
+              last physics step.  For comparison only: no real vehicle knows it.
 """
 
 from __future__ import annotations
@@ -19,7 +27,7 @@ import pinocchio as pin
 
 from .. import frames
 from ..actuation import ArmTorqueLimiter, RotorAllocator, layout_x
-from ..control import AngularVelocityController, JointPDController, ThrustController
+from ..control import AngularVelocityController, JointPDController, SE3Controller, ThrustController
 from ..errors import ConfigError
 from ..observers import ForceObserver, TorqueObserver
 from .gains import gain_set
@@ -65,23 +73,21 @@ def rotors_from_layout(layout: dict):
         raise ConfigError(f"rotor_layout: {error}") from None
 
 
-class ThesisStack:
-    """The thesis's control: observers (3.7-3.10), thrust (3.5), angular velocity (3.6), arm PD (3.65).
+class _ObserverStack:
+    """What every stack shares: the two observers, the joint PD, actuation and the log fields.
 
-    compensation : 'observer' feeds F_hat and T_hat to the controllers (the thesis),
-    'none' feeds zeros (the estimates are still computed and logged).
+    Subclasses implement ``_body_wrench(t, q, v, R_WB, v_W, reference, F_used, T_used)``
+    returning the requested ``(thrust N, torque_B (3,) N m)`` and set ``w_ref_B``.
     """
 
-    def __init__(self, scenario, robot):
-        if scenario.compensation == "model":
-            raise ConfigError("the thesis controller supports compensation 'observer' or 'none'")
+    def __init__(self, scenario, robot, oracle=None):
+        if scenario.compensation == "model" and oracle is None:
+            raise ConfigError("compensation 'model' needs the simulator's oracle of the true arm reaction")
         self.gains = gain_set(scenario.gains, robot)
-        self.compensate = scenario.compensation == "observer"
+        self.compensation, self.oracle = scenario.compensation, oracle
         integrator = self.gains.observer_integrator
         self.force_observer = ForceObserver.for_robot(robot, self.gains.force_observer, integrator=integrator)
         self.torque_observer = TorqueObserver.for_robot(robot, self.gains.torque_observer, integrator=integrator)
-        self.thrust_controller = ThrustController.for_robot(robot, self.gains.position, axes=scenario.position_axes)
-        self.rate_controller = AngularVelocityController.for_robot(robot, self.gains.angular_velocity)
         self.joint_controller = JointPDController(robot, self.gains.joint) if robot.n_arm else None
         self.actuator = make_actuator(scenario, robot)
         self.arm_limiter = ArmTorqueLimiter(robot) if (robot.n_arm and scenario.actuator_limits) else None
@@ -105,6 +111,7 @@ class ThesisStack:
         self.thrust, self.torque_B = 0.0, np.zeros(3)
         self.tau_arm = np.zeros(self.n_arm)
         self.w_ref_B = np.zeros(3)
+        self.attitude_error_deg = 0.0
         self.rotor_saturated = self.arm_saturated = False
         self.F_hat_W, self.v_hat_W = self.force_observer.F_hat_W, self.force_observer.v_hat_W
         self.T_hat_B, self.w_hat_B = self.torque_observer.T_hat_B, self.torque_observer.w_hat_B
@@ -115,16 +122,12 @@ class ThesisStack:
             dt = self._control_dt  # k * dt differences wobble in the last bits; keep the observers' cached step
         self.last_t = t
         R_WB = pin.Quaternion(q[3:7]).toRotationMatrix()  # (x, y, z, w) coefficients, as frames states
-        v_W, w_B = R_WB @ v[:3], v[3:6]
+        v_W = R_WB @ v[:3]
         # The thrust of the last interval acted with the attitude at its start.
         self.v_hat_W, self.F_hat_W = self.force_observer.update(v_W, self.thrust, self._R_applied, dt)
-        self.w_hat_B, self.T_hat_B = self.torque_observer.update(w_B, self.torque_B, dt)
-        F_used = self.F_hat_W if self.compensate else self._zero3
-        T_used = self.T_hat_B if self.compensate else self._zero3
-        p_ref = reference.p_W
-        thrust_request, _ = self.thrust_controller.update(q[:3], v_W, R_WB, p_ref[0], p_ref[1], p_ref[2], F_used)
-        torque_request = self.rate_controller.update(w_B, reference.w_B, reference.dw_B, T_used, w_hat_B=self.w_hat_B)
-        self.w_ref_B = reference.w_B
+        self.w_hat_B, self.T_hat_B = self.torque_observer.update(v[3:6], self.torque_B, dt)
+        F_used, T_used = self._compensation(q, v)
+        thrust_request, torque_request = self._body_wrench(t, q, v, R_WB, v_W, reference, F_used, T_used)
         self.rotor_thrusts, f_B, self.torque_B, self.rotor_saturated = self.actuator.allocate(thrust_request, torque_request)
         self.thrust = float(f_B[2])
         self._R_applied = R_WB
@@ -136,6 +139,13 @@ class ThesisStack:
         """Between control ticks: only the arm's joint controller runs again (rotor wrench held)."""
         return self._arm_torques(q, v, reference)
 
+    def _compensation(self, q, v):
+        if self.compensation == "observer":
+            return self.F_hat_W, self.T_hat_B
+        if self.compensation == "model":
+            return self.oracle(q, v)
+        return self._zero3, self._zero3
+
     def _arm_torques(self, q, v, reference) -> np.ndarray:
         if self.joint_controller is not None:
             u = self.joint_controller.update(q, v[6:], reference.q_arm, reference.dq_arm)
@@ -146,8 +156,59 @@ class ThesisStack:
         return self._tau
 
 
-def make_stack(scenario, robot):
-    """The control stack a scenario asks for."""
-    if scenario.controller == "thesis":
-        return ThesisStack(scenario, robot)
-    raise ConfigError(f"controller '{scenario.controller}' is not available")
+class ThesisStack(_ObserverStack):
+    """The thesis's control: observers (3.7-3.10), thrust (3.5), angular velocity (3.6), arm PD (3.65).
+
+    The thrust controller regulates ``scenario.position_axes`` (z for the thesis); the
+    rate controller feeds back the torque observer's w_hat (eq 3.6).
+    """
+
+    def __init__(self, scenario, robot, oracle=None):
+        super().__init__(scenario, robot, oracle)
+        self.thrust_controller = ThrustController.for_robot(robot, self.gains.position, axes=scenario.position_axes)
+        self.rate_controller = AngularVelocityController.for_robot(robot, self.gains.angular_velocity)
+
+    def reset(self, t, q, v):
+        super().reset(t, q, v)
+        # The attitude the angular-velocity reference implies: the start, turned by w_ref.
+        self._R_ref = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
+
+    def _body_wrench(self, t, q, v, R_WB, v_W, reference, F_used, T_used):
+        p_ref = reference.p_W
+        thrust, _ = self.thrust_controller.update(q[:3], v_W, R_WB, p_ref[0], p_ref[1], p_ref[2], F_used)
+        torque = self.rate_controller.update(v[3:6], reference.w_B, reference.dw_B, T_used, w_hat_B=self.w_hat_B)
+        self.w_ref_B = reference.w_B
+        self._R_ref = self._R_ref @ pin.exp3(reference.w_B * self._control_dt)
+        self.attitude_error_deg = math.degrees(np.linalg.norm(pin.log3(self._R_ref.T @ R_WB)))
+        return thrust, torque
+
+
+class SE3Stack(_ObserverStack):
+    """Lee et al.'s geometric tracking on SE(3) with the thesis's observers and arm PD.
+
+    The position, its derivatives up to snap and the heading come from the
+    references; the scenario's angular-velocity reference is not used (SE(3) derives
+    the attitude from the position).  Logs ``w_ref_B = R^T R_d W_d``.
+    """
+
+    def __init__(self, scenario, robot, oracle=None):
+        super().__init__(scenario, robot, oracle)
+        self.controller = SE3Controller.for_robot(robot, self.gains.se3)
+
+    def _body_wrench(self, t, q, v, R_WB, v_W, reference, F_used, T_used):
+        thrust, moment = self.controller.update(q[:3], v_W, R_WB, v[3:6], reference.p_W, reference.yaw, F_used, T_used)
+        self.w_ref_B = self.controller.w_ref_B
+        self.attitude_error_deg = self.controller.attitude_error_deg
+        return thrust, moment
+
+
+STACKS = {"thesis": ThesisStack, "se3": SE3Stack}
+
+
+def make_stack(scenario, robot, oracle=None):
+    """The control stack a scenario asks for; ``oracle(q, v) -> (F_a_W, T_B)`` serves 'model' compensation."""
+    try:
+        cls = STACKS[scenario.controller]
+    except KeyError:
+        raise ConfigError(f"controller '{scenario.controller}' is not available: choose {', '.join(STACKS)}") from None
+    return cls(scenario, robot, oracle)

@@ -72,7 +72,11 @@ def _joint_errors(result: SimResult) -> dict:
 def _attitude(result: SimResult, after: np.ndarray) -> dict:
     tilt = [np.degrees(np.arccos(np.clip(frames.rotation_from_quat_xyzw(quat)[2, 2], -1.0, 1.0))) for quat in result.q[:, 3:7]]
     w_error = np.linalg.norm(result.v[:, 3:6] - result.w_ref_B, axis=1)
-    return {
+    attitude = result.channels.get("attitude_error_deg")
+    extra = {}
+    if attitude is not None and np.all(np.isfinite(attitude)):
+        extra = {"attitude_error_rmse_deg": _rms(attitude[after]), "attitude_error_max_deg": float(np.max(attitude[after]))}
+    return extra | {
         "max_tilt_deg": float(np.max(tilt)),
         "angular_velocity_rmse_rad_s": _rms(w_error[after]),
         "angular_velocity_final_error_rad_s": float(w_error[-1]),

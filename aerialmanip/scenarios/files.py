@@ -1,0 +1,207 @@
+"""Scenario files: the same data as :class:`~aerialmanip.sim.Scenario`, in TOML, YAML or JSON.
+
+A file names its scenario and gives the fields of ``Scenario``; tables give the nested
+data.  Example (TOML)::
+
+    name = "hover-gust"
+    duration = 8.0
+    controller = "se3"            # thesis | se3
+    compensation = "observer"     # none | observer | model
+    robot = "borinot"             # optional: a URDF path or an example-robot-data name
+
+    [initial]
+    p_WB = [0.0, 0.0, 1.5]
+
+    [references.position]
+    type = "constant"
+    values = [0.0, 0.0, 1.5]
+
+    [references.arm]
+    type = "waypoints"
+    initial = [0.0, 0.0]
+    transitions = [[1.0, 3.0, [0.8, -0.5]]]   # [start s, end s, target rad]
+
+    [[events]]
+    type = "gust"
+    start = 2.0
+    end = 4.0
+    force_W = [2.0, 0.0, 0.0]
+
+    [sim]
+    dt = 5e-4
+
+A malformed file is refused with one line naming the file, the line and the field.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import re
+from pathlib import Path
+
+from ..errors import AerialManipError, ConfigError
+from ..sim.scenario import Gust, InitialState, Payload, References, Scenario, SimConfig
+from ..trajectories import profile_from_dict
+
+TOP_LEVEL_FIELDS = {f.name for f in dataclasses.fields(Scenario)}
+TABLES = {
+    "sim": {f.name for f in dataclasses.fields(SimConfig)},
+    "initial": {f.name for f in dataclasses.fields(InitialState)},
+    "references": {"position", "arm", "angular_velocity", "yaw"},
+}
+EVENT_TYPES = {"payload": Payload, "gust": Gust}
+
+
+def load_scenario_file(path: str | Path) -> Scenario:
+    """Read and check a scenario file (.toml, .yaml/.yml or .json)."""
+    path = Path(path)
+    text = _read(path)
+    data = _parse(path, text)
+    locate = _Locator(path, text)
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the file must hold a table of scenario fields")
+    try:
+        return _scenario(data, locate)
+    except ConfigError as error:
+        message = str(error)
+        if message.startswith(str(path)):
+            raise
+        raise ConfigError(f"{path}: {message}") from None
+
+
+def _read(path: Path) -> str:
+    if not path.is_file():
+        raise ConfigError(f"{path}: no such scenario file")
+    try:
+        return path.read_text()
+    except (OSError, UnicodeDecodeError) as error:
+        raise ConfigError(f"{path}: cannot read: {error}") from None
+
+
+def _parse(path: Path, text: str):
+    suffix = path.suffix.lower()
+    if suffix == ".toml":
+        try:
+            import tomllib
+        except ModuleNotFoundError:  # Python 3.10
+            import tomli as tomllib
+        try:
+            return tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            raise ConfigError(f"{path}: malformed TOML: {error}") from None
+    if suffix in (".yaml", ".yml"):
+        import yaml
+
+        try:
+            return yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            mark = getattr(error, "problem_mark", None)
+            where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+            problem = getattr(error, "problem", None) or "invalid YAML"
+            raise ConfigError(f"{path}: malformed YAML{where}: {problem}") from None
+    if suffix == ".json":
+        try:
+            return json.loads(text)
+        except json.JSONDecodeError as error:
+            raise ConfigError(f"{path}: malformed JSON at line {error.lineno}, column {error.colno}: {error.msg}") from None
+    raise ConfigError(f"{path}: unknown scenario file type '{suffix}' (use .toml, .yaml or .json)")
+
+
+class _Locator:
+    """Finds the line of a field in the file's text, for error messages."""
+
+    def __init__(self, path: Path, text: str):
+        self.path, self.lines = path, text.splitlines()
+
+    def line_of(self, field: str) -> int | None:
+        key = field.split(".")[-1].split("[")[0]
+        pattern = re.compile(rf'^\s*(-\s*)?"?{re.escape(key)}"?\s*[=:]|^\s*\[+[\w.]*\b{re.escape(key)}\]+')
+        for number, line in enumerate(self.lines, start=1):
+            if pattern.search(line):
+                return number
+        return None
+
+    def fail(self, field: str, problem: str) -> ConfigError:
+        line = self.line_of(field)
+        where = f"{self.path}:{line}" if line else str(self.path)
+        return ConfigError(f"{where}: field '{field}': {problem}")
+
+
+def _scenario(data: dict, locate: _Locator) -> Scenario:
+    unknown = sorted(set(data) - TOP_LEVEL_FIELDS)
+    if unknown:
+        raise locate.fail(unknown[0], f"unknown field; expected one of {', '.join(sorted(TOP_LEVEL_FIELDS))}")
+    for required in ("name", "duration", "references"):
+        if required not in data:
+            raise ConfigError(f"{locate.path}: missing field '{required}'")
+    fields = dict(data)
+    fields["references"] = _references(data["references"], locate)
+    if "sim" in data:
+        fields["sim"] = _table(SimConfig, "sim", data["sim"], locate)
+    if "initial" in data:
+        fields["initial"] = _table(InitialState, "initial", data["initial"], locate)
+    fields["events"] = tuple(_event(i, event, locate) for i, event in enumerate(data.get("events", [])))
+    if "position_axes" in fields:
+        fields["position_axes"] = tuple(bool(x) for x in fields["position_axes"])
+    try:
+        return Scenario(**fields)
+    except ConfigError as error:
+        field = _field_named_in(str(error), data)
+        raise locate.fail(field, str(error)) if field else error from None
+    except TypeError as error:
+        raise ConfigError(f"{locate.path}: {error}") from None
+
+
+def _field_named_in(message: str, data: dict) -> str | None:
+    for field in data:
+        if field in message:
+            return field
+    return None
+
+
+def _table(cls, name: str, values, locate: _Locator):
+    if not isinstance(values, dict):
+        raise locate.fail(name, "expected a table")
+    unknown = sorted(set(values) - TABLES[name])
+    if unknown:
+        raise locate.fail(f"{name}.{unknown[0]}", f"unknown field; expected one of {', '.join(sorted(TABLES[name]))}")
+    try:
+        return cls(**values)
+    except (ConfigError, TypeError, ValueError) as error:
+        field = next((f"{name}.{key}" for key in values if key in str(error)), name)
+        raise locate.fail(field, str(error)) from None
+
+
+def _references(values, locate: _Locator) -> References:
+    if not isinstance(values, dict):
+        raise locate.fail("references", "expected a table with position (and arm, angular_velocity, yaw)")
+    unknown = sorted(set(values) - TABLES["references"])
+    if unknown:
+        raise locate.fail(f"references.{unknown[0]}", "unknown reference; expected position, arm, angular_velocity or yaw")
+    if "position" not in values:
+        raise locate.fail("references", "needs a 'position' profile")
+    profiles = {}
+    for key, table in values.items():
+        try:
+            profiles[key] = profile_from_dict(table, where=f"references.{key}")
+        except ConfigError as error:
+            raise locate.fail(f"references.{key}", str(error).split(": ", 1)[-1]) from None
+    try:
+        return References(**profiles)
+    except ConfigError as error:
+        raise locate.fail("references", str(error)) from None
+
+
+def _event(index: int, values, locate: _Locator):
+    field = f"events[{index}]"
+    if not isinstance(values, dict) or values.get("type") not in EVENT_TYPES:
+        raise locate.fail("events", f"{field}: needs type = 'payload' or 'gust'")
+    options = {key: value for key, value in values.items() if key != "type"}
+    cls = EVENT_TYPES[values["type"]]
+    try:
+        return cls(**options)
+    except TypeError as error:
+        raise locate.fail("events", f"{field}: {error}") from None
+    except (ConfigError, AerialManipError) as error:
+        raise locate.fail("events", f"{field}: {error}") from None
