@@ -586,6 +586,29 @@ def fig_snapshots(result: SimResult, n_snapshots: int = 10, robot=None, frame_le
     return fig
 
 
+# -- comparisons -----------------------------------------------------------------------------------------
+def fig_position_error_comparison(results: dict, title: str = "") -> Figure:
+    """Position error |p_WB - p_ref_W| (cm, log scale) over time, one line per labelled result.
+
+    results : {label: SimResult}, e.g. one scenario under several controllers.
+    """
+    fig, axes = _figure(2, 1, size=(10.0, 6.0))
+    position, attitude = axes[0, 0], axes[1, 0]
+    for label, result in results.items():
+        error_cm = 100.0 * np.linalg.norm(result.q[:, :3] - result.p_ref_W, axis=1)
+        (line,) = position.semilogy(result.t, np.maximum(error_cm, 1e-4), label=label)
+        line.set_gid(f"position_error:{label}")
+        angle = result.channels.get("attitude_error_deg")
+        if angle is not None:
+            attitude.semilogy(result.t, np.maximum(angle, 1e-5), label=label, color=line.get_color()).pop().set_gid(f"attitude_error:{label}")
+    position.set_ylabel("position error (cm)")
+    attitude.set_ylabel("attitude error (deg)")
+    for ax in (position, attitude):
+        ax.legend(fontsize=8, loc="best", framealpha=0.85)
+    fig.suptitle(f"{title}: position and attitude error by configuration" if title else "Position and attitude error", fontsize=11)
+    return fig
+
+
 # -- all of them -----------------------------------------------------------------------------------------
 def make_figure(name: str, result: SimResult, robot=None, n_snapshots: int = 10) -> Figure:
     """The figure written as ``name`` (a key of :data:`FIGURE_FILES`)."""

@@ -1,0 +1,133 @@
+"""What the observers buy: four scenarios under four controllers, as one table and one figure each.
+
+    python examples/ablation.py            # writes docs/results.md and docs/images/results_*.png (~1 min)
+
+Configurations: the thesis controller (eqs 3.5-3.6, observers compensated); SE(3)
+without compensation; SE(3) with the observers' estimates; SE(3) with the model's
+exact arm reaction (an oracle, for comparison: no real vehicle has it).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from aerialmanip import __version__, scenarios
+from aerialmanip.sim.simulator import Simulator
+from aerialmanip.sim.summary import summarize
+
+ROOT = Path(__file__).resolve().parent.parent
+SCENARIOS = ("thesis-4.1", "thesis-4.2", "arm-sweep", "figure8-grasp")
+CONFIGURATIONS = (
+    ("thesis", "observer", "thesis controller + observers"),
+    ("se3", "none", "SE(3), no compensation"),
+    ("se3", "observer", "SE(3) + observers"),
+    ("se3", "model", "SE(3) + model feed-forward (oracle)"),
+)
+
+
+def run_all(duration: float | None = None, names=SCENARIOS) -> dict:
+    """{scenario: {label: (SimResult, summary)}}; ``duration`` shortens every run (for tests)."""
+    runs: dict = {}
+    for name in names:
+        runs[name] = {}
+        for controller, compensation, label in CONFIGURATIONS:
+            scenario = scenarios.get(name).replace(controller=controller, compensation=compensation)
+            if duration is not None:
+                scenario = scenario.replace(duration=min(duration, scenario.duration))
+            result = Simulator(scenario).run()
+            runs[name][label] = (result, summarize(result))
+            print(f"{name:14s} {label:38s} {result.status.value:9s} position RMSE {runs[name][label][1]['position_rmse_m'] * 100:7.3f} cm", flush=True)
+    return runs
+
+
+def _cell(summary: dict, key: str, scale: float = 1.0, form: str = "{:.3g}") -> str:
+    value = summary.get(key)
+    if value is None:
+        return "-"
+    if isinstance(value, list):
+        return " / ".join(form.format(v * scale) for v in value)
+    return form.format(value * scale)
+
+
+def table(runs: dict) -> str:
+    header = (
+        "| scenario | configuration | position RMSE (cm) | max position error (cm) | attitude error RMSE (deg) "
+        "| joint RMSE (deg) | force observer RMSE (m/s^2) | torque observer RMSE (rad/s^2) | peak rotor thrust (N) "
+        "| time saturated (%) |"
+    )
+    lines = [header, "|" + "---|" * 10]
+    for name, by_label in runs.items():
+        for label, (_, s) in by_label.items():
+            lines.append(
+                f"| {name} | {label} | {_cell(s, 'position_rmse_m', 100)} | {_cell(s, 'position_max_error_m', 100)} "
+                f"| {_cell(s, 'attitude_error_rmse_deg')} | {_cell(s, 'joint_rmse_deg')} "
+                f"| {_cell(s, 'force_observer_rmse_m_s2')} | {_cell(s, 'torque_observer_rmse_rad_s2')} "
+                f"| {_cell(s, 'peak_rotor_thrust_N')} | {_cell(s, 'rotor_saturation_fraction', 100, '{:.1f}')} |"
+            )
+    return "\n".join(lines)
+
+
+def write_report(runs: dict, doc: Path, images: Path, wall: float) -> list[Path]:
+    from aerialmanip.plots import fig_position_error_comparison
+
+    images.mkdir(parents=True, exist_ok=True)
+    written = []
+    figure_lines = []
+    for name, by_label in runs.items():
+        figure = fig_position_error_comparison({label: result for label, (result, _) in by_label.items()}, title=name)
+        path = images / f"results_{name}.png"
+        figure.savefig(path, dpi=100)
+        written.append(path)
+        figure_lines.append(f"### {name}\n\n![{name}: position error by configuration]({_relative(path, doc.parent)})\n")
+    arm_sweep = runs.get("arm-sweep", {})
+    goal = ""
+    if arm_sweep:
+        observer = arm_sweep["SE(3) + observers"][1]["position_rmse_m"] * 100
+        none = arm_sweep["SE(3), no compensation"][1]["position_rmse_m"] * 100
+        goal = (
+            f"**arm-sweep goal** (position RMSE at most 1 cm with observer compensation, clearly below SE(3) without): "
+            f"{observer:.2f} cm with the observers against {none:.2f} cm without, "
+            f"{'met' if observer <= 1.0 and observer < none / 2 else 'NOT met'}. For scale, a published C++ simulator "
+            "of a quadrotor with a heavier 2-DoF arm reports 8.7 cm (PID) and 3.4 cm (SDRE) for its arm sweep.\n"
+        )
+    doc.write_text(
+        "# Results: what the observers buy\n\n"
+        f"Regenerate with `python examples/ablation.py` (aerialmanip {__version__}; this run took {wall:.0f} s).\n"
+        "Every run is the coupled Pinocchio model with rotor limits and the default gains; the thesis controller "
+        "regulates z only (its §4.1), SE(3) all of position and heading. Observer errors are after each scenario's "
+        "transient; attitude error is the angle to the controller's attitude reference (SE(3): R_d; thesis: the "
+        "start turned by w_ref). Under SE(3), thesis-4.2's angular-velocity reference is not used: SE(3) holds "
+        "the position instead of rotating. The model feed-forward is an oracle (the arm's true reaction from RNEA), "
+        "shown to bound what compensation can achieve.\n\n"
+        + goal + "\n" + table(runs) + "\n\n## Position error over time\n\n" + "\n".join(figure_lines)
+    )
+    written.append(doc)
+    return written
+
+
+def _relative(path: Path, base: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(base.resolve()))
+    except ValueError:
+        return str(path)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--doc", type=Path, default=ROOT / "docs" / "results.md", help="the report to write")
+    parser.add_argument("--images", type=Path, default=ROOT / "docs" / "images", help="folder for the figures")
+    parser.add_argument("--duration", type=float, help="shorten every run to at most this many seconds (quick check)")
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS, metavar="NAME")
+    args = parser.parse_args(argv)
+    started = time.perf_counter()
+    runs = run_all(args.duration, args.scenarios)
+    for path in write_report(runs, args.doc, args.images, time.perf_counter() - started):
+        print(f"wrote {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
