@@ -43,13 +43,12 @@ import numpy as np
 
 from . import frames
 from .errors import ConfigError
+from .params import inertia_matrix as _inertia
+from .params import positive_number as _positive
+from .params import show as _show
+from .params import vector3 as _vector3
 
 
-def _show(value) -> str:
-    """A one-line repr for error messages (arrays print on several lines)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    return " ".join(repr(value).split())
 
 
 INTEGRATORS = ("implicit", "explicit")
@@ -57,30 +56,8 @@ INTEGRATORS = ("implicit", "explicit")
 
 
 # -- parameter validation (kept local: these modules import no sibling but frames/errors/model/dynamics)
-def _vector3(owner: str, name: str, value, positive: bool = True) -> tuple[float, float, float]:
-    """A scalar (broadcast) or a 3-vector of finite floats, > 0 (or >= 0) each."""
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a number or a 3-vector, got {_show(value)}") from None
-    if array.ndim == 0:
-        array = np.full(3, float(array))
-    if array.shape != (3,):
-        raise ConfigError(f"{owner}.{name} must be a number or a 3-vector, got {_show(value)}")
-    if not np.all(np.isfinite(array)) or (positive and not np.all(array > 0.0)):
-        kind = "positive and finite" if positive else "finite"
-        raise ConfigError(f"{owner}.{name} must be {kind}, got {_show(value)}")
-    return tuple(float(x) for x in array)
 
 
-def _positive(owner: str, name: str, value) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a positive number, got {_show(value)}") from None
-    if not (math.isfinite(number) and number > 0.0):
-        raise ConfigError(f"{owner}.{name} must be positive and finite, got {_show(value)}")
-    return number
 
 
 def _state3(owner: str, name: str, value) -> np.ndarray:
@@ -92,13 +69,6 @@ def _state3(owner: str, name: str, value) -> np.ndarray:
     return array
 
 
-def _inertia(owner: str, J_B) -> np.ndarray:
-    J = np.array(J_B, dtype=float)
-    if J.shape != (3, 3) or not np.all(np.isfinite(J)) or not np.allclose(J, J.T, rtol=1e-9, atol=1e-12):
-        raise ConfigError(f"{owner}: J_B must be a finite symmetric 3x3 inertia, kg m^2, got {_show(J_B)}")
-    if not np.all(np.linalg.eigvalsh(J) > 0.0):
-        raise ConfigError(f"{owner}: J_B must be positive definite, got eigenvalues {_show(np.linalg.eigvalsh(J))}")
-    return J
 
 
 def _integrator(owner: str, integrator: str) -> str:

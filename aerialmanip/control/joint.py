@@ -23,14 +23,10 @@ import pinocchio as pin
 
 from .. import dynamics
 from ..errors import ConfigError
+from ..params import show as _show
 from ..model import RobotModel
 
 
-def _show(value) -> str:
-    """A one-line repr for error messages (arrays print on several lines)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    return " ".join(repr(value).split())
 
 
 def _gains(name: str, value) -> tuple[float, ...]:

@@ -34,7 +34,11 @@ import numpy as np
 
 from .. import frames
 from ..errors import ConfigError
-from .thesis import _floats3, _show, _vector3
+from ..params import ZERO3 as _ZERO3
+from ..params import floats3 as _floats3
+from ..params import inertia_matrix as _inertia
+from ..params import positive_number
+from ..params import vector3 as _vector3
 
 GRAVITY = frames.GRAVITY
 
@@ -54,29 +58,10 @@ ATTITUDE_BANDWIDTH = 20.0
 DAMPING = 1.0
 """Default damping ratio of both loops (critical)."""
 
-_ZERO3 = (0.0, 0.0, 0.0)
 
 
-def _positive_scalar(owner: str, name: str, value) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}: {name} must be a positive number, got {_show(value)}") from None
-    if not (math.isfinite(number) and number > 0.0):
-        raise ConfigError(f"{owner}: {name} must be positive and finite, got {_show(value)}")
-    return number
 
 
-def _inertia(owner: str, J_B) -> np.ndarray:
-    try:
-        J = np.array(J_B, dtype=float)
-    except (TypeError, ValueError):
-        J = np.zeros(0)
-    if J.shape != (3, 3) or not np.all(np.isfinite(J)) or not np.allclose(J, J.T, rtol=1e-9, atol=1e-12):
-        raise ConfigError(f"{owner}: J_B must be a finite symmetric 3x3 inertia, kg m^2, got {_show(J_B)}")
-    if not np.all(np.linalg.eigvalsh(J) > 0.0):
-        raise ConfigError(f"{owner}: J_B must be positive definite, got {_show(J_B)}")
-    return J
 
 
 def _pd_gains(mass, bandwidth, damping):
@@ -135,11 +120,11 @@ class SE3Gains:
         identity, which is the setting of Lee et al.'s almost-global stability proof.
         """
         owner = "SE3Gains.for_vehicle"
-        m = _positive_scalar(owner, "m_B", m_B)
+        m = positive_number(owner, "m_B", m_B)
         J = _inertia(owner, J_B)
         w_p = _vector3(owner, "position_bandwidth", position_bandwidth)
         w_a = _vector3(owner, "attitude_bandwidth", attitude_bandwidth)
-        zeta = _positive_scalar(owner, "damping", damping)
+        zeta = positive_number(owner, "damping", damping)
         k_x, k_v = _pd_gains((m,) * 3, w_p, zeta)
         k_R, k_W = _pd_gains(tuple(np.diag(J).tolist()), w_a, zeta)
         return cls(k_x=k_x, k_v=k_v, k_R=k_R, k_W=k_W)
@@ -292,7 +277,7 @@ class SE3Controller:
     """
 
     def __init__(self, m_B: float, J_B, gains: SE3Gains | None = None):
-        self.m_B = _positive_scalar("SE3Controller", "m_B (kg)", m_B)
+        self.m_B = positive_number("SE3Controller", "m_B (kg)", m_B)
         self.J_B = _inertia("SE3Controller", J_B)
         self.gains = SE3Gains.for_vehicle(self.m_B, self.J_B) if gains is None else gains
         if not isinstance(self.gains, SE3Gains):

@@ -20,40 +20,22 @@ import numpy as np
 
 from .. import frames
 from ..errors import ConfigError
+from ..params import ZERO3 as _ZERO3
+from ..params import floats3 as _floats3
+from ..params import show as _show
+from ..params import vector3 as _vector3
 
 
-def _show(value) -> str:
-    """A one-line repr for error messages (arrays print on several lines)."""
-    if isinstance(value, np.ndarray):
-        value = value.tolist()
-    return " ".join(repr(value).split())
 
 
 THRUST_MODES = ("norm", "projection")
 """How :class:`ThrustController` turns the desired force into a thrust magnitude."""
 
 
-def _vector3(owner: str, name: str, value) -> tuple[float, float, float]:
-    """A positive finite scalar (broadcast) or 3-vector, as a 3-tuple of floats."""
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a number or a 3-vector, got {_show(value)}") from None
-    if array.ndim == 0:
-        array = np.full(3, float(array))
-    if array.shape != (3,):
-        raise ConfigError(f"{owner}.{name} must be a number or a 3-vector, got {_show(value)}")
-    if not (np.all(np.isfinite(array)) and np.all(array > 0.0)):
-        raise ConfigError(f"{owner}.{name} must be positive and finite, got {_show(value)}")
-    return tuple(float(x) for x in array)
 
 
-def _floats3(value) -> tuple:
-    """Three Python floats from a (3,) array or sequence (fast for ndarrays)."""
-    return value.tolist() if type(value) is np.ndarray else tuple(map(float, value))
 
 
-_ZERO3 = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,68 @@
+"""Checks for parameters and gains: each failure is one line naming the owner, field and value.
+
+Used by the frozen gain dataclasses of the observers and controllers (their
+``__post_init__``) and by their constructors.  Layer: next to ``errors``, below
+``observers`` and ``control``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .errors import ConfigError
+
+ZERO3 = (0.0, 0.0, 0.0)
+
+
+def show(value) -> str:
+    """A one-line repr for error messages (arrays print on several lines)."""
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
+    return " ".join(repr(value).split())
+
+
+def floats3(value) -> tuple:
+    """Three Python floats from a (3,) array or sequence (fast for ndarrays: the controllers' hot path)."""
+    return value.tolist() if type(value) is np.ndarray else tuple(map(float, value))
+
+
+def vector3(owner: str, name: str, value, positive: bool = True) -> tuple[float, float, float]:
+    """A scalar (broadcast) or a 3-vector of finite floats, > 0 each unless ``positive`` is False."""
+    try:
+        array = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{owner}.{name} must be a number or a 3-vector, got {show(value)}") from None
+    if array.ndim == 0:
+        array = np.full(3, float(array))
+    if array.shape != (3,):
+        raise ConfigError(f"{owner}.{name} must be a number or a 3-vector, got {show(value)}")
+    if not np.all(np.isfinite(array)) or (positive and not np.all(array > 0.0)):
+        kind = "positive and finite" if positive else "finite"
+        raise ConfigError(f"{owner}.{name} must be {kind}, got {show(value)}")
+    return tuple(float(x) for x in array)
+
+
+def positive_number(owner: str, name: str, value) -> float:
+    """A finite float > 0."""
+    try:
+        number = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{owner}.{name} must be a positive number, got {show(value)}") from None
+    if not (math.isfinite(number) and number > 0.0):
+        raise ConfigError(f"{owner}.{name} must be positive and finite, got {show(value)}")
+    return number
+
+
+def inertia_matrix(owner: str, J_B) -> np.ndarray:
+    """A finite, symmetric, positive-definite (3, 3) rotational inertia, kg m^2."""
+    try:
+        J = np.array(J_B, dtype=float)
+    except (TypeError, ValueError):
+        J = np.zeros(0)
+    if J.shape != (3, 3) or not np.all(np.isfinite(J)) or not np.allclose(J, J.T, rtol=1e-9, atol=1e-12):
+        raise ConfigError(f"{owner}: J_B must be a finite symmetric 3x3 inertia, kg m^2, got {show(J_B)}")
+    if not np.all(np.linalg.eigvalsh(J) > 0.0):
+        raise ConfigError(f"{owner}: J_B must be positive definite, got eigenvalues {show(np.linalg.eigvalsh(J))}")
+    return J
