@@ -25,7 +25,7 @@ def test_every_subpackage_is_listed_in_pyproject():
 def test_core_import_does_not_pull_plotting_or_viewer():
     """matplotlib and meshcat are imported only where used (plots, viz)."""
     code = (
-        "import sys, aerialmanip, aerialmanip.dynamics, aerialmanip.cli\n"
+        "import sys, aerialmanip, aerialmanip.dynamics, aerialmanip.cli, aerialmanip.sim.simulator, aerialmanip.scenarios, aerialmanip.runner\n"
         "heavy = [m for m in ('matplotlib', 'meshcat', 'pinocchio.visualize') if m in sys.modules]\n"
         "print(','.join(heavy))"
     )
