@@ -132,6 +132,18 @@ def _component_panels(axes, t, curves, ylabel: str) -> None:
         for kind, key, values, label in curves:
             _plot(ax, t, values[:, i], kind, AXIS_COLOURS[i], label, f"{key}[{i}]")
         ax.set_ylabel(ylabel.format(axis=AXIS_NAMES[i]))
+        _minimum_span(ax)
+
+
+MINIMUM_SPAN = 1e-6
+"""Smallest y range drawn (in the panel's unit): round-off (1e-15) shows as a flat line, not as noise."""
+
+
+def _minimum_span(ax, span: float = MINIMUM_SPAN) -> None:
+    low, high = ax.get_ylim()
+    if high - low < span:
+        middle = 0.5 * (low + high)
+        ax.set_ylim(middle - span / 2, middle + span / 2)
 
 
 def _legends(axes) -> None:

@@ -436,3 +436,17 @@ def test_plots_import_uses_no_pyplot():
     )
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert run.stdout.split() == ["True", "False"]
+
+
+def test_round_off_panels_are_drawn_flat_not_as_noise():
+    """A channel that is only round-off (1e-15) gets the minimum span instead of autoscaled noise."""
+    result = make_result()
+    noise = 1e-15 * np.sin(np.arange(len(result)))
+    result.channels["T_true_B"][:, 0] = noise
+    result.channels["T_hat_B"][:, 0] = -noise
+    figure = plots.fig_torque_disturbance(result)
+    panel = next(ax for ax in figure.axes if any(line.get_gid() == "T_true_B[0]" for line in ax.lines))
+    low, high = panel.get_ylim()
+    assert high - low >= plots.MINIMUM_SPAN
+    real = next(ax for ax in figure.axes if any(line.get_gid() == "T_true_B[1]" for line in ax.lines))
+    assert real.get_ylim()[1] - real.get_ylim()[0] > 10 * plots.MINIMUM_SPAN  # real signals keep their autoscale
