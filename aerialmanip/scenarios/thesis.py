@@ -30,6 +30,17 @@ SHOULDER_DEG, ELBOW_DEG = 40.0, 30.0
 PAYLOAD_KG, PICK_UP_S = 0.1, 10.0
 
 
+def _form(literal: bool) -> dict:
+    """The Scenario fields that make the default or the literal form (module doc)."""
+    return {
+        "controller": "thesis",
+        "gains": "table-4.1" if literal else "default",
+        "actuator_limits": not literal,
+        "sim": LITERAL_SIM if literal else DEFAULT_SIM,
+        "literal": literal,
+    }
+
+
 def _move(start: float, end: float, target, literal: bool) -> Transition:
     """A smooth move over [start, end], or the thesis's step at ``start``."""
     return Transition(start, start if literal else end, tuple(target))
@@ -55,12 +66,8 @@ def section_4_1(literal: bool = False) -> Scenario:
         references=References(position=climb, arm=arm, angular_velocity=Constant((0.0, 0.0, 0.0))),
         initial=InitialState(),
         events=(Payload(time=PICK_UP_S, mass=PAYLOAD_KG),),
-        controller="thesis",
-        gains="table-4.1" if literal else "default",
-        actuator_limits=not literal,
-        sim=LITERAL_SIM if literal else DEFAULT_SIM,
         transient=3.0,
-        literal=literal,
+        **_form(literal),
     )
 
 
@@ -77,10 +84,6 @@ def section_4_2(literal: bool = False) -> Scenario:
         duration=10.0,
         references=References(position=Constant((0.0, 0.0, 3.0)), arm=Constant((0.0, 0.0)), angular_velocity=w_ref),
         initial=InitialState(p_WB=(0.0, 0.0, 3.0)),
-        controller="thesis",
-        gains="table-4.1" if literal else "default",
-        actuator_limits=not literal,
-        sim=LITERAL_SIM if literal else DEFAULT_SIM,
         transient=2.0,
-        literal=literal,
+        **_form(literal),
     )
