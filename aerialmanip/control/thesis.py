@@ -21,6 +21,7 @@ import numpy as np
 from .. import frames
 from ..errors import ConfigError
 from ..params import ZERO3 as _ZERO3
+from ..params import positive_number
 from ..params import floats3 as _floats3
 from ..params import show as _show
 from ..params import vector3 as _vector3
@@ -123,13 +124,7 @@ class ThrustController:
     def __init__(
         self, m_B: float, gains: PositionGains | None = None, axes=(False, False, True), thrust_mode: str = "norm"
     ):
-        try:
-            m_B = float(m_B)
-        except (TypeError, ValueError):
-            raise ConfigError(f"ThrustController: m_B must be a positive mass in kg, got {m_B!r}") from None
-        if not (math.isfinite(m_B) and m_B > 0.0):
-            raise ConfigError(f"ThrustController: m_B must be a positive mass in kg, got {m_B!r}")
-        self.m_B = m_B
+        self.m_B = positive_number("ThrustController", "m_B (kg)", m_B)
         self.gains = PositionGains() if gains is None else gains
         if not isinstance(self.gains, PositionGains):
             raise ConfigError(f"ThrustController: gains must be PositionGains, got {type(gains).__name__}")
