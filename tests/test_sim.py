@@ -149,6 +149,22 @@ def test_free_motion_conserves_energy_and_momentum(integrator, tolerance):
     assert np.ptp(momenta[:, 3:], axis=0).max() / angular_scale / duration < 10 * tolerance
 
 
+def test_a_world_frame_gust_on_a_spinning_body_delivers_its_impulse():
+    """Momentum gained = force_W x duration, though the body turns between control ticks."""
+    robot = aerialmanip.load()
+    robot.model.gravity = pin.Motion.Zero()
+    force_W = np.array([1.0, 0.0, 0.0])
+    scenario = Scenario(
+        name="spin-gust", duration=1.0, references=References(position=Constant((0.0, 0.0, 0.0))),
+        initial=InitialState(w_B=(0.0, 0.0, 3.0)), events=(Gust(start=0.0, end=0.5, force_W=tuple(force_W)),),
+        sim=SimConfig(dt=1e-3, control_dt=0.1, log_dt=0.1, integrator="rk4"),
+    )
+    simulator = Simulator(scenario, robot=robot, stack=ZeroInput(robot))
+    result = simulator.run()
+    start, end = (np.concatenate(robot.centroidal_momentum(q, v))[:3] for q, v in ((result.q[0], result.v[0]), (result.q[-1], result.v[-1])))
+    np.testing.assert_allclose(end - start, 0.5 * force_W, rtol=0, atol=2e-3)  # N s
+
+
 def _final_state_error(dt: float, integrator: str, reference_dt: float = 1.25e-4):
     _, coarse = _free_flight(dt, integrator, duration=1.0)
     _, fine = _free_flight(reference_dt, "rk4", duration=1.0)

@@ -148,7 +148,7 @@ class Simulator:
                     self.tau = stack.update_joints(q, v, self._reference)
                 if k >= self._next_payload_step:
                     self._apply_due_payloads(t)
-                q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t) if self._gusts else None, dt)
+                q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t, q), dt)
                 self._last_a = a
                 if k % log_every == 0:
                     self.q, self.v = q, v
@@ -183,11 +183,14 @@ class Simulator:
             self._payload_mass += payload.mass
         self._next_payload_step = self._payload_step()
 
-    def _external_wrench(self, t: float):
+    def _external_wrench(self, t: float, q: np.ndarray):
+        """The gusts active at t as Pinocchio external forces at configuration q (None: none active)."""
+        if not self._gusts:
+            return None
         active = [g for g in self._gusts if g.start <= t < g.end]
         if not active:
             return None
-        R_WB = frames.rotation_from_quat_xyzw(self.q[frames.QUAT_WB])
+        R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
         force_B = R_WB.T @ np.sum([g.force_W for g in active], axis=0)
         torque_B = np.sum([g.torque_B for g in active], axis=0)
         f_ext = [pin.Force.Zero() for _ in range(self.model.njoints)]
@@ -223,8 +226,9 @@ class Simulator:
         self.status, self.message = status, message
 
     def _record_final_sample(self) -> None:
-        a = pin.aba(self.model, self.data, self.q, self.v, self.tau)
-        self._record(self.t, a)
+        f_ext = self._external_wrench(self.t, self.q)
+        args = (self.model, self.data, self.q, self.v, self.tau) + (() if f_ext is None else (f_ext,))
+        self._record(self.t, pin.aba(*args))
 
     # -- results --------------------------------------------------------------------------------
     def result(self) -> SimResult:
