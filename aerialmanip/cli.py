@@ -9,6 +9,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 
 import numpy as np
 
@@ -127,9 +128,7 @@ class _ProgressLine:
     """A one-line progress report on stderr (updated in place on a terminal)."""
 
     def __init__(self, name: str):
-        import time
-
-        self.name, self.started, self.clock, self.last = name, time.perf_counter(), time.perf_counter, -1
+        self.name, self.started, self.last = name, time.perf_counter(), -1
         self.tty = sys.stderr.isatty()
 
     def __call__(self, t: float, duration: float) -> None:
@@ -137,7 +136,7 @@ class _ProgressLine:
         if percent == self.last or (not self.tty and percent % 10):
             return
         self.last = percent
-        elapsed = self.clock() - self.started
+        elapsed = time.perf_counter() - self.started
         eta = elapsed * (duration - t) / t if t > 0 else float("nan")
         line = f"{self.name}: t = {t:6.2f} / {duration:g} s  {percent:3d}%  elapsed {elapsed:5.1f} s  eta {eta:5.1f} s"
         print(("\r" + line) if self.tty else line, end="" if self.tty else "\n", file=sys.stderr, flush=True)

@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 
 from . import frames
+from .errors import ModelError
 from .model import RobotModel
 
 
@@ -222,8 +223,6 @@ def mechanical_energy(robot: RobotModel, q, v) -> float:
 
 def _require_end_effector(robot: RobotModel) -> None:
     if robot.ee_frame_id is None:
-        from .errors import ModelError
-
         raise ModelError(f"{robot.urdf_path}: robot '{robot.name}' has no arm, hence no end effector")
 
 

@@ -77,8 +77,8 @@ def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:
 
     control_dt = multiple(sim.control_dt)
     joint_dt = multiple(min(sim.joint_control_dt, control_dt))
-    while round(control_dt / dt) % round(joint_dt / dt):
-        joint_dt = dt
+    if round(control_dt / dt) % round(joint_dt / dt):
+        joint_dt = dt  # it must divide the control period
     return dataclasses.replace(sim, dt=dt, control_dt=control_dt, joint_control_dt=joint_dt, log_dt=multiple(sim.log_dt))
 
 
