@@ -67,11 +67,7 @@ def _parser() -> argparse.ArgumentParser:
     simulate.add_argument("--dt", type=float, metavar="DT", help="physics step, s (control and log periods are kept as multiples of it)")
     simulate.add_argument("--duration", type=float, metavar="S", help="simulated time, s")
     simulate.add_argument("--literal", action="store_true", help="the thesis's literal form: step references, unlimited actuators, Table 4.1 gains")
-    simulate.add_argument("--gains", metavar="NAME", help="gain set: default or table-4.1")
-    simulate.add_argument("--controller", choices=("thesis", "se3"), help="thesis (eqs 3.5-3.6) or se3 (geometric tracking on SE(3))")
-    simulate.add_argument("--compensation", choices=("none", "observer", "model"),
-                          help="what the controllers get for the arm's reaction: nothing, the observers' estimates, "
-                          "or the model's exact reaction (an oracle, for comparison)")
+    _add_stack_options(simulate)
     simulate.add_argument("--robot", metavar="SOURCE", help="fly another robot: a URDF file or an example-robot-data name (e.g. borinot)")
     simulate.add_argument("--integrator", choices=("rk4", "euler"), help="integrator (default: the scenario's)")
     simulate.add_argument("--no-plots", action="store_true", help="skip the figures")
@@ -91,6 +87,16 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument("--port", type=int, metavar="N", help="web port of the live viewer (default: the first free from 7000)")
     play.set_defaults(run=_run_play)
     return parser
+
+
+def _add_stack_options(parser: argparse.ArgumentParser) -> None:
+    """--gains, --controller, --compensation: the choices of the stack registry."""
+    from .stack import registry
+
+    parser.add_argument("--gains", metavar="NAME", help=f"gain set: {registry.help_text(registry.GAIN_SETS)}")
+    parser.add_argument("--controller", choices=registry.names(registry.CONTROLLERS), help=registry.help_text(registry.CONTROLLERS))
+    parser.add_argument("--compensation", choices=registry.names(registry.COMPENSATIONS),
+                        help="what the controllers get for the arm's reaction: " + registry.help_text(registry.COMPENSATIONS))
 
 
 def _run_scenarios(args) -> int:

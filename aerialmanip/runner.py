@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from .errors import ConfigError
-from .sim.gains import GAIN_SETS
+from .stack import registry
 from .sim.result import SimResult
 from .sim.scenario import Scenario, SimConfig
 
@@ -55,9 +55,7 @@ def scenario_from_arguments(
     if duration is not None:
         changes["duration"] = duration
     if gains is not None:
-        if gains not in GAIN_SETS:
-            raise ConfigError(f"unknown gain set '{gains}': choose one of {', '.join(GAIN_SETS)}")
-        changes["gains"] = gains
+        changes["gains"] = registry.check("gain set", registry.GAIN_SETS, gains)
     sim = scenario.sim
     if dt is not None:
         sim = with_physics_step(sim, dt)

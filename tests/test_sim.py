@@ -12,6 +12,7 @@ import pinocchio as pin
 import pytest
 
 import aerialmanip
+from aerialmanip.stack import ControlStack, zero_output
 from aerialmanip import frames, scenarios
 from aerialmanip.errors import ConfigError
 from aerialmanip.sim import ExitStatus, Gust, InitialState, Payload, References, Scenario, SimConfig, SimResult
@@ -97,27 +98,30 @@ def test_hover_with_the_arm_sweeping_keeps_altitude():
 
 # -- physics of the plant -------------------------------------------------------------------------------
 class ZeroInput:
-    """A stack that applies nothing: free motion of the plant."""
+    """A stack that applies nothing: free motion of the plant (the ControlStack contract, by hand)."""
 
-    rotor_thrusts = np.zeros(0)
-    thrust, torque_B, w_ref_B = 0.0, np.zeros(3), np.zeros(3)
-    F_hat_W = T_hat_B = v_hat_W = w_hat_B = np.zeros(3)
-    rotor_saturated = arm_saturated = False
+    n_rotors = 0
 
     def __init__(self, robot):
-        self.tau = np.zeros(robot.nv)
-        self.tau_arm = np.zeros(robot.n_arm)
+        self._output = zero_output(robot.nv, robot.n_arm, 0)
 
-    def reset(self, t, q, v):
-        pass
+    def reset(self, t, state):
+        return self._output
 
-    def update(self, t, q, v, reference):
-        return self.tau
+    def step(self, t, state, reference):
+        return self._output
 
-    update_joints = lambda self, q, v, reference: self.tau  # noqa: E731
+    step_arm = step
+
+    def output(self):
+        return self._output
 
     def gains_dict(self):
         return {}
+
+
+def test_the_zero_input_stack_meets_the_contract(robot):
+    assert isinstance(ZeroInput(robot), ControlStack)
 
 
 def _free_flight(dt: float, integrator: str, duration: float = 2.0):

@@ -13,10 +13,12 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
+from ..stack import registry
+from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
 
-CONTROLLERS = ("thesis", "se3")
-COMPENSATIONS = ("none", "observer", "model")
+CONTROLLERS = registry.names(registry.CONTROLLERS)
+COMPENSATIONS = registry.names(registry.COMPENSATIONS)
 
 
 def _finite(values, what: str) -> tuple[float, ...]:
@@ -204,13 +206,18 @@ class Scenario:
             raise ConfigError("a scenario needs a name")
         object.__setattr__(self, "duration", _positive(self.duration, "duration"))
         object.__setattr__(self, "transient", _finite(self.transient, "transient")[0])
-        if self.controller not in CONTROLLERS:
-            raise ConfigError(f"unknown controller '{self.controller}': choose one of {', '.join(CONTROLLERS)}")
-        if self.compensation not in COMPENSATIONS:
-            raise ConfigError(f"unknown compensation '{self.compensation}': choose one of {', '.join(COMPENSATIONS)}")
+        registry.check("controller", registry.CONTROLLERS, self.controller)
+        registry.check("compensation", registry.COMPENSATIONS, self.compensation)
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
+
+    def stack_config(self) -> StackConfig:
+        """The fields the control stack is built from."""
+        return StackConfig(
+            controller=self.controller, compensation=self.compensation, gains=self.gains, control_dt=self.sim.control_dt,
+            actuator_limits=self.actuator_limits, position_axes=tuple(self.position_axes), rotor_layout=self.rotor_layout,
+        )
 
     def replace(self, **changes) -> "Scenario":
         """A copy with some fields changed (``sim=...`` accepts a dict of SimConfig fields)."""
@@ -244,40 +251,3 @@ class Scenario:
                 "yaw": refs.yaw.to_dict(),
             },
         }
-
-
-@dataclass
-class ReferenceSample:
-    """References at one instant: position p_W (5, 3) with derivatives up to snap,
-    yaw (5,), w_B and dw_B (3,) for the angular-velocity controller, and q_arm,
-    dq_arm, ddq_arm (n,)."""
-
-    p_W: np.ndarray
-    yaw: np.ndarray
-    w_B: np.ndarray
-    dw_B: np.ndarray
-    q_arm: np.ndarray
-    dq_arm: np.ndarray
-    ddq_arm: np.ndarray
-
-
-def sample_references(references: References, t: float, n_arm: int) -> ReferenceSample:
-    """Evaluate every reference profile at time t (s)."""
-    if references.angular_velocity is None:
-        w, dw = np.zeros(3), np.zeros(3)
-    else:
-        w_derivatives = references.angular_velocity.derivatives(t)
-        w, dw = w_derivatives[0], w_derivatives[1]
-    if references.arm is None:
-        arm = np.zeros((3, n_arm))
-    else:
-        arm = references.arm.derivatives(t)[:3]
-    return ReferenceSample(
-        p_W=references.position.derivatives(t),
-        yaw=references.yaw.derivatives(t)[:, 0],
-        w_B=w,
-        dw_B=dw,
-        q_arm=arm[0],
-        dq_arm=arm[1],
-        ddq_arm=arm[2],
-    )

@@ -32,9 +32,11 @@ import pinocchio as pin
 from .. import __version__, frames
 from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
+from ..stack.contract import ControlStack, ReferenceSource, VehicleState
 from .integrators import make_integrator
 from .result import ExitStatus, SimResult
-from .scenario import Gust, Payload, Scenario, sample_references
+from .references import ScenarioReferences
+from .scenario import Gust, Payload, Scenario
 
 
 @dataclass(frozen=True)
@@ -51,9 +53,14 @@ class DivergenceLimits:
 class Simulator:
     """Run a :class:`Scenario` on the coupled model. ``step()`` / ``run(until=...)``."""
 
-    def __init__(self, scenario: Scenario, robot=None, stack=None, limits: DivergenceLimits = DivergenceLimits()):
+    def __init__(self, scenario: Scenario, robot=None, stack: ControlStack | None = None,
+                 references: ReferenceSource | None = None, limits: DivergenceLimits = DivergenceLimits()):
+        """scenario : what to run.  robot : a loaded robot (default: ``load(scenario.robot)``).
+        stack : a :class:`~aerialmanip.stack.contract.ControlStack` (default: the scenario's).
+        references : a :class:`~aerialmanip.stack.contract.ReferenceSource` (default: the
+        scenario's profiles).  limits : what counts as a runaway state."""
         from ..robot import load
-        from .stacks import make_stack
+        from ..stack import make_stack
 
         self.scenario = scenario
         self.robot = robot if robot is not None else load(scenario.robot)
@@ -65,7 +72,10 @@ class Simulator:
         self.truth_data = self.model.createData()
         self.integrator = make_integrator(self.config.integrator, self.model, self.data)
         self._last_a = np.zeros(self.model.nv)
-        self.stack = stack if stack is not None else make_stack(scenario, self.robot, oracle=self._true_disturbance)
+        if stack is None:
+            stack = make_stack(scenario.stack_config(), self.robot, oracle=self._true_disturbance)
+        self.stack = stack
+        self.references = references if references is not None else ScenarioReferences(scenario.references, self.robot.n_arm)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
         self._gusts = [e for e in scenario.events if isinstance(e, Gust)]
         self._payload_mass = 0.0
@@ -74,11 +84,11 @@ class Simulator:
         self.total_steps = int(round(scenario.duration / self.config.dt))
         self.q, self.v = self._initial_state()
         self.tau = np.zeros(self.model.nv)
-        self.stack.reset(0.0, self.q, self.v)
+        self.stack.reset(0.0, VehicleState(self.q, self.v))
         self.status: ExitStatus | None = None
         self.message = ""
         self.wall_time = 0.0
-        self._log = _Log(self.robot, self.total_steps // self.config.log_every + 2, len(self.stack.rotor_thrusts))
+        self._log = _Log(self.robot, self.total_steps // self.config.log_every + 2, self.stack.n_rotors)
         self._m_B, self._J_B_inv = self.robot.base_mass, np.linalg.inv(self.robot.base_inertia_B)
 
     # -- state -----------------------------------------------------------------------------
@@ -145,7 +155,7 @@ class Simulator:
                     self.q, self.v = q, v
                     self._control(t)
                 elif k % joint_every == 0:
-                    self.tau = stack.update_joints(q, v, self._reference)
+                    self.tau = stack.step_arm(t, VehicleState(q, v), self._reference).tau
                 if k >= self._next_payload_step:
                     self._apply_due_payloads(t)
                 q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t, q), dt)
@@ -161,8 +171,8 @@ class Simulator:
 
     # -- pieces of a step ----------------------------------------------------------------------
     def _control(self, t: float) -> None:
-        reference = sample_references(self.scenario.references, t, self.robot.n_arm)
-        self.tau = self.stack.update(t, self.q, self.v, reference)
+        reference = self.references.sample(t)
+        self.tau = self.stack.step(t, VehicleState(self.q, self.v), reference).tau
         self._reference = reference
 
     def _payload_step(self) -> float:
@@ -211,7 +221,7 @@ class Simulator:
 
     def _record(self, t: float, a: np.ndarray) -> None:
         truth = self._true_reaction(self.q, self.v, a)
-        self._log.append(t, self.q, self.v, self._reference, self.stack, truth, self._payload_mass)
+        self._log.append(t, self.q, self.v, self._reference, self.stack.output(), truth, self._payload_mass)
 
     def _diverged(self, q: np.ndarray, v: np.ndarray, t: float) -> bool:
         reason = _runaway(q, v, self.limits)
@@ -289,27 +299,27 @@ class _Log:
     def last_time(self) -> float:
         return float(self._arrays["t"][self.size - 1]) if self.size else -math.inf
 
-    def append(self, t, q, v, reference, stack, truth, payload_mass) -> None:
+    def append(self, t, q, v, reference, output, truth, payload_mass) -> None:
         i, arrays = self.size, self._arrays
         arrays["t"][i] = t
         arrays["q"][i] = q
         arrays["v"][i] = v
         arrays["p_ref_W"][i] = reference.p_W[0]
         arrays["q_arm_ref"][i] = reference.q_arm
-        arrays["w_ref_B"][i] = stack.w_ref_B
-        arrays["thrust"][i] = stack.thrust
-        arrays["torque_B"][i] = stack.torque_B
-        arrays["tau_arm"][i] = stack.tau_arm
-        arrays["rotor_thrusts"][i] = stack.rotor_thrusts
-        arrays["F_hat_W"][i] = stack.F_hat_W
-        arrays["T_hat_B"][i] = stack.T_hat_B
-        arrays["v_hat_W"][i] = stack.v_hat_W
-        arrays["w_hat_B"][i] = stack.w_hat_B
+        arrays["w_ref_B"][i] = output.w_ref_B
+        arrays["thrust"][i] = output.thrust
+        arrays["torque_B"][i] = output.torque_B
+        arrays["tau_arm"][i] = output.tau_arm
+        arrays["rotor_thrusts"][i] = output.rotor_thrusts
+        arrays["F_hat_W"][i] = output.F_hat_W
+        arrays["T_hat_B"][i] = output.T_hat_B
+        arrays["v_hat_W"][i] = output.v_hat_W
+        arrays["w_hat_B"][i] = output.w_hat_B
         arrays["F_true_W"][i], arrays["T_true_B"][i], arrays["f_arm_B"][i], arrays["tau_arm_B"][i] = truth
         arrays["payload_mass"][i] = payload_mass
-        arrays["rotor_saturated"][i] = stack.rotor_saturated
-        arrays["arm_saturated"][i] = stack.arm_saturated
-        arrays["attitude_error_deg"][i] = getattr(stack, "attitude_error_deg", math.nan)
+        arrays["rotor_saturated"][i] = output.rotor_saturated
+        arrays["arm_saturated"][i] = output.arm_saturated
+        arrays["attitude_error_deg"][i] = output.attitude_error_deg
         self.size += 1
 
     def channels(self) -> dict[str, np.ndarray]:

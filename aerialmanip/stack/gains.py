@@ -13,10 +13,10 @@ import dataclasses
 from dataclasses import dataclass
 
 from ..control import AngularVelocityGains, JointPDGains, PositionGains, SE3Gains
-from ..errors import ConfigError
 from ..observers import ForceObserverGains, TorqueObserverGains
+from . import registry
 
-GAIN_SETS = ("default", "table-4.1")
+GAIN_SETS = registry.names(registry.GAIN_SETS)
 
 
 @dataclass(frozen=True)
@@ -71,4 +71,5 @@ def gain_set(name: str, robot) -> GainSet:
             se3=SE3Gains.for_robot(robot),  # the thesis has no SE(3) controller: ours
             observer_integrator="explicit",
         )
-    raise ConfigError(f"unknown gain set '{name}': choose one of {', '.join(GAIN_SETS)}")
+    registry.check("gain set", registry.GAIN_SETS, name)
+    raise AssertionError(f"gain set {name!r} is registered but not built here")

@@ -1,0 +1,42 @@
+"""The scenario's profiles as a :class:`~aerialmanip.stack.contract.ReferenceSource`."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..stack.contract import ReferenceSample
+from .scenario import References
+
+
+class ScenarioReferences:
+    """A scenario's reference profiles, sampled at any time (s).
+
+    references : :class:`~aerialmanip.sim.scenario.References`; n_arm : the robot's
+    number of arm joints (a missing arm profile holds zero).
+    """
+
+    def __init__(self, references: References, n_arm: int):
+        self.references = references
+        self.n_arm = n_arm
+
+    def sample(self, t: float) -> ReferenceSample:
+        """Every reference profile evaluated at time t (s)."""
+        references, n_arm = self.references, self.n_arm
+        if references.angular_velocity is None:
+            w, dw = np.zeros(3), np.zeros(3)
+        else:
+            w_derivatives = references.angular_velocity.derivatives(t)
+            w, dw = w_derivatives[0], w_derivatives[1]
+        if references.arm is None:
+            arm = np.zeros((3, n_arm))
+        else:
+            arm = references.arm.derivatives(t)[:3]
+        return ReferenceSample(
+            p_W=references.position.derivatives(t),
+            yaw=references.yaw.derivatives(t)[:, 0],
+            w_B=w,
+            dw_B=dw,
+            q_arm=arm[0],
+            dq_arm=arm[1],
+            ddq_arm=arm[2],
+        )
