@@ -105,7 +105,7 @@ class ZeroInput:
     def __init__(self, robot):
         self._output = zero_output(robot.nv, robot.n_arm, 0)
 
-    def reset(self, t, state):
+    def reset(self, t, state, F_hat_W=None, T_hat_B=None):
         return self._output
 
     def step(self, t, state, reference):

@@ -39,6 +39,10 @@ from .references import ScenarioReferences
 from .scenario import Gust, Payload, Scenario
 
 
+LOG_INITIAL_CAPACITY = 1 << 16
+"""Samples the log holds before it first grows (it doubles each time it is full)."""
+
+
 @dataclass(frozen=True)
 class DivergenceLimits:
     """A state beyond these is a runaway: position (m), speed (m/s), angular rate (rad/s),
@@ -88,7 +92,9 @@ class Simulator:
         self.status: ExitStatus | None = None
         self.message = ""
         self.wall_time = 0.0
-        self._log = _Log(self.robot, self.total_steps // self.config.log_every + 2, self.stack.n_rotors)
+        # Long (or open-ended, live) runs start with a bounded log that grows as needed.
+        capacity = min(self.total_steps // self.config.log_every + 2, LOG_INITIAL_CAPACITY)
+        self._log = _Log(self.robot, capacity, self.stack.n_rotors)
         self._m_B, self._J_B_inv = self.robot.base_mass, np.linalg.inv(self.robot.base_inertia_B)
 
     # -- state -----------------------------------------------------------------------------
@@ -299,7 +305,14 @@ class _Log:
     def last_time(self) -> float:
         return float(self._arrays["t"][self.size - 1]) if self.size else -math.inf
 
+    def _grow(self) -> None:
+        # Runs without a fixed end (a live session) double the capacity when it is reached.
+        for key, array in self._arrays.items():
+            self._arrays[key] = np.concatenate([array, np.zeros_like(array)])
+
     def append(self, t, q, v, reference, output, truth, payload_mass) -> None:
+        if self.size == len(self._arrays["t"]):
+            self._grow()
         i, arrays = self.size, self._arrays
         arrays["t"][i] = t
         arrays["q"][i] = q

@@ -118,7 +118,8 @@ class ControlStack(Protocol):
     """Observers, controllers and actuation behind one interface (module doc).
 
     ``n_rotors``: length of ``StackOutput.rotor_thrusts``.
-    ``reset(t, state)``: start at time t from the measured state; returns the output
+    ``reset(t, state, F_hat_W=None, T_hat_B=None)``: start at time t from the measured
+    state, with initial disturbance estimates (default zero); returns the output
     before any tick (nothing applied: tau = 0).
     ``step(t, state, reference)``: one control tick at time t.
     ``step_arm(t, state, reference)``: the arm's joint loop alone (when it runs faster
@@ -131,7 +132,7 @@ class ControlStack(Protocol):
 
     n_rotors: int
 
-    def reset(self, t: float, state: VehicleState) -> StackOutput: ...
+    def reset(self, t: float, state: VehicleState, F_hat_W=None, T_hat_B=None) -> StackOutput: ...
 
     def step(self, t: float, state: VehicleState, reference: ReferenceSample) -> StackOutput: ...
 

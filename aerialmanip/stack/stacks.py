@@ -132,13 +132,17 @@ class _ObserverStack:
     def gains_dict(self) -> dict:
         return self.gains.to_dict()
 
-    def reset(self, t: float, state: VehicleState) -> StackOutput:
-        """Start at time t with the observers' velocity estimates at the measured state, disturbances at zero."""
+    def reset(self, t: float, state: VehicleState, F_hat_W=None, T_hat_B=None) -> StackOutput:
+        """Start at time t with the observers' velocity estimates at the measured state.
+
+        F_hat_W (3,) m/s^2 and T_hat_B (3,) rad/s^2: the initial disturbance estimates
+        (default zero; e.g. the arm's static reaction, ``robot.disturbance_terms(q, 0, 0)``).
+        """
         q, v = state.q, state.v
         R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
         v_W, w_B = R_WB @ v[:3], v[3:6].copy()
-        self.force_observer.reset(v_hat_W=v_W, F_hat_W=np.zeros(3), v_W=v_W)
-        self.torque_observer.reset(w_hat_B=w_B, T_hat_B=np.zeros(3), w_B=w_B)
+        self.force_observer.reset(v_hat_W=v_W, F_hat_W=np.zeros(3) if F_hat_W is None else F_hat_W, v_W=v_W)
+        self.torque_observer.reset(w_hat_B=w_B, T_hat_B=np.zeros(3) if T_hat_B is None else T_hat_B, w_B=w_B)
         self.last_t = t
         self._R_applied = R_WB
         self._thrust, self._torque_B = 0.0, np.zeros(3)
@@ -217,8 +221,8 @@ class ThesisStack(_ObserverStack):
         self.thrust_controller = ThrustController.for_robot(robot, self.gains.position, axes=config.position_axes)
         self.rate_controller = AngularVelocityController.for_robot(robot, self.gains.angular_velocity)
 
-    def reset(self, t, state):
-        output = super().reset(t, state)
+    def reset(self, t, state, F_hat_W=None, T_hat_B=None):
+        output = super().reset(t, state, F_hat_W, T_hat_B)
         # The attitude the angular-velocity reference implies: the start, turned by w_ref.
         self._R_ref = frames.rotation_from_quat_xyzw(state.q[frames.QUAT_WB])
         return output
