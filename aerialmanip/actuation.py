@@ -22,6 +22,7 @@ import math
 import numpy as np
 
 from .errors import ConfigError
+from .jit import kernel
 from .model import Rotor
 
 STRATEGIES = ("prioritized", "clip")
@@ -40,6 +41,97 @@ def rotor_wrench_matrix(rotors) -> np.ndarray:
         torque = np.cross(p, axis) - rotor.spin * rotor.moment_coefficient * axis
         columns.append(np.concatenate([axis, torque]))
     return np.array(columns, dtype=float).T.reshape(6, len(columns))
+
+
+def allocation_param_size(n: int) -> int:
+    """Length of the allocation parameter block for n rotors (:func:`allocate_rotors`)."""
+    return 2 + 4 * n + 6 * n + 3 * n
+
+
+@kernel
+def allocate_rotors(p, po, n, thrust, tx, ty, tz, u, uo):
+    """Rotor thrusts for a requested (thrust N, torque_B N m) and the wrench they achieve.
+
+    p[po:]: the allocation block of :meth:`RotorAllocator.params`: unlimited (1/0),
+    prioritize (1/0), P = pinv(A) (n x 4, row-major), W (6 x n, row-major), f_max (n) N,
+    share P[:, 0] (n), h = f_max / share (n).  Writes the rotor thrusts to u[uo:uo+n]
+    and returns ``(f_x, f_y, f_z, tau_x, tau_y, tau_z, saturated)`` of the bounded
+    thrusts (the strategy is :class:`RotorAllocator`'s).
+    """
+    P = po + 2
+    W = P + 4 * n
+    F = W + 6 * n
+    S = F + n
+    H = S + n
+    saturated = False
+    for i in range(n):
+        k = P + 4 * i
+        u[uo + i] = p[k] * thrust + p[k + 1] * tx + p[k + 2] * ty + p[k + 3] * tz
+        if p[po] == 0.0 and (u[uo + i] < 0.0 or u[uo + i] > p[F + i]):
+            saturated = True
+    if saturated:
+        if p[po + 1] != 0.0:
+            _prioritize(p, P, F, S, H, n, thrust, tx, ty, tz, u, uo)
+        for i in range(n):
+            x, m = u[uo + i], p[F + i]
+            u[uo + i] = 0.0 if x < 0.0 else (m if x > m else x)
+    w = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
+    for r in range(6):
+        total = 0.0
+        for i in range(n):
+            total += p[W + r * n + i] * u[uo + i]
+        w[r] = total
+    return w[0], w[1], w[2], w[3], w[4], w[5], saturated
+
+
+@kernel
+def _prioritize(p, P, F, S, H, n, thrust, tx, ty, tz, u, uo):
+    """Roll/pitch first, then the thrust, then as much yaw as fits (RotorAllocator's doc)."""
+    # (1) roll/pitch, in units of collective thrust: y_i = u_rp_i / P_i0.  A thrust T
+    # fits iff max(-y) <= T <= min(h - y); scale y down if that interval is empty.
+    y_min = math.inf
+    for i in range(n):
+        y = (p[P + 4 * i + 1] * tx + p[P + 4 * i + 2] * ty) / p[S + i]
+        y_min = min(y_min, y)
+    scale = 1.0
+    for i in range(n):
+        spread = (p[P + 4 * i + 1] * tx + p[P + 4 * i + 2] * ty) / p[S + i] - y_min
+        if spread * scale > p[H + i]:
+            scale = p[H + i] / spread
+    # (2) the thrust closest to the request that keeps roll/pitch feasible
+    low, high = -math.inf, math.inf
+    for i in range(n):
+        y = (p[P + 4 * i + 1] * tx + p[P + 4 * i + 2] * ty) / p[S + i]
+        low = max(low, -scale * y)
+        high = min(high, p[H + i] - scale * y)
+    T = min(max(thrust, low), high)
+    # (3) the largest fraction of the yaw torque that still fits
+    fraction = 1.0
+    for i in range(n):
+        base = p[S + i] * T + scale * (p[P + 4 * i + 1] * tx + p[P + 4 * i + 2] * ty)
+        step = p[P + 4 * i + 3] * tz
+        if step > 0.0 and base + fraction * step > p[F + i]:
+            fraction = max(0.0, (p[F + i] - base) / step)
+        elif step < 0.0 and base + fraction * step < 0.0:
+            fraction = max(0.0, -base / step)
+    for i in range(n):
+        base = p[S + i] * T + scale * (p[P + 4 * i + 1] * tx + p[P + 4 * i + 2] * ty)
+        u[uo + i] = base + fraction * p[P + 4 * i + 3] * tz
+
+
+@kernel
+def clip_joint_torques(u, uo, limit, lo, n):
+    """Clip u[uo:uo+n] (N m) to [-limit, limit] (limit[lo:lo+n]) in place; True if any was beyond."""
+    saturated = False
+    for i in range(n):
+        x, m = u[uo + i], limit[lo + i]
+        if (x if x >= 0.0 else -x) > m:
+            saturated = True
+    if saturated:
+        for i in range(n):
+            x, m = u[uo + i], limit[lo + i]
+            u[uo + i] = -m if x < -m else (m if x > m else x)
+    return saturated
 
 
 class RotorAllocator:
@@ -85,13 +177,14 @@ class RotorAllocator:
         if not np.all(self.max_thrust > 0.0) or np.any(np.isnan(self.max_thrust)):
             got = self.max_thrust.tolist()
             raise ConfigError(f"RotorAllocator: every rotor needs a positive max_thrust, got {got}")
-        self._f_max = self.max_thrust.tolist()
-        self._f_max_uniform = self._f_max[0] if all(f == self._f_max[0] for f in self._f_max) else None
         share = self.pinv[:, 0]
         self._prioritize = strategy == "prioritized" and bool(np.all(share > 0.0))
-        if self._prioritize:  # (P_i0, f_max_i / P_i0 (the thrust that fills rotor i), P_i1, P_i2, P_i3)
-            h = self.max_thrust / share
-            self._columns = (share.tolist(), h.tolist(), *(self.pinv[:, j].tolist() for j in (1, 2, 3)))
+        # h_i = f_max_i / P_i0: the collective thrust that fills rotor i alone
+        h = self.max_thrust / share if self._prioritize else np.zeros(self.n)
+        self._params = np.concatenate([
+            [1.0 if self.unlimited else 0.0, 1.0 if self._prioritize else 0.0],
+            self.pinv.ravel(), self.wrench_matrix.ravel(), self.max_thrust, share, h,
+        ])
 
     @property
     def n(self) -> int:
@@ -102,7 +195,7 @@ class RotorAllocator:
     def max_total_thrust(self) -> float:
         """Largest thrust along body z with zero torque, N."""
         if self._prioritize:
-            return float(min(self._columns[1]))
+            return float(np.min(self.max_thrust / self.pinv[:, 0]))
         return float(self.allocation_matrix[0] @ self.max_thrust)
 
     def wrench(self, rotor_thrusts) -> tuple[np.ndarray, np.ndarray]:
@@ -118,53 +211,13 @@ class RotorAllocator:
         ``f_B, tau_B`` is the wrench of the returned (bounded) rotor thrusts.
         """
         tx, ty, tz = torque_B.tolist() if type(torque_B) is np.ndarray else map(float, torque_B)
-        thrust = float(thrust)
-        u = self.pinv @ np.array((thrust, tx, ty, tz))
-        saturated = False
-        if not self.unlimited:
-            values = u.tolist()
-            f_max = self._f_max_uniform
-            if f_max is not None:
-                saturated = min(values) < 0.0 or max(values) > f_max
-            else:
-                saturated = min(values) < 0.0 or any(x > m for x, m in zip(values, self._f_max))
-            if saturated:
-                u = self._saturate(u, thrust, tx, ty, tz)
-        w = self.wrench_matrix @ u
-        return u, w[:3], w[3:], saturated
+        u = np.empty(self.n)
+        fx, fy, fz, mx, my, mz, saturated = allocate_rotors(self._params, 0, self.n, float(thrust), tx, ty, tz, u, 0)
+        return u, np.array((fx, fy, fz)), np.array((mx, my, mz)), saturated
 
-    def _saturate(self, u, thrust, tx, ty, tz) -> np.ndarray:
-        # Python floats: N is small, and numpy's per-call overhead dominates here.
-        f_max = self._f_max
-        if self._prioritize:
-            share, h, c1, c2, c3 = self._columns
-            u_rp = [a * tx + b * ty for a, b in zip(c1, c2)]
-            # (1) roll/pitch, in units of collective thrust: y_i = u_rp_i / P_i0.  A thrust T
-            # fits iff max(-y) <= T <= min(h - y); scale y down if that interval is empty.
-            y = [x / s for x, s in zip(u_rp, share)]
-            y_min = min(y)
-            scale = 1.0
-            for y_i, h_i in zip(y, h):
-                spread = y_i - y_min
-                if spread * scale > h_i:
-                    scale = h_i / spread
-            # (2) the thrust closest to the request that keeps roll/pitch feasible
-            low = max(-scale * y_i for y_i in y)
-            high = min(h_i - scale * y_i for y_i, h_i in zip(y, h))
-            T = min(max(thrust, low), high)
-            base = [s * T + scale * x for s, x in zip(share, u_rp)]
-            # (3) the largest fraction of the yaw torque that still fits
-            fraction = 1.0
-            for b, c, m in zip(base, c3, f_max):
-                step = c * tz
-                if step > 0.0 and b + fraction * step > m:
-                    fraction = max(0.0, (m - b) / step)
-                elif step < 0.0 and b + fraction * step < 0.0:
-                    fraction = max(0.0, -b / step)
-            values = [b + fraction * c * tz for b, c in zip(base, c3)]
-        else:
-            values = u.tolist()
-        return np.array([0.0 if x < 0.0 else (m if x > m else x) for x, m in zip(values, f_max)])
+    def params(self) -> np.ndarray:
+        """The allocation parameter block of :func:`allocate_rotors`."""
+        return self._params
 
 
 def limit_arm_torque(u, limit) -> tuple[np.ndarray, bool]:
@@ -222,7 +275,9 @@ class ArmTorqueLimiter:
         if not saturated:
             return (u if type(u) is np.ndarray else np.array(values)), False
         self.saturated_steps += 1
-        return np.minimum(np.maximum(np.array(values), -self.limit), self.limit), True
+        clipped = np.array(values)
+        clip_joint_torques(clipped, 0, self.limit, 0, clipped.size)
+        return clipped, True
 
 
 def layout_x(

@@ -30,6 +30,11 @@ backward Euler, solved in closed form (per axis for the torque observer), uncond
 stable whatever the gains and dt; ``integrator="explicit"`` is forward Euler, the
 literal fixed-step (Simulink ode1) form the thesis ran at dt = 1e-5.
 
+Each observer's equations exist once, as a compiled kernel (:func:`force_observer_step`,
+:func:`torque_observer_step`): a pure function of numbers over a state block and a
+parameter block, addressed by offsets, that the fused control stacks inline.  The
+classes are thin facades over the same kernels for API users.
+
 Conventions: :mod:`aerialmanip.frames` (ENU world, FLU body, SI units).  The thesis
 writes z down; each class states the ENU form next to the thesis's equation number.
 """
@@ -43,6 +48,7 @@ import numpy as np
 
 from . import frames
 from .errors import ConfigError
+from .jit import kernel
 from .params import inertia_matrix as _inertia
 from .params import positive_number as _positive
 from .params import show as _show
@@ -53,6 +59,20 @@ from .params import vector3 as _vector3
 
 INTEGRATORS = ("implicit", "explicit")
 """``update``'s time stepping: backward Euler (default) or forward Euler (thesis literal)."""
+
+GRAVITY = frames.GRAVITY
+
+# -- the kernels' blocks: slots relative to the block's offset ---------------------------
+FORCE_STATE_SIZE = 9
+"""Force-observer state block: v_hat_W (3) m/s, F_hat_W (3) m/s^2, v_prev_W (3) m/s (the
+last measurement, for the explicit step)."""
+FORCE_PARAM_SIZE = 8
+"""Force-observer parameter block: m_B kg, K_ve (3) 1/s, K_F (3) 1/s^2, implicit (1.0/0.0)."""
+TORQUE_STATE_SIZE = 9
+"""Torque-observer state block: w_hat_B (3) rad/s, T_hat_B (3) rad/s^2, w_prev_B (3) rad/s."""
+TORQUE_PARAM_SIZE = 31
+"""Torque-observer parameter block: J_B (9, row-major) kg m^2, J_B^-1 (9), K2 (3) 1/s,
+l1 (3) rad/s^3, l2 (3) 1/s, eps (3) rad/s, implicit (1.0/0.0)."""
 
 
 # -- parameter validation (kept local: these modules import no sibling but frames/errors/model/dynamics)
@@ -196,10 +216,10 @@ class ForceObserver:
         if not isinstance(self.gains, ForceObserverGains):
             raise ConfigError(f"ForceObserver: gains must be ForceObserverGains, got {type(gains).__name__}")
         self.integrator = _integrator("ForceObserver", integrator)
-        self._implicit = integrator == "implicit"
         self._K_ve = self.gains.K_ve
         self._K_F = self.gains.K_F
-        self._dt = None
+        self._params = force_observer_params(self.m_B, self.gains, integrator)
+        self._state = np.zeros(FORCE_STATE_SIZE)
         self.reset(v_hat_W=v_hat_W, F_hat_W=F_hat_W)
 
     @classmethod
@@ -217,14 +237,6 @@ class ForceObserver:
         self.F_hat_W = _state3("ForceObserver", "F_hat_W", F_hat_W)
         self._v_prev = self.v_hat_W.tolist() if v_W is None else _state3("ForceObserver", "v_W", v_W).tolist()
 
-    def _set_dt(self, dt: float) -> None:
-        dt = _step("ForceObserver", dt)
-        self._dt = dt
-        self._dt_K_F = tuple(dt * k for k in self._K_F)
-        self._dt_K_ve = tuple(dt * k for k in self._K_ve)
-        # backward Euler: e+ = (v+ - v_hat - dt (a_model + F_hat)) / (1 + dt K_ve + dt^2 K_F)
-        self._inv_den = tuple(1.0 / (1.0 + dt * kv + dt * dt * kf) for kv, kf in zip(self._K_ve, self._K_F))
-
     def update(self, v_W, f, R_WB, dt):
         """Advance one step; return ``(v_hat_W, F_hat_W)``, (3,) m/s and (3,) m/s^2.
 
@@ -233,34 +245,13 @@ class ForceObserver:
         R_WB : (3, 3), the attitude with which it was applied (start of the step).
         dt : float, s, length of the step (>= 0).
         """
-        if dt != self._dt:
-            self._set_dt(dt)
+        dt = _step("ForceObserver", dt)
         vx, vy, vz = v_W.tolist() if type(v_W) is np.ndarray else map(float, v_W)
-        if type(R_WB) is not np.ndarray:
-            R_WB = np.asarray(R_WB, dtype=float)
-        s = float(f) / self.m_B
-        ax = s * R_WB.item(0, 2)
-        ay = s * R_WB.item(1, 2)
-        az = s * R_WB.item(2, 2) - frames.GRAVITY
-        hx, hy, hz = self.v_hat_W.tolist()
-        Fx, Fy, Fz = self.F_hat_W.tolist()
-        dt = self._dt
-        kfx, kfy, kfz = self._dt_K_F
-        if self._implicit:
-            nx, ny, nz = self._inv_den
-            ex = (vx - hx - dt * (ax + Fx)) * nx
-            ey = (vy - hy - dt * (ay + Fy)) * ny
-            ez = (vz - hz - dt * (az + Fz)) * nz
-            self.v_hat_W = np.array((vx - ex, vy - ey, vz - ez))
-        else:
-            px, py, pz = self._v_prev
-            ex, ey, ez = px - hx, py - hy, pz - hz
-            kvx, kvy, kvz = self._dt_K_ve
-            self.v_hat_W = np.array(
-                (hx + dt * (ax + Fx) + kvx * ex, hy + dt * (ay + Fy) + kvy * ey, hz + dt * (az + Fz) + kvz * ez)
-            )
-            self._v_prev = (vx, vy, vz)
-        self.F_hat_W = np.array((Fx + kfx * ex, Fy + kfy * ey, Fz + kfz * ez))
+        R_WB = np.asarray(R_WB, dtype=float)
+        state = self._state
+        state[0:3], state[3:6], state[6:9] = self.v_hat_W, self.F_hat_W, self._v_prev
+        force_observer_step(state, 0, self._params, 0, vx, vy, vz, float(f), R_WB.item(0, 2), R_WB.item(1, 2), R_WB.item(2, 2), dt)
+        self.v_hat_W, self.F_hat_W, self._v_prev = state[0:3].copy(), state[3:6].copy(), state[6:9].tolist()
         return self.v_hat_W, self.F_hat_W
 
     def rates(self, v_W, f, R_WB) -> tuple[np.ndarray, np.ndarray]:
@@ -310,10 +301,8 @@ class TorqueObserver:
         if not isinstance(self.gains, TorqueObserverGains):
             raise ConfigError(f"TorqueObserver: gains must be TorqueObserverGains, got {type(gains).__name__}")
         self.integrator = _integrator("TorqueObserver", integrator)
-        self._implicit = integrator == "implicit"
-        self._J = tuple(self.J_B.ravel().tolist())
-        self._J_inv = tuple(np.linalg.inv(self.J_B).ravel().tolist())
-        self._dt = None
+        self._params = torque_observer_params(self.J_B, self.gains, integrator)
+        self._state = np.zeros(TORQUE_STATE_SIZE)
         self.reset(w_hat_B=w_hat_B, T_hat_B=T_hat_B)
 
     @classmethod
@@ -331,30 +320,9 @@ class TorqueObserver:
         self.T_hat_B = _state3("TorqueObserver", "T_hat_B", T_hat_B)
         self._w_prev = self.w_hat_B.tolist() if w_B is None else _state3("TorqueObserver", "w_B", w_B).tolist()
 
-    def _set_dt(self, dt: float) -> None:
-        dt = _step("TorqueObserver", dt)
-        self._dt = dt
-        g = self.gains
-        axes = []
-        for K2, l1, l2, eps in zip(g.K2, g.l1, g.l2, g.eps):
-            a = 1.0 + dt * K2
-            b = 1.0 + dt * l2
-            d = dt * dt * l1 / b
-            # per axis: (dt/b, a eps + d, 4 a eps, 1/(2a), eps, dt l1, 1/b, dt K2, dt l2)
-            axes.append((dt / b, a * eps + d, 4.0 * a * eps, 0.5 / a, eps, dt * l1, 1.0 / b, dt * K2, dt * l2))
-        self._axes = tuple(axes)
-
     def _model_acceleration(self, wx, wy, wz, tx, ty, tz):
         """J^-1 (tau - w x J w), as three floats."""
-        J00, J01, J02, J10, J11, J12, J20, J21, J22 = self._J
-        hx = J00 * wx + J01 * wy + J02 * wz
-        hy = J10 * wx + J11 * wy + J12 * wz
-        hz = J20 * wx + J21 * wy + J22 * wz
-        rx = tx - (wy * hz - wz * hy)
-        ry = ty - (wz * hx - wx * hz)
-        rz = tz - (wx * hy - wy * hx)
-        I00, I01, I02, I10, I11, I12, I20, I21, I22 = self._J_inv
-        return (I00 * rx + I01 * ry + I02 * rz, I10 * rx + I11 * ry + I12 * rz, I20 * rx + I21 * ry + I22 * rz)
+        return _model_acceleration(self._params, 0, wx, wy, wz, tx, ty, tz)
 
     def update(self, w_B, tau_B, dt):
         """Advance one step; return ``(w_hat_B, T_hat_B)``, (3,) rad/s and (3,) rad/s^2.
@@ -364,33 +332,13 @@ class TorqueObserver:
             step, about the base origin, in B.
         dt : float, s, length of the step (>= 0).
         """
-        if dt != self._dt:
-            self._set_dt(dt)
-        dt = self._dt
+        dt = _step("TorqueObserver", dt)
         tx, ty, tz = tau_B.tolist() if type(tau_B) is np.ndarray else map(float, tau_B)
         wx, wy, wz = w_B.tolist() if type(w_B) is np.ndarray else map(float, w_B)
-        if self._implicit:
-            ax, ay, az = self._model_acceleration(wx, wy, wz, tx, ty, tz)
-            hx, hy, hz = self.w_hat_B.tolist()
-            Tx, Ty, Tz = self.T_hat_B.tolist()
-            X, Y, Z = self._axes
-            ex, Tx = _implicit_axis(hx + dt * ax - wx, Tx, X)
-            ey, Ty = _implicit_axis(hy + dt * ay - wy, Ty, Y)
-            ez, Tz = _implicit_axis(hz + dt * az - wz, Tz, Z)
-            self.w_hat_B = np.array((wx + ex, wy + ey, wz + ez))
-            self.T_hat_B = np.array((Tx, Ty, Tz))
-        else:
-            px, py, pz = self._w_prev  # the measurement at the start of the step
-            ax, ay, az = self._model_acceleration(px, py, pz, tx, ty, tz)
-            hx, hy, hz = self.w_hat_B.tolist()
-            Tx, Ty, Tz = self.T_hat_B.tolist()
-            X, Y, Z = self._axes
-            hx, Tx = _explicit_axis(hx, Tx, hx - px, ax, dt, X)
-            hy, Ty = _explicit_axis(hy, Ty, hy - py, ay, dt, Y)
-            hz, Tz = _explicit_axis(hz, Tz, hz - pz, az, dt, Z)
-            self.w_hat_B = np.array((hx, hy, hz))
-            self.T_hat_B = np.array((Tx, Ty, Tz))
-            self._w_prev = (wx, wy, wz)
+        state = self._state
+        state[0:3], state[3:6], state[6:9] = self.w_hat_B, self.T_hat_B, self._w_prev
+        torque_observer_step(state, 0, self._params, 0, wx, wy, wz, tx, ty, tz, dt)
+        self.w_hat_B, self.T_hat_B, self._w_prev = state[0:3].copy(), state[3:6].copy(), state[6:9].tolist()
         return self.w_hat_B, self.T_hat_B
 
     def rates(self, w_B, tau_B) -> tuple[np.ndarray, np.ndarray]:
@@ -404,7 +352,72 @@ class TorqueObserver:
         return dw_hat, dT_hat
 
 
-def _implicit_axis(p: float, T_hat: float, axis: tuple) -> tuple[float, float]:
+# -- the kernels ---------------------------------------------------------------------
+def force_observer_params(m_B: float, gains: ForceObserverGains, integrator: str) -> np.ndarray:
+    """The force observer's parameter block (:data:`FORCE_PARAM_SIZE`)."""
+    return np.array([m_B, *gains.K_ve, *gains.K_F, 1.0 if integrator == "implicit" else 0.0])
+
+
+def torque_observer_params(J_B, gains: TorqueObserverGains, integrator: str) -> np.ndarray:
+    """The torque observer's parameter block (:data:`TORQUE_PARAM_SIZE`)."""
+    J = np.asarray(J_B, dtype=float)
+    return np.array([*J.ravel(), *np.linalg.inv(J).ravel(), *gains.K2, *gains.l1, *gains.l2, *gains.eps,
+                     1.0 if integrator == "implicit" else 0.0])
+
+
+@kernel
+def force_observer_step(x, xo, p, po, vx, vy, vz, f, r02, r12, r22, dt):
+    """One step of eqs 3.7-3.8 (ENU) on the state block ``x[xo:xo+9]`` (module doc).
+
+    p[po:po+8]: parameter block.  (vx, vy, vz) m/s: v_W measured at the end of the
+    step; f N: thrust applied during it; (r02, r12, r22): body z in W at its start
+    (R_WB's last column); dt s.  Backward Euler in closed form (implicit) or forward
+    Euler (the thesis's fixed step)::
+
+        implicit: e+ = (v+ - v_hat - dt (a_model + F_hat)) / (1 + dt K_ve + dt^2 K_F)
+                  v_hat+ = v+ - e+,  F_hat+ = F_hat + dt K_F e+
+        explicit: e = v_prev - v_hat,  v_hat+ = v_hat + dt (a_model + F_hat) + dt K_ve e,
+                  F_hat+ = F_hat + dt K_F e
+    """
+    s = f / p[po]
+    a0 = s * r02
+    a1 = s * r12
+    a2 = s * r22 - GRAVITY
+    measured = (vx, vy, vz)
+    acceleration = (a0, a1, a2)
+    implicit = p[po + 7] != 0.0
+    for i in range(3):
+        h = x[xo + i]
+        F = x[xo + 3 + i]
+        kv = p[po + 1 + i]
+        kf = p[po + 4 + i]
+        v = measured[i]
+        if implicit:
+            e = (v - h - dt * (acceleration[i] + F)) * (1.0 / (1.0 + dt * kv + dt * dt * kf))
+            x[xo + i] = v - e
+        else:
+            e = x[xo + 6 + i] - h
+            x[xo + i] = h + dt * (acceleration[i] + F) + (dt * kv) * e
+            x[xo + 6 + i] = v
+        x[xo + 3 + i] = F + (dt * kf) * e
+
+
+@kernel
+def _model_acceleration(p, po, wx, wy, wz, tx, ty, tz):
+    """J^-1 (tau - w x J w) from the torque parameter block, as three floats."""
+    hx = p[po] * wx + p[po + 1] * wy + p[po + 2] * wz
+    hy = p[po + 3] * wx + p[po + 4] * wy + p[po + 5] * wz
+    hz = p[po + 6] * wx + p[po + 7] * wy + p[po + 8] * wz
+    rx = tx - (wy * hz - wz * hy)
+    ry = ty - (wz * hx - wx * hz)
+    rz = tz - (wx * hy - wy * hx)
+    i = po + 9
+    return (p[i] * rx + p[i + 1] * ry + p[i + 2] * rz, p[i + 3] * rx + p[i + 4] * ry + p[i + 5] * rz,
+            p[i + 6] * rx + p[i + 7] * ry + p[i + 8] * rz)
+
+
+@kernel
+def _implicit_axis(c_p, T_hat, dt, K2, l1, l2, eps):
     """One axis of the backward-Euler torque-observer step, solved exactly.
 
     Unknowns e+ = w_hat+ - w+ and T+: ``a e + d e/(|e| + eps) = c`` with
@@ -414,22 +427,51 @@ def _implicit_axis(p: float, T_hat: float, axis: tuple) -> tuple[float, float]:
     ``a x^2 + (a eps + d - |c|) x - |c| eps = 0`` (computed without cancellation).
     Then ``T+ = (T_hat - dt l1 e/(|e| + eps)) / b``.
     """
-    dt_b, a_eps_d, four_a_eps, half_inv_a, eps, dt_l1, inv_b, _, _ = axis
-    c = p + dt_b * T_hat
+    a = 1.0 + dt * K2
+    b = 1.0 + dt * l2
+    d = dt * dt * l1 / b
+    c = c_p + dt / b * T_hat
     magnitude = c if c >= 0.0 else -c
-    B = a_eps_d - magnitude
-    D = math.sqrt(B * B + four_a_eps * magnitude)
-    x = 2.0 * magnitude * eps / (B + D) if B > 0.0 else (D - B) * half_inv_a
+    B = (a * eps + d) - magnitude
+    D = math.sqrt(B * B + (4.0 * a * eps) * magnitude)
+    x = 2.0 * magnitude * eps / (B + D) if B > 0.0 else (D - B) * (0.5 / a)
     phi = x / (x + eps)
     if c < 0.0:
         x, phi = -x, -phi
-    return x, (T_hat - dt_l1 * phi) * inv_b
+    return x, (T_hat - (dt * l1) * phi) * (1.0 / b)
 
 
-def _explicit_axis(w_hat: float, T_hat: float, e: float, a_model: float, dt: float, axis: tuple):
-    """One axis of the forward-Euler step (the thesis's fixed-step form)."""
-    eps, dt_l1, dt_K2, dt_l2 = axis[4], axis[5], axis[7], axis[8]
-    magnitude = e if e >= 0.0 else -e
-    w_next = w_hat + dt * (a_model + T_hat) - dt_K2 * e
-    T_next = T_hat - dt_l1 * e / (magnitude + eps) - dt_l2 * T_hat
-    return w_next, T_next
+@kernel
+def torque_observer_step(x, xo, p, po, wx, wy, wz, tx, ty, tz, dt):
+    """One step of eqs 3.9-3.10 (plant-model form) on the state block ``x[xo:xo+9]``.
+
+    p[po:po+31]: parameter block.  (wx, wy, wz) rad/s: w_B measured at the end of the
+    step; (tx, ty, tz) N m: body torque applied during it; dt s.  Backward Euler solved
+    per axis in closed form (:func:`_implicit_axis`), or forward Euler::
+
+        e = w_hat - w_prev,  w_hat+ = w_hat + dt (J^-1(tau - w x J w) + T_hat) - dt K2 e,
+        T_hat+ = T_hat - dt l1 e / (|e| + eps) - dt l2 T_hat
+    """
+    implicit = p[po + 30] != 0.0
+    g = po + 18  # K2, l1, l2, eps: 3 each
+    measured = (wx, wy, wz)
+    if implicit:
+        a0, a1, a2 = _model_acceleration(p, po, wx, wy, wz, tx, ty, tz)
+    else:
+        a0, a1, a2 = _model_acceleration(p, po, x[xo + 6], x[xo + 7], x[xo + 8], tx, ty, tz)
+    acceleration = (a0, a1, a2)
+    for i in range(3):
+        h = x[xo + i]
+        T = x[xo + 3 + i]
+        K2, l1, l2, eps = p[g + i], p[g + 3 + i], p[g + 6 + i], p[g + 9 + i]
+        w = measured[i]
+        if implicit:
+            e, T_next = _implicit_axis(h + dt * acceleration[i] - w, T, dt, K2, l1, l2, eps)
+            x[xo + i] = w + e
+        else:
+            e = h - x[xo + 6 + i]
+            magnitude = e if e >= 0.0 else -e
+            x[xo + i] = h + dt * (acceleration[i] + T) - (dt * K2) * e
+            T_next = T - (dt * l1) * e / (magnitude + eps) - (dt * l2) * T
+            x[xo + 6 + i] = w
+        x[xo + 3 + i] = T_next

@@ -23,6 +23,7 @@ import pinocchio as pin
 
 from .. import dynamics
 from ..errors import ConfigError
+from ..jit import kernel
 from ..params import show as _show
 from ..model import RobotModel
 
@@ -126,6 +127,23 @@ def _payload_lever_arms(robot: RobotModel) -> np.ndarray:
     return np.array([np.linalg.norm(tip - data.oMi[j].translation) for j in robot.arm_joint_ids])
 
 
+@kernel
+def joint_pd_law(p, po, n, g, go, q, qo, dq, dqo, ref, rq, rdq, out, oo):
+    """Eq 3.65 with the -Kd sign: ``u = g(q) + Kp (q_ref - q) + Kd (dq_ref - dq)``, N m.
+
+    p[po:po+2n]: Kp (n) N m/rad then Kd (n) N m s/rad.  g[go:go+n]: the arm's gravity
+    torques at q.  q[qo:qo+n] rad, dq[dqo:dqo+n] rad/s: joint angles and rates.
+    ref[rq:rq+n] rad, ref[rdq:rdq+n] rad/s: reference.  Writes out[oo:oo+n].
+    """
+    for i in range(n):
+        out[oo + i] = g[go + i] + p[po + i] * (ref[rq + i] - q[qo + i]) + p[po + n + i] * (ref[rdq + i] - dq[dqo + i])
+
+
+def joint_pd_params(Kp, Kd) -> np.ndarray:
+    """The joint law's parameter block: Kp (n) then Kd (n)."""
+    return np.concatenate([np.asarray(Kp, dtype=float), np.asarray(Kd, dtype=float)])
+
+
 class JointPDController:
     """Joint-space PD with gravity compensation (eq 3.65, correct sign) for a robot's arm.
 
@@ -151,7 +169,7 @@ class JointPDController:
         self.Kd = _expand("Kd", self.gains.Kd, n)
         self.model = robot.model
         self.data = robot.model.createData()
-        self._q_arm = slice(7, robot.nq)
+        self._params = joint_pd_params(self.Kp, self.Kd)
         self._n = n
 
     def gravity(self, q) -> np.ndarray:
@@ -165,12 +183,15 @@ class JointPDController:
         dq_arm (n_arm,) rad/s: joint velocities (``v[6:]``).
         q_ref_arm (n_arm,) rad, dq_ref_arm (n_arm,) rad/s (default 0): reference.
         """
-        u = pin.computeGeneralizedGravity(self.model, self.data, q)[6:]
-        u += self.Kp * np.subtract(q_ref_arm, q[self._q_arm])
-        if dq_ref_arm is None:
-            u -= self.Kd * dq_arm
-        else:
-            u += self.Kd * np.subtract(dq_ref_arm, dq_arm)
+        g = pin.computeGeneralizedGravity(self.model, self.data, q)
+        n = self._n
+        reference = np.zeros(2 * n)
+        reference[:n] = q_ref_arm
+        if dq_ref_arm is not None:
+            reference[n:] = dq_ref_arm
+        u = np.empty(n)
+        joint_pd_law(self._params, 0, n, g, 6, np.asarray(q, dtype=float), 7, np.asarray(dq_arm, dtype=float), 0,
+                     reference, 0, n, u, 0)
         return u
 
 

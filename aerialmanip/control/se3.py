@@ -34,6 +34,7 @@ import numpy as np
 
 from .. import frames
 from ..errors import ConfigError
+from ..jit import kernel
 from ..params import ZERO3 as _ZERO3
 from ..params import floats3 as _floats3
 from ..params import inertia_matrix as _inertia
@@ -135,20 +136,36 @@ class SE3Gains:
         return cls.for_vehicle(robot.base_mass, robot.base_inertia_B, **bandwidths)
 
 
-# -- geometry on Python floats (numpy's per-call cost dominates on 3-vectors) --------------
+# -- the kernel: Lee et al.'s law on floats, compiled (numpy's per-call cost dominates on 3-vectors) --
+SE3_PARAM_SIZE = 22
+"""Parameter block: m_B kg, J_B (9, row-major) kg m^2, k_x (3) N/m, k_v (3) N s/m,
+k_R (3) N m/rad, k_W (3) N m s/rad."""
+SE3_OUT_SIZE = 44
+"""Diagnostics block written by :func:`se3_law`: R_d (9, row-major), R_ref (9), W_d (3),
+dW_d (3), e_R (3), e_W (3), e_x (3), e_v (3), F_des_W (3), w_ref_B (3), cos(angle), singular."""
+
+
+def se3_params(m_B: float, J_B, gains: "SE3Gains") -> np.ndarray:
+    """The SE(3) controller's parameter block (:data:`SE3_PARAM_SIZE`)."""
+    return np.array([m_B, *np.asarray(J_B, dtype=float).ravel(), *gains.k_x, *gains.k_v, *gains.k_R, *gains.k_W])
+
+
+@kernel
 def _frame(zx, zy, zz, hx, hy, hz):
     """Axes x, y completing the unit z-axis with heading h, and ``|z x h|``.
 
-    ``y = z x h / |z x h|``, ``x = y x z``; None when ``|z x h| < HEADING_EPS``.
+    ``y = z x h / |z x h|``, ``x = y x z``.  Returns ``(ok, (xx, xy, xz, yx, yy, yz, n))``;
+    ok is False when ``|z x h| < HEADING_EPS``.
     """
     yx, yy, yz = zy * hz - zz * hy, zz * hx - zx * hz, zx * hy - zy * hx
     n = math.sqrt(yx * yx + yy * yy + yz * yz)
     if n < HEADING_EPS:
-        return None
+        return False, (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, n)
     yx, yy, yz = yx / n, yy / n, yz / n
-    return (yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx, yx, yy, yz, n)
+    return True, (yy * zz - yz * zy, yz * zx - yx * zz, yx * zy - yy * zx, yx, yy, yz, n)
 
 
+@kernel
 def _heading_frame(zx, zy, zz, cos_yaw, sin_yaw):
     """Like :func:`_frame` with ``h = b1_c``, and a fallback when z is (nearly) along b1_c.
 
@@ -156,14 +173,16 @@ def _heading_frame(zx, zy, zz, cos_yaw, sin_yaw):
     of the regular construction as the vehicle pitches from level towards the
     heading, i.e. nose down with b2 = the heading's left.  Returns (axes, singular).
     """
-    axes = _frame(zx, zy, zz, cos_yaw, sin_yaw, 0.0)
-    if axes is not None:
+    ok, axes = _frame(zx, zy, zz, cos_yaw, sin_yaw, 0.0)
+    if ok:
         return axes, False
     down = -1.0 if zx * cos_yaw + zy * sin_yaw > 0.0 else 1.0
-    return _frame(zx, zy, zz, 0.0, 0.0, down), True
+    ok, axes = _frame(zx, zy, zz, 0.0, 0.0, down)
+    return axes, True
 
 
-def _flat_rates(axes, z, c, jerk, snap, cos_yaw, sin_yaw, dyaw, ddyaw):
+@kernel
+def _flat_rates(axes, zx, zy, zz, c, jx, jy, jz, sx, sy, sz, cos_yaw, sin_yaw, dyaw, ddyaw):
     """Body angular velocity and acceleration of ``R = [x y z]`` (flatness, exact for R).
 
     R is the heading frame of the thrust acceleration ``t = c z`` (c = |t|); jerk and
@@ -178,9 +197,6 @@ def _flat_rates(axes, z, c, jerk, snap, cos_yaw, sin_yaw, dyaw, ddyaw):
                           + 2 dyaw w_x z.y_c + ddyaw y.y_c) / x.x_c
     """
     xx, xy, xz, yx, yy, yz, _ = axes
-    zx, zy, zz = z
-    jx, jy, jz = jerk
-    sx, sy, sz = snap
     xc_x, yc_y = xx * cos_yaw + xy * sin_yaw, yy * cos_yaw - yx * sin_yaw  # x.x_c, y.y_c
     xc_z, yc_x, yc_z = zx * cos_yaw + zy * sin_yaw, xy * cos_yaw - xx * sin_yaw, zy * cos_yaw - zx * sin_yaw
     wx = -(yx * jx + yy * jy + yz * jz) / c
@@ -192,31 +208,102 @@ def _flat_rates(axes, z, c, jerk, snap, cos_yaw, sin_yaw, dyaw, ddyaw):
     az = wx * wy + (
         (wy * wz + ax) * xc_z - 2.0 * dyaw * (wz * yc_x - wx * yc_z) + ddyaw * yc_y
     ) / xc_x
-    return (wx, wy, wz), (ax, ay, az)
+    return wx, wy, wz, ax, ay, az
 
 
-def _reference_attitude(t, jerk, snap, yaw3):
-    """(R_ref rows, W_d, dW_d, singular) of the thrust acceleration t (3-tuple) and yaw."""
-    tx, ty, tz = t
-    c = math.sqrt(tx * tx + ty * ty + tz * tz)
-    yaw, dyaw, ddyaw = yaw3
-    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
-    if c < THRUST_EPS:  # free fall: no thrust direction, no attitude to follow
-        z = (0.0, 0.0, 1.0)
-    else:
-        z = (tx / c, ty / c, tz / c)
-    axes, singular = _heading_frame(z[0], z[1], z[2], cos_yaw, sin_yaw)
-    if singular or c < THRUST_EPS:
-        rates = (_ZERO3, _ZERO3)  # the heading frame is not differentiable here
-    else:
-        rates = _flat_rates(axes, z, c, jerk, snap, cos_yaw, sin_yaw, dyaw, ddyaw)
-    return _rows(axes, z), rates[0], rates[1], singular or c < THRUST_EPS
-
-
-def _rows(axes, z):
+@kernel
+def _rows(axes, zx, zy, zz):
     """The rotation [x y z] as a row-major 9-tuple."""
     xx, xy, xz, yx, yy, yz, _ = axes
-    return (xx, yx, z[0], xy, yy, z[1], xz, yz, z[2])
+    return (xx, yx, zx, xy, yy, zy, xz, yz, zz)
+
+
+@kernel
+def reference_attitude_kernel(tx, ty, tz, jx, jy, jz, sx, sy, sz, yaw, dyaw, ddyaw):
+    """(R_ref row-major 9-tuple, W_d (3), dW_d (3), singular) of the thrust acceleration t and yaw."""
+    c = math.sqrt(tx * tx + ty * ty + tz * tz)
+    cos_yaw, sin_yaw = math.cos(yaw), math.sin(yaw)
+    if c < THRUST_EPS:  # free fall: no thrust direction, no attitude to follow
+        zx, zy, zz = 0.0, 0.0, 1.0
+    else:
+        zx, zy, zz = tx / c, ty / c, tz / c
+    axes, singular = _heading_frame(zx, zy, zz, cos_yaw, sin_yaw)
+    if singular or c < THRUST_EPS:
+        rates = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0)  # the heading frame is not differentiable here
+    else:
+        rates = _flat_rates(axes, zx, zy, zz, c, jx, jy, jz, sx, sy, sz, cos_yaw, sin_yaw, dyaw, ddyaw)
+    return _rows(axes, zx, zy, zz), (rates[0], rates[1], rates[2]), (rates[3], rates[4], rates[5]), singular or c < THRUST_EPS
+
+
+@kernel
+def se3_law(y, yo, p, po, px, py, pz, vx, vy, vz, R, wx, wy, wz, ref, ro, yaw, dyaw, ddyaw, Fx, Fy, Fz, Tx, Ty, Tz):
+    """Thrust f (N, >= 0) and moment M_B (N m, B) of the SE(3) law (module doc).
+
+    p[po:]: parameter block (:data:`SE3_PARAM_SIZE`).  (px, py, pz) m, (vx, vy, vz) m/s:
+    position and velocity, W.  R: R_WB as a row-major 9-tuple.  (wx, wy, wz) rad/s:
+    w_B.  ref[ro:ro+15]: the position reference and its derivatives to snap, row by
+    row (5 x 3), W.  yaw, dyaw, ddyaw: heading reference, rad/s^k.  (Fx, Fy, Fz)
+    m/s^2, W and (Tx, Ty, Tz) rad/s^2, B: disturbances to compensate.  Writes the
+    diagnostics block ``y[yo:yo+44]`` (:data:`SE3_OUT_SIZE`).  Returns (f, Mx, My, Mz).
+    """
+    r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
+    m = p[po]
+    # feed-forward thrust acceleration (m/s^2): what R_ref, W_d and dW_d are built from
+    t0, t1, t2 = ref[ro + 6] - Fx, ref[ro + 7] - Fy, ref[ro + 8] + GRAVITY - Fz
+    ex, ey, ez = px - ref[ro], py - ref[ro + 1], pz - ref[ro + 2]
+    evx, evy, evz = vx - ref[ro + 3], vy - ref[ro + 4], vz - ref[ro + 5]
+    k = po + 10
+    Dx = m * t0 - p[k] * ex - p[k + 3] * evx
+    Dy = m * t1 - p[k + 1] * ey - p[k + 4] * evy
+    Dz = m * t2 - p[k + 2] * ez - p[k + 5] * evz
+    f = Dx * r02 + Dy * r12 + Dz * r22
+    f = f if f > 0.0 else 0.0  # rotors cannot pull
+    # R_d from F_des and the yaw
+    n = math.sqrt(Dx * Dx + Dy * Dy + Dz * Dz)
+    if n > THRUST_EPS:
+        zx, zy, zz = Dx / n, Dy / n, Dz / n
+    else:  # no force asked: keep the thrust axis
+        zx, zy, zz = r02, r12, r22
+    axes, singular_d = _heading_frame(zx, zy, zz, math.cos(yaw), math.sin(yaw))
+    Rd = _rows(axes, zx, zy, zz)
+    Rref, Wd, dWd, singular_ref = reference_attitude_kernel(
+        t0, t1, t2, ref[ro + 9], ref[ro + 10], ref[ro + 11], ref[ro + 12], ref[ro + 13], ref[ro + 14], yaw, dyaw, ddyaw)
+    d00, d01, d02, d10, d11, d12, d20, d21, d22 = Rd
+    # E = R_d^T R, E_ij = (column i of R_d) . (column j of R)
+    E00 = d00 * r00 + d10 * r10 + d20 * r20
+    E01 = d00 * r01 + d10 * r11 + d20 * r21
+    E02 = d00 * r02 + d10 * r12 + d20 * r22
+    E10 = d01 * r00 + d11 * r10 + d21 * r20
+    E11 = d01 * r01 + d11 * r11 + d21 * r21
+    E12 = d01 * r02 + d11 * r12 + d21 * r22
+    E20 = d02 * r00 + d12 * r10 + d22 * r20
+    E21 = d02 * r01 + d12 * r11 + d22 * r21
+    E22 = d02 * r02 + d12 * r12 + d22 * r22
+    eRx, eRy, eRz = 0.5 * (E21 - E12), 0.5 * (E02 - E20), 0.5 * (E10 - E01)
+    a, b, c = Wd  # u = R^T R_d W_d = E^T W_d, and d = E^T dW_d
+    ux, uy, uz = E00 * a + E10 * b + E20 * c, E01 * a + E11 * b + E21 * c, E02 * a + E12 * b + E22 * c
+    a, b, c = dWd
+    dx, dy, dz = E00 * a + E10 * b + E20 * c, E01 * a + E11 * b + E21 * c, E02 * a + E12 * b + E22 * c
+    eWx, eWy, eWz = wx - ux, wy - uy, wz - uz
+    # J (w x u - R^T R_d dW_d + T_hat) and w x J w
+    gx, gy, gz = wy * uz - wz * uy - dx + Tx, wz * ux - wx * uz - dy + Ty, wx * uy - wy * ux - dz + Tz
+    j = po + 1
+    J00, J01, J02, J10, J11, J12, J20, J21, J22 = (p[j], p[j + 1], p[j + 2], p[j + 3], p[j + 4], p[j + 5],
+                                                   p[j + 6], p[j + 7], p[j + 8])
+    hx, hy, hz = J00 * wx + J01 * wy + J02 * wz, J10 * wx + J11 * wy + J12 * wz, J20 * wx + J21 * wy + J22 * wz
+    k = po + 16
+    Mx = -p[k] * eRx - p[k + 3] * eWx + (wy * hz - wz * hy) - (J00 * gx + J01 * gy + J02 * gz)
+    My = -p[k + 1] * eRy - p[k + 4] * eWy + (wz * hx - wx * hz) - (J10 * gx + J11 * gy + J12 * gz)
+    Mz = -p[k + 2] * eRz - p[k + 5] * eWz + (wx * hy - wy * hx) - (J20 * gx + J21 * gy + J22 * gz)
+    for i in range(9):
+        y[yo + i] = Rd[i]
+        y[yo + 9 + i] = Rref[i]
+    for i, value in enumerate((Wd[0], Wd[1], Wd[2], dWd[0], dWd[1], dWd[2], eRx, eRy, eRz, eWx, eWy, eWz,
+                               ex, ey, ez, evx, evy, evz, Dx, Dy, Dz, ux, uy, uz)):
+        y[yo + 18 + i] = value
+    y[yo + 42] = 0.5 * (E00 + E11 + E22 - 1.0)
+    y[yo + 43] = 1.0 if (singular_d or singular_ref) else 0.0
+    return f, Mx, My, Mz
 
 
 def _yaw3(yaw_ref):
@@ -247,6 +334,11 @@ def attitude_error_deg(R_WB, R_d) -> float:
     return math.degrees(math.atan2(sin, 0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0)))  # atan2: exact near 0 and 180
 
 
+def _reference_row(p_ref) -> np.ndarray:
+    """The (5, 3) position reference (missing rows 0) as the kernel's 15 floats, row by row."""
+    return np.array(_rows5(p_ref), dtype=float).ravel()
+
+
 def reference_attitude(p_ref, yaw_ref, F_hat_W=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``(R_ref (3, 3), W_ref_B (3,) rad/s, dW_ref_B (3,) rad/s^2)`` of a reference by flatness.
 
@@ -258,8 +350,8 @@ def reference_attitude(p_ref, yaw_ref, F_hat_W=None) -> tuple[np.ndarray, np.nda
     rows = _rows5(p_ref)
     Fx, Fy, Fz = _ZERO3 if F_hat_W is None else _floats3(F_hat_W)
     ax, ay, az = rows[2]
-    t = (ax - Fx, ay - Fy, az + GRAVITY - Fz)
-    R, W, dW, _ = _reference_attitude(t, rows[3], rows[4], _yaw3(yaw_ref))
+    (jx, jy, jz), (sx, sy, sz) = rows[3], rows[4]
+    R, W, dW, _ = reference_attitude_kernel(ax - Fx, ay - Fy, az + GRAVITY - Fz, jx, jy, jz, sx, sy, sz, *_yaw3(yaw_ref))
     return np.array(R).reshape(3, 3), np.array(W), np.array(dW)
 
 
@@ -270,10 +362,10 @@ class SE3Controller:
     m^2, B; gains : :class:`SE3Gains` (default: ``SE3Gains.for_vehicle(m_B, J_B)``,
     which for the shipped vehicle equals ``SE3Gains()``).
 
-    After each :meth:`update`: ``R_d``, ``R_ref``, ``W_d``, ``dW_d``, ``e_R``, ``e_W``,
-    ``e_x``, ``e_v``, ``F_des_W``, ``w_ref_B`` (= R^T R_d W_d, the logged angular-velocity
-    reference), ``attitude_error_deg`` and ``singular`` (the heading frame of R_d or
-    R_ref hit its fallback) describe the last step.
+    A facade over :func:`se3_law`.  After each :meth:`update`: ``R_d``, ``R_ref``,
+    ``W_d``, ``dW_d``, ``e_R``, ``e_W``, ``e_x``, ``e_v``, ``F_des_W``, ``w_ref_B``
+    (= R^T R_d W_d, the logged angular-velocity reference), ``attitude_error_deg`` and
+    ``singular`` (the heading frame of R_d or R_ref hit its fallback) describe the last step.
     """
 
     def __init__(self, m_B: float, J_B, gains: SE3Gains | None = None):
@@ -282,9 +374,8 @@ class SE3Controller:
         self.gains = SE3Gains.for_vehicle(self.m_B, self.J_B) if gains is None else gains
         if not isinstance(self.gains, SE3Gains):
             raise ConfigError(f"SE3Controller: gains must be SE3Gains, got {type(gains).__name__}")
-        self._J = tuple(self.J_B.ravel().tolist())
-        g = self.gains  # frozen: safe to unpack once
-        self._kx, self._kv, self._kR, self._kW = g.k_x, g.k_v, g.k_R, g.k_W
+        self._params = se3_params(self.m_B, self.J_B, self.gains)
+        self._y = np.zeros(SE3_OUT_SIZE)
         self.reset()
 
     @classmethod
@@ -294,12 +385,11 @@ class SE3Controller:
 
     def reset(self) -> None:
         """Forget the last step: level references, zero errors."""
-        identity = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
-        self._Rd = self._Rref = identity
-        self._Wd = self._dWd = self._eR = self._eW = self._ex = self._ev = self._wref = _ZERO3
-        self._Fdes = (0.0, 0.0, self.m_B * GRAVITY)
-        self._cos_angle = 1.0
-        self.singular = False
+        self._y[:] = 0.0
+        identity = np.eye(3).ravel()
+        self._y[0:9] = self._y[9:18] = identity
+        self._y[38] = self.m_B * GRAVITY  # F_des_W at hover
+        self._y[42] = 1.0
 
     def update(self, p_WB, v_W, R_WB, w_B, p_ref, yaw_ref, F_hat_W=None, T_hat_B=None):
         """Return ``(f, M_B)``: thrust along body z (float, N, >= 0) and moment (3,) N m, B.
@@ -310,131 +400,71 @@ class SE3Controller:
         yaw, rad, and its derivatives (a number: yaw only).  F_hat_W (3,) m/s^2 and
         T_hat_B (3,) rad/s^2: disturbance estimates to compensate (default 0).
         """
-        px, py, pz = _floats3(p_WB)
-        vx, vy, vz = _floats3(v_W)
-        wx, wy, wz = _floats3(w_B)
-        R = R_WB.tolist() if type(R_WB) is np.ndarray else np.asarray(R_WB, dtype=float).tolist()
-        (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R
-        P, V, A, jerk, snap = _rows5(p_ref)
-        yaw3 = _yaw3(yaw_ref)
-        Fx, Fy, Fz = _ZERO3 if F_hat_W is None else _floats3(F_hat_W)
-        # feed-forward thrust acceleration (m/s^2): what R_ref, W_d and dW_d are built from
-        t = (A[0] - Fx, A[1] - Fy, A[2] + GRAVITY - Fz)
-        ex, ey, ez = px - P[0], py - P[1], pz - P[2]
-        evx, evy, evz = vx - V[0], vy - V[1], vz - V[2]
-        (kxx, kxy, kxz), (kvx, kvy, kvz) = self._kx, self._kv
-        m = self.m_B
-        Dx = m * t[0] - kxx * ex - kvx * evx
-        Dy = m * t[1] - kxy * ey - kvy * evy
-        Dz = m * t[2] - kxz * ez - kvz * evz
-        f = Dx * r02 + Dy * r12 + Dz * r22
-        f = f if f > 0.0 else 0.0  # rotors cannot pull
-        Rd, singular_d = self._desired_attitude(Dx, Dy, Dz, (r02, r12, r22), yaw3)
-        Rref, Wd, dWd, singular_ref = _reference_attitude(t, jerk, snap, yaw3)
-        M = self._moment(Rd, (r00, r01, r02, r10, r11, r12, r20, r21, r22), (wx, wy, wz), Wd, dWd, T_hat_B)
-        self._Rd, self._Rref, self._Wd, self._dWd = Rd, Rref, Wd, dWd
-        self._ex, self._ev, self._Fdes = (ex, ey, ez), (evx, evy, evz), (Dx, Dy, Dz)
-        self.singular = singular_d or singular_ref
-        return f, M
+        R = tuple(np.asarray(R_WB, dtype=float).ravel().tolist())
+        F = _ZERO3 if F_hat_W is None else _floats3(F_hat_W)
+        T = _ZERO3 if T_hat_B is None else _floats3(T_hat_B)
+        f, Mx, My, Mz = se3_law(self._y, 0, self._params, 0, *_floats3(p_WB), *_floats3(v_W), R, *_floats3(w_B),
+                                _reference_row(p_ref), 0, *_yaw3(yaw_ref), *F, *T)
+        return f, np.array((Mx, My, Mz))
 
-    def _desired_attitude(self, Dx, Dy, Dz, b3, yaw3):
-        """R_d (row-major 9-tuple) from F_des and the yaw; singular flag."""
-        n = math.sqrt(Dx * Dx + Dy * Dy + Dz * Dz)
-        z = (Dx / n, Dy / n, Dz / n) if n > THRUST_EPS else b3  # no force asked: keep the thrust axis
-        yaw = yaw3[0]
-        axes, singular = _heading_frame(z[0], z[1], z[2], math.cos(yaw), math.sin(yaw))
-        return _rows(axes, z), singular
-
-    def _moment(self, Rd, R, w, Wd, dWd, T_hat_B):
-        """M_B from the attitude errors (Lee et al.'s eq. 16 with the -J T_hat_B compensation)."""
-        d00, d01, d02, d10, d11, d12, d20, d21, d22 = Rd
-        r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
-        # E = R_d^T R, E_ij = (column i of R_d) . (column j of R)
-        E00 = d00 * r00 + d10 * r10 + d20 * r20
-        E01 = d00 * r01 + d10 * r11 + d20 * r21
-        E02 = d00 * r02 + d10 * r12 + d20 * r22
-        E10 = d01 * r00 + d11 * r10 + d21 * r20
-        E11 = d01 * r01 + d11 * r11 + d21 * r21
-        E12 = d01 * r02 + d11 * r12 + d21 * r22
-        E20 = d02 * r00 + d12 * r10 + d22 * r20
-        E21 = d02 * r01 + d12 * r11 + d22 * r21
-        E22 = d02 * r02 + d12 * r12 + d22 * r22
-        eRx, eRy, eRz = 0.5 * (E21 - E12), 0.5 * (E02 - E20), 0.5 * (E10 - E01)
-        a, b, c = Wd  # u = R^T R_d W_d = E^T W_d, and d = E^T dW_d
-        ux, uy, uz = E00 * a + E10 * b + E20 * c, E01 * a + E11 * b + E21 * c, E02 * a + E12 * b + E22 * c
-        a, b, c = dWd
-        dx, dy, dz = E00 * a + E10 * b + E20 * c, E01 * a + E11 * b + E21 * c, E02 * a + E12 * b + E22 * c
-        wx, wy, wz = w
-        eWx, eWy, eWz = wx - ux, wy - uy, wz - uz
-        Tx, Ty, Tz = _ZERO3 if T_hat_B is None else _floats3(T_hat_B)
-        # J (w x u - R^T R_d dW_d + T_hat) and w x J w
-        gx, gy, gz = wy * uz - wz * uy - dx + Tx, wz * ux - wx * uz - dy + Ty, wx * uy - wy * ux - dz + Tz
-        J00, J01, J02, J10, J11, J12, J20, J21, J22 = self._J
-        hx, hy, hz = J00 * wx + J01 * wy + J02 * wz, J10 * wx + J11 * wy + J12 * wz, J20 * wx + J21 * wy + J22 * wz
-        (kRx, kRy, kRz), (kWx, kWy, kWz) = self._kR, self._kW
-        self._eR, self._eW, self._wref = (eRx, eRy, eRz), (eWx, eWy, eWz), (ux, uy, uz)
-        self._cos_angle = 0.5 * (E00 + E11 + E22 - 1.0)
-        return np.array(
-            (
-                -kRx * eRx - kWx * eWx + (wy * hz - wz * hy) - (J00 * gx + J01 * gy + J02 * gz),
-                -kRy * eRy - kWy * eWy + (wz * hx - wx * hz) - (J10 * gx + J11 * gy + J12 * gz),
-                -kRz * eRz - kWz * eWz + (wx * hy - wy * hx) - (J20 * gx + J21 * gy + J22 * gz),
-            )
-        )
+    @property
+    def singular(self) -> bool:
+        """The heading frame of R_d or R_ref hit its fallback at the last step."""
+        return bool(self._y[43])
 
     # -- the last step, as arrays (built on access: update allocates only M_B) ----------------
     @property
     def R_d(self) -> np.ndarray:
         """Desired attitude (3, 3) of the last step."""
-        return np.array(self._Rd).reshape(3, 3)
+        return self._y[0:9].reshape(3, 3).copy()
 
     @property
     def R_ref(self) -> np.ndarray:
         """Feed-forward reference attitude (3, 3): R_d at zero tracking error."""
-        return np.array(self._Rref).reshape(3, 3)
+        return self._y[9:18].reshape(3, 3).copy()
 
     @property
     def W_d(self) -> np.ndarray:
         """Desired angular velocity (3,) rad/s, in the R_d (= R_ref) frame."""
-        return np.array(self._Wd)
+        return self._y[18:21].copy()
 
     @property
     def dW_d(self) -> np.ndarray:
         """Desired angular acceleration (3,) rad/s^2, in the R_d (= R_ref) frame."""
-        return np.array(self._dWd)
+        return self._y[21:24].copy()
 
     @property
     def e_R(self) -> np.ndarray:
         """Attitude error (3,), vee(R_d^T R - R^T R_d) / 2 (= sin(angle) * axis), B."""
-        return np.array(self._eR)
+        return self._y[24:27].copy()
 
     @property
     def e_W(self) -> np.ndarray:
         """Angular-velocity error (3,) rad/s, w_B - R^T R_d W_d, B."""
-        return np.array(self._eW)
+        return self._y[27:30].copy()
 
     @property
     def e_x(self) -> np.ndarray:
         """Position error (3,) m, p_WB - p_ref_W."""
-        return np.array(self._ex)
+        return self._y[30:33].copy()
 
     @property
     def e_v(self) -> np.ndarray:
         """Velocity error (3,) m/s, v_W - v_ref_W."""
-        return np.array(self._ev)
+        return self._y[33:36].copy()
 
     @property
     def F_des_W(self) -> np.ndarray:
         """Desired thrust vector (3,) N, W."""
-        return np.array(self._Fdes)
+        return self._y[36:39].copy()
 
     @property
     def w_ref_B(self) -> np.ndarray:
         """R^T R_d W_d (3,) rad/s, B: the angular-velocity reference the simulator logs."""
-        return np.array(self._wref)
+        return self._y[39:42].copy()
 
     @property
     def attitude_error_deg(self) -> float:
         """Angle between R and R_d at the last step, deg (from e_R and tr(R_d^T R))."""
-        sx, sy, sz = self._eR
-        return math.degrees(math.atan2(math.sqrt(sx * sx + sy * sy + sz * sz), self._cos_angle))
+        sx, sy, sz = self._y[24:27].tolist()
+        return math.degrees(math.atan2(math.sqrt(sx * sx + sy * sy + sz * sz), float(self._y[42])))

@@ -20,6 +20,7 @@ import numpy as np
 
 from .. import frames
 from ..errors import ConfigError
+from ..jit import kernel
 from ..params import ZERO3 as _ZERO3
 from ..params import positive_number
 from ..params import floats3 as _floats3
@@ -95,6 +96,58 @@ class AngularVelocityGains:
         return cls()
 
 
+GRAVITY = frames.GRAVITY
+
+THRUST_PARAM_SIZE = 11
+"""Thrust-law parameter block: m_B kg, Kp (3) 1/s^2 and Kv (3) 1/s (zero on uncontrolled
+axes), S (3) (1.0 on controlled axes), norm (1.0: eq 3.5's norm; 0.0: projection)."""
+RATE_PARAM_SIZE = 12
+"""Rate-law parameter block: K1 (3) 1/s, J_B (9, row-major) kg m^2."""
+
+
+@kernel
+def thrust_law(p, po, px, py, pz, vx, vy, vz, r02, r12, r22, rx, ry, rz, ux, uy, uz, ax, ay, az, Fx, Fy, Fz):
+    """Eq 3.5 in ENU (:class:`ThrustController`): returns (f N, c_x, c_y, c_z m/s^2).
+
+    p[po:po+11]: parameter block.  (px, py, pz) m, (vx, vy, vz) m/s: position and
+    velocity, W.  (r02, r12, r22): body z in W.  (rx, ry, rz) m, (ux, uy, uz) m/s,
+    (ax, ay, az) m/s^2: reference.  (Fx, Fy, Fz) m/s^2: disturbance estimate.
+    c = a_cmd_W; F_des_W = m_B c.
+    """
+    m = p[po]
+    cx = -p[po + 4] * (vx - ux) - p[po + 1] * (px - rx) + p[po + 7] * ax - Fx
+    cy = -p[po + 5] * (vy - uy) - p[po + 2] * (py - ry) + p[po + 8] * ay - Fy
+    cz = GRAVITY - p[po + 6] * (vz - uz) - p[po + 3] * (pz - rz) + p[po + 9] * az - Fz
+    along = cx * r02 + cy * r12 + cz * r22
+    if along <= 0.0:
+        return 0.0, cx, cy, cz
+    if p[po + 10] != 0.0:
+        return m * math.sqrt(cx * cx + cy * cy + cz * cz), cx, cy, cz
+    return m * along, cx, cy, cz
+
+
+@kernel
+def rate_law(p, po, wx, wy, wz, rx, ry, rz, dx, dy, dz, Tx, Ty, Tz, fx, fy, fz):
+    """Eq 3.6 (:class:`AngularVelocityController`): returns tau_B (3 floats, N m).
+
+    p[po:po+12]: parameter block.  (wx, wy, wz): measured w_B; (rx, ry, rz),
+    (dx, dy, dz): reference and its rate; (Tx, Ty, Tz): T_hat_B; (fx, fy, fz): the
+    angular velocity fed back (w_hat_B in the thesis, or w_B).
+    """
+    ux = -p[po] * (fx - rx) + dx - Tx
+    uy = -p[po + 1] * (fy - ry) + dy - Ty
+    uz = -p[po + 2] * (fz - rz) + dz - Tz
+    j = po + 3
+    J00, J01, J02, J10, J11, J12, J20, J21, J22 = (p[j], p[j + 1], p[j + 2], p[j + 3], p[j + 4], p[j + 5],
+                                                   p[j + 6], p[j + 7], p[j + 8])
+    hx = J00 * wx + J01 * wy + J02 * wz
+    hy = J10 * wx + J11 * wy + J12 * wz
+    hz = J20 * wx + J21 * wy + J22 * wz
+    return (J00 * ux + J01 * uy + J02 * uz + (wy * hz - wz * hy),
+            J10 * ux + J11 * uy + J12 * uz + (wz * hx - wx * hz),
+            J20 * ux + J21 * uy + J22 * uz + (wx * hy - wy * hx))
+
+
 class ThrustController:
     """Thrust magnitude from position errors, eq 3.5 in ENU.
 
@@ -133,9 +186,7 @@ class ThrustController:
             raise ConfigError(f"ThrustController: thrust_mode must be one of {THRUST_MODES}, got {thrust_mode!r}")
         self.thrust_mode = thrust_mode
         self._norm = thrust_mode == "norm"
-        self._Kp = tuple(k if on else 0.0 for k, on in zip(self.gains.Kp, self.axes))
-        self._Kv = tuple(k if on else 0.0 for k, on in zip(self.gains.Kv, self.axes))
-        self._S = tuple(1.0 if on else 0.0 for on in self.axes)
+        self._params = thrust_params(self.m_B, self.gains, self.axes, thrust_mode)
 
     @classmethod
     def for_robot(cls, robot, gains: PositionGains | None = None, **options) -> ThrustController:
@@ -150,28 +201,28 @@ class ThrustController:
         p_ref_W (3,) m, v_ref_W (3,) m/s, a_ref_W (3,) m/s^2: reference (v, a default 0).
         F_hat_W (3,) m/s^2: disturbance estimate per unit m_B (default 0).
         """
-        px, py, pz = _floats3(p_WB)
-        vx, vy, vz = _floats3(v_W)
-        rx, ry, rz = _floats3(p_ref_W)
-        ux, uy, uz = _ZERO3 if v_ref_W is None else _floats3(v_ref_W)
-        ax, ay, az = _ZERO3 if a_ref_W is None else _floats3(a_ref_W)
-        Fx, Fy, Fz = _ZERO3 if F_hat_W is None else _floats3(F_hat_W)
-        kpx, kpy, kpz = self._Kp
-        kvx, kvy, kvz = self._Kv
-        sx, sy, sz = self._S
-        cx = -kvx * (vx - ux) - kpx * (px - rx) + sx * ax - Fx
-        cy = -kvy * (vy - uy) - kpy * (py - ry) + sy * ay - Fy
-        cz = frames.GRAVITY - kvz * (vz - uz) - kpz * (pz - rz) + sz * az - Fz
+        v_ref = _ZERO3 if v_ref_W is None else _floats3(v_ref_W)
+        a_ref = _ZERO3 if a_ref_W is None else _floats3(a_ref_W)
+        F = _ZERO3 if F_hat_W is None else _floats3(F_hat_W)
+        R_WB = np.asarray(R_WB, dtype=float)
+        f, cx, cy, cz = thrust_law(self._params, 0, *_floats3(p_WB), *_floats3(v_W), R_WB.item(0, 2), R_WB.item(1, 2),
+                                   R_WB.item(2, 2), *_floats3(p_ref_W), *v_ref, *a_ref, *F)
         m = self.m_B
-        F_des_W = np.array((m * cx, m * cy, m * cz))
-        if type(R_WB) is not np.ndarray:
-            R_WB = np.asarray(R_WB, dtype=float)
-        along = cx * R_WB.item(0, 2) + cy * R_WB.item(1, 2) + cz * R_WB.item(2, 2)
-        if along <= 0.0:
-            return 0.0, F_des_W
-        if self._norm:
-            return m * math.sqrt(cx * cx + cy * cy + cz * cz), F_des_W
-        return m * along, F_des_W
+        return f, np.array((m * cx, m * cy, m * cz))
+
+
+def thrust_params(m_B: float, gains: PositionGains, axes, thrust_mode: str) -> np.ndarray:
+    """The thrust law's parameter block (:data:`THRUST_PARAM_SIZE`)."""
+    axes = _axes_mask(axes)
+    Kp = [k if on else 0.0 for k, on in zip(gains.Kp, axes)]
+    Kv = [k if on else 0.0 for k, on in zip(gains.Kv, axes)]
+    S = [1.0 if on else 0.0 for on in axes]
+    return np.array([m_B, *Kp, *Kv, *S, 1.0 if thrust_mode == "norm" else 0.0])
+
+
+def rate_params(J_B, gains: AngularVelocityGains) -> np.ndarray:
+    """The rate law's parameter block (:data:`RATE_PARAM_SIZE`)."""
+    return np.array([*gains.K1, *np.asarray(J_B, dtype=float).ravel()])
 
 
 class AngularVelocityController:
@@ -202,8 +253,7 @@ class AngularVelocityController:
         if not isinstance(self.gains, AngularVelocityGains):
             kind = type(gains).__name__
             raise ConfigError(f"AngularVelocityController: gains must be AngularVelocityGains, got {kind}")
-        self._J = tuple(J.ravel().tolist())
-        self._K1 = self.gains.K1
+        self._params = rate_params(J, self.gains)
 
     @classmethod
     def for_robot(cls, robot, gains: AngularVelocityGains | None = None) -> AngularVelocityController:
@@ -218,26 +268,11 @@ class AngularVelocityController:
         estimate (default 0).  w_hat_B (3,) rad/s: observer estimate fed back instead of
         w_B (the thesis's choice), default None (feed back w_B).
         """
-        wx, wy, wz = _floats3(w_B)
-        rx, ry, rz = _floats3(w_ref_B)
-        dx, dy, dz = _ZERO3 if dw_ref_B is None else _floats3(dw_ref_B)
-        Tx, Ty, Tz = _ZERO3 if T_hat_B is None else _floats3(T_hat_B)
-        fx, fy, fz = (wx, wy, wz) if w_hat_B is None else _floats3(w_hat_B)
-        k1x, k1y, k1z = self._K1
-        ux = -k1x * (fx - rx) + dx - Tx
-        uy = -k1y * (fy - ry) + dy - Ty
-        uz = -k1z * (fz - rz) + dz - Tz
-        J00, J01, J02, J10, J11, J12, J20, J21, J22 = self._J
-        hx = J00 * wx + J01 * wy + J02 * wz
-        hy = J10 * wx + J11 * wy + J12 * wz
-        hz = J20 * wx + J21 * wy + J22 * wz
-        return np.array(
-            (
-                J00 * ux + J01 * uy + J02 * uz + (wy * hz - wz * hy),
-                J10 * ux + J11 * uy + J12 * uz + (wz * hx - wx * hz),
-                J20 * ux + J21 * uy + J22 * uz + (wx * hy - wy * hx),
-            )
-        )
+        w = _floats3(w_B)
+        dw_ref = _ZERO3 if dw_ref_B is None else _floats3(dw_ref_B)
+        T = _ZERO3 if T_hat_B is None else _floats3(T_hat_B)
+        fed_back = w if w_hat_B is None else _floats3(w_hat_B)
+        return np.array(rate_law(self._params, 0, *w, *_floats3(w_ref_B), *dw_ref, *T, *fed_back))
 
 
 def _axes_mask(axes) -> tuple[bool, bool, bool]:

@@ -12,6 +12,11 @@ RK4
     start, where ``dtheta/dt = Jexp(theta)^-1 v``.  The free-flyer block of
     ``Jexp^-1`` is ``pin.Jlog6(pin.exp6(theta))``; arm joints are Euclidean.  Four
     ``pin.aba`` per step, fourth order on the manifold.
+
+The vector glue between the Pinocchio calls stays numpy: numba glue kernels measured
+slower here (each returns new arrays, and boxing them costs more than the numpy op;
+benchmarks/bench_step.py).  With a compiled stack, the simulator's semi-implicit
+Euler runs compiled end to end instead (:func:`aerialmanip.stack.compiled.euler_advance`).
 """
 
 from __future__ import annotations

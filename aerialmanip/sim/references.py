@@ -5,7 +5,23 @@ from __future__ import annotations
 import numpy as np
 
 from ..stack.contract import ReferenceSample
+from ..stack.layout import pack_reference, reference_size
 from .scenario import References
+
+
+def fill_references(source, times: np.ndarray, n_arm: int) -> np.ndarray:
+    """Packed reference rows (len(times), reference_size(n_arm)) of any ReferenceSource.
+
+    Uses the source's vectorised ``fill(times)`` where it has one; otherwise samples
+    it at each time.
+    """
+    fill = getattr(source, "fill", None)
+    if fill is not None:
+        return fill(times)
+    rows = np.zeros((len(times), reference_size(n_arm)))
+    for row, t in zip(rows, times):
+        pack_reference(source.sample(float(t)), row)
+    return rows
 
 
 class ScenarioReferences:

@@ -32,13 +32,17 @@ import pinocchio as pin
 from .. import __version__, frames
 from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
+from ..stack.compiled import CompiledStack, arm_tick, euler_advance, stack_tick
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
+from ..stack.layout import R_ARM, R_P, pack_reference, reference_size
 from .integrators import make_integrator
 from .result import ExitStatus, SimResult
-from .references import ScenarioReferences
+from .references import ScenarioReferences, fill_references
 from .scenario import Gust, Payload, Scenario
 
 
+REFERENCE_CHUNK = 4096
+"""Control ticks whose references are sampled together (the compiled loop's chunk)."""
 LOG_INITIAL_CAPACITY = 1 << 16
 """Samples the log holds before it first grows (it doubles each time it is full)."""
 
@@ -89,6 +93,9 @@ class Simulator:
         self.q, self.v = self._initial_state()
         self.tau = np.zeros(self.model.nv)
         self.stack.reset(0.0, VehicleState(self.q, self.v))
+        if isinstance(self.stack, CompiledStack):
+            # the plant state lives in the stack's workspace: the compiled loop advances it in place
+            self.q, self.v, self.tau = self.stack.q, self.stack.v, self.stack.tau
         self.status: ExitStatus | None = None
         self.message = ""
         self.wall_time = 0.0
@@ -149,7 +156,14 @@ class Simulator:
         return self.result()
 
     def _advance(self, end_step: int) -> None:
-        """Physics steps up to ``end_step`` (the hot loop: locals only, see the module doc)."""
+        """Physics steps up to ``end_step``."""
+        if isinstance(self.stack, CompiledStack):
+            self._advance_compiled(end_step)
+        else:
+            self._advance_generic(end_step)
+
+    def _advance_generic(self, end_step: int) -> None:
+        """Any ControlStack, through the contract: a sample and a step per tick."""
         config, stack = self.config, self.stack
         dt, control_every, joint_every, log_every = config.dt, config.control_every, config.joint_control_every, config.log_every
         integrate = self.integrator.step
@@ -175,11 +189,73 @@ class Simulator:
         finally:
             self.q, self.v, self.step_index = q, v, k
 
+    def _advance_compiled(self, end_step: int) -> None:
+        """The hot loop for a compiled stack (locals only): one kernel call per control
+        tick, references sampled a chunk of ticks at a time, and with semi-implicit Euler
+        the plant's step compiled around ``pin.aba`` too.  The plant state lives in the
+        stack's workspace (``self.q``, ``self.v`` are views of it)."""
+        config, stack = self.config, self.stack
+        dt, control_every, joint_every, log_every = config.dt, config.control_every, config.joint_control_every, config.log_every
+        W, q, v, tau = stack.W, stack.q, stack.v, stack.tau
+        gravity, gravity_args = stack.gravity_function()
+        model, data, aba = self.model, self.data, pin.aba
+        euler = config.integrator == "euler"
+        integrate = self.integrator.step
+        external_wrench = self._external_wrench if self._gusts else None
+        oracle = stack.load_oracle if stack.needs_oracle else None
+        k = self.step_index
+        try:
+            while k < end_step:
+                chunk_end = min(end_step, k + REFERENCE_CHUNK * control_every)
+                rows, first_tick = self._reference_rows(k, chunk_end)
+                flat, width = rows.ravel(), rows.shape[1]
+                while k < chunk_end:
+                    if k % joint_every == 0:
+                        g = gravity(*gravity_args)
+                        row = (k // control_every - first_tick) * width
+                        if k % control_every == 0:
+                            if oracle is not None:
+                                oracle()
+                            stack_tick(W, flat, row, k * dt, g)
+                        else:
+                            arm_tick(W, flat, row, g)
+                    if k >= self._next_payload_step:
+                        self._apply_due_payloads(k * dt)
+                    f_ext = None if external_wrench is None else external_wrench(k * dt, q)
+                    if euler:
+                        a = aba(model, data, q, v, tau) if f_ext is None else aba(model, data, q, v, tau, f_ext)
+                    else:
+                        q_next, v_next, a = integrate(q, v, tau, f_ext, dt)
+                    self._last_a = a  # the 'model' oracle's acceleration at the next tick
+                    if k % log_every == 0:
+                        self._row = rows[k // control_every - first_tick]
+                        self._record(k * dt, a)
+                    if euler:
+                        euler_advance(W, a, dt)
+                    else:
+                        q[:], v[:] = q_next, v_next
+                    k += 1
+                    if k % log_every == 1 % log_every and self._diverged(q, v, k * dt):
+                        return
+        finally:
+            self.step_index = k
+
+    def _reference_rows(self, start_step: int, end_step: int):
+        """Packed reference rows for the control ticks from the one at or before
+        ``start_step`` up to ``end_step``; and the index of the first tick."""
+        every, dt = self.config.control_every, self.config.dt
+        first = start_step // every
+        last = (end_step - 1) // every
+        times = np.arange(first, last + 1) * every * dt
+        return fill_references(self.references, times, self.robot.n_arm), first
+
     # -- pieces of a step ----------------------------------------------------------------------
     def _control(self, t: float) -> None:
         reference = self.references.sample(t)
         self.tau = self.stack.step(t, VehicleState(self.q, self.v), reference).tau
         self._reference = reference
+        self._row = np.zeros(reference_size(self.robot.n_arm))
+        pack_reference(reference, self._row)
 
     def _payload_step(self) -> float:
         """Index of the physics step at which the next payload attaches (inf: none left)."""
@@ -227,7 +303,7 @@ class Simulator:
 
     def _record(self, t: float, a: np.ndarray) -> None:
         truth = self._true_reaction(self.q, self.v, a)
-        self._log.append(t, self.q, self.v, self._reference, self.stack.output(), truth, self._payload_mass)
+        self._log.append(t, self.q, self.v, self._row, self.stack.output(), truth, self._payload_mass)
 
     def _diverged(self, q: np.ndarray, v: np.ndarray, t: float) -> bool:
         reason = _runaway(q, v, self.limits)
@@ -299,6 +375,7 @@ class _Log:
         self._arrays = {key: np.zeros((capacity,) + shape) for key, shape in shapes.items()}
         self._arrays["rotor_saturated"] = np.zeros(capacity, dtype=bool)
         self._arrays["arm_saturated"] = np.zeros(capacity, dtype=bool)
+        self._n_arm = n
         self.size = 0
 
     @property
@@ -310,15 +387,16 @@ class _Log:
         for key, array in self._arrays.items():
             self._arrays[key] = np.concatenate([array, np.zeros_like(array)])
 
-    def append(self, t, q, v, reference, output, truth, payload_mass) -> None:
+    def append(self, t, q, v, reference_row, output, truth, payload_mass) -> None:
         if self.size == len(self._arrays["t"]):
             self._grow()
         i, arrays = self.size, self._arrays
         arrays["t"][i] = t
         arrays["q"][i] = q
         arrays["v"][i] = v
-        arrays["p_ref_W"][i] = reference.p_W[0]
-        arrays["q_arm_ref"][i] = reference.q_arm
+        n = self._n_arm
+        arrays["p_ref_W"][i] = reference_row[R_P:R_P + 3]
+        arrays["q_arm_ref"][i] = reference_row[R_ARM:R_ARM + n]
         arrays["w_ref_B"][i] = output.w_ref_B
         arrays["thrust"][i] = output.thrust
         arrays["torque_B"][i] = output.torque_B

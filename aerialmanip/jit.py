@@ -1,0 +1,62 @@
+"""numba, configured once: where compiled kernels are cached, and the decorator they use.
+
+Every control law of the package is one ``@kernel`` function: a pure function of
+numbers (parameters, state, inputs -> outputs).  numba compiles it on first use and
+caches the machine code in the user's cache directory, so later runs start warm:
+
+* ``$AERIALMANIP_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/aerialmanip/numba``
+  (default ``~/.cache/aerialmanip/numba``);
+* where that is not writable, a folder in the system's temporary directory, with
+  one notice line on stderr;
+* where nothing is writable, no cache (every run compiles, ~2 s), with one notice.
+
+Import this module before numba is imported elsewhere, so that numba reads the
+cache directory from the environment.  Layer: next to ``frames`` (imported by the
+modules holding kernels: observers, control, actuation, stack).
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+
+def _writable(folder: Path) -> bool:
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder):
+            pass
+        return True
+    except OSError:
+        return False
+
+
+def _cache_dir() -> Path | None:
+    """The cache folder to use (module doc), or None when nothing is writable."""
+    explicit = os.environ.get("AERIALMANIP_CACHE_DIR")
+    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    preferred = Path(explicit) if explicit else base / "aerialmanip" / "numba"
+    if _writable(preferred):
+        return preferred
+    fallback = Path(tempfile.gettempdir()) / f"aerialmanip-numba-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
+    if _writable(fallback):
+        print(f"aerialmanip: notice: {preferred} is not writable; caching compiled kernels in {fallback}", file=sys.stderr)
+        return fallback
+    print(f"aerialmanip: notice: no writable cache folder ({preferred}); kernels are compiled at every run", file=sys.stderr)
+    return None
+
+
+CACHE_DIR = _cache_dir()
+if CACHE_DIR is not None:
+    os.environ.setdefault("NUMBA_CACHE_DIR", str(CACHE_DIR))
+
+import numba  # noqa: E402  (after the cache folder is set)
+
+if CACHE_DIR is not None and numba.config.CACHE_DIR != os.environ["NUMBA_CACHE_DIR"]:
+    numba.config.CACHE_DIR = os.environ["NUMBA_CACHE_DIR"]  # numba was imported before us
+
+kernel = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy")
+"""The decorator of every compiled law: nopython, cached, GIL released, IEEE division
+(x / 0 gives inf or nan as in numpy, instead of raising)."""
