@@ -31,6 +31,11 @@ class Profile:
     def value(self, t: float) -> np.ndarray:
         return self.derivatives(t)[0]
 
+    def derivatives_many(self, times: np.ndarray) -> np.ndarray:
+        """``derivatives`` at each time: (len(times), 5, dim).  Profiles override this with
+        a vectorised form that computes the same numbers."""
+        return np.array([self.derivatives(float(t)) for t in times]).reshape(len(times), ORDERS, self.dim)
+
     def to_dict(self) -> dict:
         raise NotImplementedError
 
@@ -116,6 +121,21 @@ class Waypoints(Profile):
             hold = self._holds[index + 1]
         return hold
 
+    def derivatives_many(self, times: np.ndarray) -> np.ndarray:
+        times = np.asarray(times, dtype=float)
+        out = np.empty((times.size, ORDERS, self.dim))
+        out[:] = self._holds[0]
+        for index, (start, end, origin, delta) in enumerate(self._moves):
+            after = times >= end
+            out[after] = self._holds[index + 1]
+            inside = (times >= start) & (times < end)
+            if np.any(inside):
+                tau = (times[inside] - start) / (end - start)
+                blend = np.array(_septic_blend(tau)).T * self._time_scales[index]  # (m, 5), as derivatives()
+                out[inside] = blend[:, :, None] * delta
+                out[inside, 0] += origin
+        return out
+
     def _precompute(self) -> None:
         # Sampled at every control tick: constant stretches return a cached, read-only array.
         values = [np.array(self.initial)] + [np.array(tr.target, dtype=float) for tr in self.transitions]
@@ -191,6 +211,9 @@ class Constant(Profile):
 
     def derivatives(self, t: float) -> np.ndarray:
         return self._held
+
+    def derivatives_many(self, times: np.ndarray) -> np.ndarray:
+        return np.broadcast_to(self._held, (len(times),) + self._held.shape).copy()
 
     def to_dict(self) -> dict:
         return {"type": "constant", "values": list(self.values)}

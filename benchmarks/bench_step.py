@@ -35,10 +35,12 @@ from aerialmanip.sim.simulator import Simulator
 
 
 def _hover(robot):
+    """Near hover, moving (the chart maps take their general branch, as in flight)."""
     q = robot.configuration(p_WB=[0, 0, 3], q_arm=[0.3, 0.2])
+    v = np.full(robot.nv, 0.1)
     tau = np.zeros(robot.nv)
     tau[2] = robot.total_mass * 9.81
-    return q, np.zeros(robot.nv), tau
+    return q, v, tau
 
 
 def bare_euler_us(robot, steps: int, dt: float = 1e-4) -> float:

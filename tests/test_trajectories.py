@@ -80,3 +80,22 @@ def test_profiles_round_trip_through_dicts():
 def test_malformed_profiles_are_refused(bad, message):
     with pytest.raises(ConfigError, match=message):
         profile_from_dict(bad, where="arm")
+
+
+def test_vectorised_profiles_give_exactly_the_scalar_numbers():
+    """derivatives_many is what the compiled loop samples: it must equal derivatives bit for bit."""
+    import numpy as np
+
+    from aerialmanip import scenarios
+    from aerialmanip.sim.references import ScenarioReferences
+    from aerialmanip.stack.layout import pack_reference, reference_size
+
+    for name in scenarios.names():
+        scenario = scenarios.get(name)
+        source = ScenarioReferences(scenario.references, 2)
+        times = np.arange(0, int(scenario.duration * 200)) * 5e-3
+        rows = source.fill(times)
+        expected = np.zeros((len(times), reference_size(2)))
+        for row, t in zip(expected, times):
+            pack_reference(source.sample(float(t)), row)
+        np.testing.assert_array_equal(rows, expected, err_msg=name)

@@ -13,10 +13,10 @@ RK4
     ``Jexp^-1`` is ``pin.Jlog6(pin.exp6(theta))``; arm joints are Euclidean.  Four
     ``pin.aba`` per step, fourth order on the manifold.
 
-The vector glue between the Pinocchio calls stays numpy: numba glue kernels measured
-slower here (each returns new arrays, and boxing them costs more than the numpy op;
-benchmarks/bench_step.py).  With a compiled stack, the simulator's semi-implicit
-Euler runs compiled end to end instead (:func:`aerialmanip.stack.compiled.euler_advance`).
+The vector glue between the Pinocchio calls is compiled (:func:`rk4_stage`), in place
+on one scratch array: ~20 numpy operations a step become four kernel calls.  With a
+compiled stack the simulator's semi-implicit Euler runs compiled end to end
+(:func:`aerialmanip.stack.compiled.euler_advance`).
 """
 
 from __future__ import annotations
@@ -25,8 +25,53 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ConfigError
+from ..jit import kernel
 
 INTEGRATORS = ("rk4", "euler")
+
+# rows of the RK4 scratch array
+_V, _RATE_SUM, _A_SUM, _THETA, _V_STAGE = 0, 1, 2, 3, 4
+
+
+@kernel
+def rk4_stage(B, stage, a, J, dt):
+    """Fold stage ``stage`` (1-4) of classical RK4 in the exponential chart into B.
+
+    B rows: v (the step's start velocity), the weighted sums of the chart rates and of
+    the accelerations, then the next chart point theta and the next stage velocity
+    (both read by the caller).  a (nv,): the acceleration at this stage.  J (6, 6):
+    ``Jlog6(exp6(theta))`` at this stage's chart point (unused at stage 1, where the
+    rate is v).  At stage 4, theta and the stage velocity become the step's result.
+    """
+    nv = B.shape[1]
+    weight = 1.0 if (stage == 1 or stage == 4) else 2.0
+    rates = np.empty(nv)  # all rates first: they read the stage velocity the loop below overwrites
+    for i in range(nv):
+        if stage == 1:
+            rates[i] = B[_V, i]
+        elif i < 6:
+            rate = 0.0
+            for j in range(6):
+                rate += J[i, j] * B[_V_STAGE, j]
+            rates[i] = rate
+        else:
+            rates[i] = B[_V_STAGE, i]
+    for i in range(nv):
+        rate = rates[i]
+        if stage == 1:
+            B[_RATE_SUM, i] = rate
+            B[_A_SUM, i] = a[i]
+        else:
+            B[_RATE_SUM, i] = B[_RATE_SUM, i] + weight * rate
+            B[_A_SUM, i] = B[_A_SUM, i] + weight * a[i]
+        if stage == 4:
+            h = dt / 6.0
+            B[_THETA, i] = h * B[_RATE_SUM, i]
+            B[_V_STAGE, i] = B[_V, i] + h * B[_A_SUM, i]
+        else:
+            h = 0.5 * dt if stage < 3 else dt
+            B[_THETA, i] = h * rate
+            B[_V_STAGE, i] = B[_V, i] + h * a[i]
 
 
 class SemiImplicitEuler:
@@ -52,30 +97,20 @@ class RungeKutta4:
         if model.nq - 7 != model.nv - 6:
             raise ConfigError("the RK4 integrator supports arm joints with one coordinate each (revolute, prismatic)")
         self.model, self.data = model, data
-
-    def _chart_rate(self, theta: np.ndarray, v: np.ndarray) -> np.ndarray:
-        rate = v.copy()
-        rate[:6] = pin.Jlog6(pin.exp6(theta[:6])) @ v[:6]
-        return rate
+        self._scratch = np.zeros((5, model.nv))
+        self._theta, self._v_stage = self._scratch[_THETA], self._scratch[_V_STAGE]
+        self._no_J = np.zeros((6, 6))
 
     def step(self, q, v, tau, f_ext, dt):
-        model, data = self.model, self.data
+        model, data, B = self.model, self.data, self._scratch
+        theta, v_stage = self._theta, self._v_stage
+        B[_V] = v
         a1 = _acceleration(model, data, q, v, tau, f_ext)
-        theta2 = 0.5 * dt * v  # Jexp(0) is the identity
-        v2 = v + 0.5 * dt * a1
-        a2 = _acceleration(model, data, pin.integrate(model, q, theta2), v2, tau, f_ext)
-        rate2 = self._chart_rate(theta2, v2)
-        theta3 = 0.5 * dt * rate2
-        v3 = v + 0.5 * dt * a2
-        a3 = _acceleration(model, data, pin.integrate(model, q, theta3), v3, tau, f_ext)
-        rate3 = self._chart_rate(theta3, v3)
-        theta4 = dt * rate3
-        v4 = v + dt * a3
-        a4 = _acceleration(model, data, pin.integrate(model, q, theta4), v4, tau, f_ext)
-        rate4 = self._chart_rate(theta4, v4)
-        theta = dt / 6.0 * (v + 2.0 * rate2 + 2.0 * rate3 + rate4)
-        v_next = v + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        return pin.integrate(model, q, theta), v_next, a1
+        rk4_stage(B, 1, a1, self._no_J, dt)  # Jexp(0) is the identity: the first rate is v
+        for stage in (2, 3, 4):
+            a = _acceleration(model, data, pin.integrate(model, q, theta), v_stage, tau, f_ext)
+            rk4_stage(B, stage, a, pin.Jlog6(pin.exp6(theta[:6])), dt)
+        return pin.integrate(model, q, theta), v_stage.copy(), a1
 
 
 def make_integrator(name: str, model: pin.Model, data: pin.Data):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..stack.contract import ReferenceSample
-from ..stack.layout import pack_reference, reference_size
+from ..stack.layout import R_ARM, R_DW, R_P, R_W, R_YAW, pack_reference, reference_size
 from .scenario import References
 
 
@@ -56,3 +56,18 @@ class ScenarioReferences:
             dq_arm=arm[1],
             ddq_arm=arm[2],
         )
+
+    def fill(self, times: np.ndarray) -> np.ndarray:
+        """Packed reference rows at each time (:mod:`aerialmanip.stack.layout`): the numbers
+        of :meth:`sample`, computed a chunk of ticks at once."""
+        references, n = self.references, self.n_arm
+        rows = np.zeros((len(times), reference_size(n)))
+        rows[:, R_P:R_YAW] = references.position.derivatives_many(times).reshape(len(times), 15)
+        rows[:, R_YAW:R_W] = references.yaw.derivatives_many(times)[:, :, 0]
+        if references.angular_velocity is not None:
+            w = references.angular_velocity.derivatives_many(times)
+            rows[:, R_W:R_DW], rows[:, R_DW:R_ARM] = w[:, 0], w[:, 1]
+        if references.arm is not None and n:
+            arm = references.arm.derivatives_many(times)
+            rows[:, R_ARM:R_ARM + 3 * n] = arm[:, :3].reshape(len(times), 3 * n)
+        return rows

@@ -206,9 +206,17 @@ class Simulator:
         k = self.step_index
         try:
             while k < end_step:
-                chunk_end = min(end_step, k + REFERENCE_CHUNK * control_every)
+                chunk_end = min(end_step, k + REFERENCE_CHUNK * control_every, self._next_payload_step)
+                payload_step = chunk_end <= k  # a payload attaches during this step: take it alone
+                if payload_step:
+                    chunk_end = k + 1
                 rows, first_tick = self._reference_rows(k, chunk_end)
                 flat, width = rows.ravel(), rows.shape[1]
+                if euler and external_wrench is None and oracle is None and not payload_step:
+                    k = self._euler_chunk(k, chunk_end, rows, first_tick, gravity, gravity_args)
+                    if self.status is not None:
+                        return
+                    continue
                 while k < chunk_end:
                     if k % joint_every == 0:
                         g = gravity(*gravity_args)
@@ -239,6 +247,46 @@ class Simulator:
                         return
         finally:
             self.step_index = k
+
+    def _euler_chunk(self, k, end, rows, first_tick, gravity, gravity_args) -> int:
+        """Steps k..end-1 with semi-implicit Euler, no gusts, no oracle: the tightest loop
+        (no per-step branches but the tick schedule; counters instead of modulo)."""
+        config, stack = self.config, self.stack
+        dt, control_every, joint_every, log_every = config.dt, config.control_every, config.joint_control_every, config.log_every
+        W, q, v, tau = stack.W, stack.q, stack.v, stack.tau
+        model, data, aba = self.model, self.data, pin.aba
+        flat, width = rows.ravel(), rows.shape[1]
+        to_joint, to_control, to_log = (-k) % joint_every, (-k) % control_every, (-k) % log_every
+        a = None
+        try:
+            while k < end:
+                if to_joint == 0:
+                    to_joint = joint_every
+                    if to_control == 0:
+                        stack_tick(W, flat, (k // control_every - first_tick) * width, k * dt, gravity(*gravity_args))
+                    else:
+                        arm_tick(W, flat, (k // control_every - first_tick) * width, gravity(*gravity_args))
+                if to_control == 0:
+                    to_control = control_every
+                a = aba(model, data, q, v, tau)
+                if to_log == 0:
+                    to_log = log_every
+                    self._row = rows[k // control_every - first_tick]
+                    self._record(k * dt, a)
+                    euler_advance(W, a, dt)
+                    k += 1
+                    if self._diverged(q, v, k * dt):
+                        return k
+                else:
+                    euler_advance(W, a, dt)
+                    k += 1
+                to_joint -= 1
+                to_control -= 1
+                to_log -= 1
+        finally:
+            if a is not None:
+                self._last_a = a
+        return k
 
     def _reference_rows(self, start_step: int, end_step: int):
         """Packed reference rows for the control ticks from the one at or before
