@@ -187,6 +187,16 @@ class Sinusoids(Profile):
             ]
         )
 
+    def derivatives_many(self, times: np.ndarray) -> np.ndarray:
+        amplitude, omega = np.array(self.amplitude), 2.0 * np.pi * np.array(self.frequency)
+        angle = omega * np.asarray(times, dtype=float)[:, None] + np.array(self.phase)
+        sin, cos = np.sin(angle), np.cos(angle)
+        return np.stack(
+            [np.array(self.offset) + amplitude * sin, amplitude * omega * cos, -amplitude * omega**2 * sin,
+             -amplitude * omega**3 * cos, amplitude * omega**4 * sin],
+            axis=1,
+        )
+
     def to_dict(self) -> dict:
         return {
             "type": "sinusoids",

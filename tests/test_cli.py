@@ -119,3 +119,34 @@ def test_bad_simulate_input_is_one_line_with_exit_2(arguments, message, capsys, 
     assert main(arguments) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and message in err[0]
+
+
+def test_the_stack_registry_drives_the_command_line_choices():
+    """--controller, --compensation and --gains offer exactly the registry's names."""
+    from aerialmanip.cli import _parser
+    from aerialmanip.stack import registry
+
+    simulate = next(action for action in _parser()._subparsers._group_actions[0].choices.values()
+                    if action.prog.endswith("simulate"))
+    options = {action.dest: action for action in simulate._actions}
+    assert tuple(options["controller"].choices) == registry.names(registry.CONTROLLERS)
+    assert tuple(options["compensation"].choices) == registry.names(registry.COMPENSATIONS)
+    for choice in registry.GAIN_SETS:
+        assert choice.name in options["gains"].help
+
+
+def test_an_unwritable_kernel_cache_falls_back_with_one_notice(tmp_path):
+    """numba's cache goes to the user's cache folder; where that is not writable, one notice line."""
+    import os
+    import subprocess
+    import sys
+
+    blocked = tmp_path / "file-not-folder"
+    blocked.write_text("")
+    env = dict(os.environ, AERIALMANIP_CACHE_DIR=str(blocked / "numba"), TMPDIR=str(tmp_path))
+    code = "import aerialmanip.jit as j; print(j.CACHE_DIR)"
+    done = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stderr
+    notices = [line for line in done.stderr.splitlines() if line.strip()]
+    assert len(notices) == 1 and "not writable" in notices[0], done.stderr
+    assert done.stdout.strip().startswith(str(tmp_path))

@@ -245,6 +245,8 @@ def integrate_free_flyer(Q, qo, V, vo, dt, nv):
     nz = w * ez + x * ey - y * ex + z * ew
     nw = w * ew - x * ex - y * ey - z * ez
     scale = (3.0 - (nx * nx + ny * ny + nz * nz + nw * nw)) / 2.0  # first-order renormalisation
+    if nx * x + ny * y + nz * z + nw * w < 0.0:
+        scale = -scale  # stay in the hemisphere of the start, as Pinocchio does
     Q[qo + 3], Q[qo + 4], Q[qo + 5], Q[qo + 6] = nx * scale, ny * scale, nz * scale, nw * scale
     for i in range(6, nv):
         Q[qo + 1 + i] += V[vo + i] * dt

@@ -21,8 +21,8 @@ import math
 
 import numpy as np
 
-from .errors import ConfigError
-from .model import Rotor
+from aerialmanip.errors import ConfigError
+from aerialmanip.model import Rotor
 
 STRATEGIES = ("prioritized", "clip")
 """Saturation strategies of :class:`RotorAllocator`."""

@@ -21,10 +21,10 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .. import dynamics
-from ..errors import ConfigError
-from ..params import show as _show
-from ..model import RobotModel
+from aerialmanip import dynamics
+from aerialmanip.errors import ConfigError
+from aerialmanip.params import show as _show
+from aerialmanip.model import RobotModel
 
 
 

@@ -41,12 +41,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import frames
-from .errors import ConfigError
-from .params import inertia_matrix as _inertia
-from .params import positive_number as _positive
-from .params import show as _show
-from .params import vector3 as _vector3
+from aerialmanip import frames
+from aerialmanip.errors import ConfigError
+from aerialmanip.params import inertia_matrix as _inertia
+from aerialmanip.params import positive_number as _positive
+from aerialmanip.params import show as _show
+from aerialmanip.params import vector3 as _vector3
 
 
 

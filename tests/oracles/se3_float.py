@@ -32,13 +32,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import frames
-from ..errors import ConfigError
-from ..params import ZERO3 as _ZERO3
-from ..params import floats3 as _floats3
-from ..params import inertia_matrix as _inertia
-from ..params import positive_number
-from ..params import vector3 as _vector3
+from aerialmanip import frames
+from aerialmanip.errors import ConfigError
+from aerialmanip.params import ZERO3 as _ZERO3
+from aerialmanip.params import floats3 as _floats3
+from aerialmanip.params import inertia_matrix as _inertia
+from aerialmanip.params import positive_number
+from aerialmanip.params import vector3 as _vector3
 
 GRAVITY = frames.GRAVITY
 

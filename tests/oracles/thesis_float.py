@@ -18,13 +18,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .. import frames
-from ..errors import ConfigError
-from ..params import ZERO3 as _ZERO3
-from ..params import positive_number
-from ..params import floats3 as _floats3
-from ..params import show as _show
-from ..params import vector3 as _vector3
+from aerialmanip import frames
+from aerialmanip.errors import ConfigError
+from aerialmanip.params import ZERO3 as _ZERO3
+from aerialmanip.params import positive_number
+from aerialmanip.params import floats3 as _floats3
+from aerialmanip.params import show as _show
+from aerialmanip.params import vector3 as _vector3
 
 
 

@@ -48,10 +48,37 @@ def scenario(name: str):
     return result
 
 
-def run(name: str):
+def run(name: str, lift: float = 0.0):
+    """Run case ``name``; ``lift`` (m) raises the initial position (the chaos probe)."""
+    import dataclasses
+
     from aerialmanip.sim.simulator import Simulator
 
-    return Simulator(scenario(name)).run()
+    chosen = scenario(name)
+    if lift:
+        x, y, z = chosen.initial.p_WB
+        chosen = chosen.replace(initial=dataclasses.replace(chosen.initial, p_WB=(x, y, z + lift)))
+    return Simulator(chosen).run()
+
+
+CHAOS_LIFT = 1e-12
+"""m: the initial-altitude perturbation whose effect bounds what the literal form can reproduce."""
+CHAOS_FLOOR = FIXTURES / "chaos_floor.json"
+
+
+def chaos_floor(name: str) -> dict:
+    """Per channel, the largest difference (relative to the channel's largest magnitude)
+    between a run of case ``name`` and the same run lifted by CHAOS_LIFT."""
+    import numpy as np
+
+    base, lifted = run(name), run(name, lift=CHAOS_LIFT)
+    floor = {}
+    for key, value in base.channels.items():
+        if value.dtype == bool:
+            continue
+        scale = float(np.max(np.abs(value), initial=0.0)) or 1.0
+        floor[key] = float(np.max(np.abs(lifted.channels[key] - value), initial=0.0)) / scale
+    return floor
 
 
 def record(name: str) -> Path:
@@ -61,8 +88,17 @@ def record(name: str) -> Path:
 
 
 if __name__ == "__main__":
+    import json
     from concurrent.futures import ProcessPoolExecutor
 
+    if sys.argv[1:2] == ["--chaos"]:  # python -m tests.regression.cases --chaos NAME...
+        names = sys.argv[2:]
+        with ProcessPoolExecutor(2) as pool:
+            floors = dict(zip(names, pool.map(chaos_floor, names)))
+        known = json.loads(CHAOS_FLOOR.read_text()) if CHAOS_FLOOR.exists() else {}
+        CHAOS_FLOOR.write_text(json.dumps({**known, **floors}, indent=1, sort_keys=True) + "\n")
+        print("wrote", CHAOS_FLOOR)
+        sys.exit(0)
     names = sys.argv[1:] or list(CASES)
     FIXTURES.mkdir(exist_ok=True)
     with ProcessPoolExecutor(2) as pool:

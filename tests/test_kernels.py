@@ -1,0 +1,142 @@
+"""Every compiled kernel against the pure-Python float implementation it replaced.
+
+The oracles (tests/oracles/*_float.py) are the laws as written before issue 8; the
+package's facades now run the compiled kernels.  Random inputs, explicit tolerances:
+the kernels do the same arithmetic (only BLAS-summed products differ in the last bits).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import aerialmanip
+from aerialmanip import actuation, control, observers
+from aerialmanip.stack import compiled
+
+from .oracles import actuation_float, joint_float, observers_float, se3_float, thesis_float
+
+RTOL, ATOL = 1e-12, 1e-12
+CASES = 200
+
+
+@pytest.fixture(scope="module")
+def rng():
+    return np.random.default_rng(8)
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
+def test_force_observer_kernel_matches_the_float_observer(rng, integrator):
+    gains = observers.ForceObserverGains(K_ve=(4.0, 7.0, 10.0), K_F=(9.0, 16.0, 25.0))
+    ours = observers.ForceObserver(2.5, gains, integrator=integrator)
+    oracle = observers_float.ForceObserver(2.5, observers_float.ForceObserverGains(K_ve=(4.0, 7.0, 10.0), K_F=(9.0, 16.0, 25.0)),
+                                           integrator=integrator)
+    for _ in range(CASES):
+        v_W, f, R = rng.normal(size=3), 20.0 + rng.normal(), pin.exp3(rng.normal(size=3))
+        dt = 10.0 ** rng.uniform(-5, -2)
+        for a, b in zip(ours.update(v_W, f, R, dt), oracle.update(v_W, f, R, dt)):
+            np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
+def test_torque_observer_kernel_matches_the_float_observer(rng, integrator):
+    J = np.diag([0.028, 0.053, 0.029]) + 0.002 * np.ones((3, 3))
+    ours = observers.TorqueObserver(J, observers.TorqueObserverGains.table_4_1() if integrator == "explicit" else None,
+                                    integrator=integrator)
+    oracle = observers_float.TorqueObserver(
+        J, observers_float.TorqueObserverGains.table_4_1() if integrator == "explicit" else None, integrator=integrator)
+    for _ in range(CASES):
+        w_B, tau_B = rng.normal(size=3), 0.1 * rng.normal(size=3)
+        dt = 1e-5 if integrator == "explicit" else 10.0 ** rng.uniform(-5, -2)
+        for a, b in zip(ours.update(w_B, tau_B, dt), oracle.update(w_B, tau_B, dt)):
+            np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("mode", ["norm", "projection"])
+def test_thrust_kernel_matches_the_float_controller(rng, mode):
+    ours = control.ThrustController(2.5, control.PositionGains(Kp=(50.0, 60.0, 100.0), Kv=(10.0, 12.0, 20.0)),
+                                    axes="xyz", thrust_mode=mode)
+    oracle = thesis_float.ThrustController(2.5, thesis_float.PositionGains(Kp=(50.0, 60.0, 100.0), Kv=(10.0, 12.0, 20.0)),
+                                           axes="xyz", thrust_mode=mode)
+    for _ in range(CASES):
+        args = (rng.normal(size=3), rng.normal(size=3), pin.exp3(0.5 * rng.normal(size=3)), rng.normal(size=3),
+                rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
+        (f1, F1), (f2, F2) = ours.update(*args), oracle.update(*args)
+        np.testing.assert_allclose(f1, f2, rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(F1, F2, rtol=RTOL, atol=ATOL)
+
+
+def test_rate_kernel_matches_the_float_controller(rng):
+    J = np.diag([0.028, 0.053, 0.029])
+    ours = control.AngularVelocityController(J, control.AngularVelocityGains(K1=(30.0, 40.0, 50.0)))
+    oracle = thesis_float.AngularVelocityController(J, thesis_float.AngularVelocityGains(K1=(30.0, 40.0, 50.0)))
+    for _ in range(CASES):
+        args = [rng.normal(size=3) for _ in range(5)]
+        np.testing.assert_allclose(ours.update(*args), oracle.update(*args), rtol=RTOL, atol=ATOL)
+
+
+def test_se3_kernel_matches_the_float_controller(rng):
+    J = np.diag([0.028, 0.053, 0.029])
+    ours, oracle = control.SE3Controller(2.5, J), se3_float.SE3Controller(2.5, J)
+    for _ in range(CASES):
+        p_ref = rng.normal(size=(5, 3))
+        args = (rng.normal(size=3), rng.normal(size=3), pin.exp3(rng.normal(size=3)), rng.normal(size=3), p_ref,
+                rng.normal(size=5), rng.normal(size=3), rng.normal(size=3))
+        (f1, M1), (f2, M2) = ours.update(*args), oracle.update(*args)
+        np.testing.assert_allclose(f1, f2, rtol=1e-11, atol=1e-11)
+        np.testing.assert_allclose(M1, M2, rtol=1e-11, atol=1e-11)
+        for name in ("R_d", "R_ref", "W_d", "dW_d", "e_R", "e_W", "w_ref_B", "F_des_W"):
+            np.testing.assert_allclose(getattr(ours, name), getattr(oracle, name), rtol=1e-11, atol=1e-11, err_msg=name)
+        assert ours.singular == oracle.singular
+        assert ours.attitude_error_deg == pytest.approx(oracle.attitude_error_deg, rel=1e-11, abs=1e-9)
+
+
+def test_joint_pd_kernel_matches_the_float_controller(robot, rng):
+    ours, oracle = control.JointPDController(robot), joint_float.JointPDController(robot)
+    for _ in range(CASES):
+        q = robot.random_configuration(rng)
+        dq, q_ref, dq_ref = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
+        np.testing.assert_allclose(ours.update(q, dq, q_ref, dq_ref), oracle.update(q, dq, q_ref, dq_ref), rtol=RTOL, atol=ATOL)
+        np.testing.assert_allclose(ours.update(q, dq, q_ref), oracle.update(q, dq, q_ref), rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("strategy", ["prioritized", "clip"])
+def test_allocation_kernel_matches_the_float_allocator(robot, rng, strategy):
+    ours = actuation.RotorAllocator(robot.rotors, strategy=strategy)
+    oracle = actuation_float.RotorAllocator(robot.rotors, strategy=strategy)
+    saturated = 0
+    for _ in range(CASES):
+        thrust, torque = rng.uniform(5, 60), rng.normal(scale=0.3, size=3)
+        a, b = ours.allocate(thrust, torque), oracle.allocate(thrust, torque)
+        for x, y in zip(a[:3], b[:3]):
+            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-11)
+        assert a[3] == b[3]
+        saturated += a[3]
+    assert 20 < saturated < CASES - 20  # both regimes were exercised
+
+
+# -- the kernels' own rotation maps, against Pinocchio's -------------------------------------------
+def test_rotation_kernels_agree_with_pinocchio(rng):
+    for _ in range(CASES):
+        quat = pin.Quaternion(pin.exp3(rng.normal(size=3)))
+        coeffs = np.array(quat.coeffs())
+        R = np.array(compiled.rotation_of_quaternion(coeffs, 0)).reshape(3, 3)
+        np.testing.assert_allclose(R, quat.toRotationMatrix(), rtol=0, atol=1e-15)
+        for scale in (1.0, 1e-3, 1e-6, 1e-9):
+            w = scale * rng.normal(size=3)
+            np.testing.assert_allclose(np.array(compiled.exp3_rows(*w)).reshape(3, 3), pin.exp3(w), rtol=0, atol=2e-16 * 8)
+        A, B = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
+        angle = compiled.angle_between_deg(A.ravel(), 0, tuple(B.ravel()))
+        assert angle == pytest.approx(np.degrees(np.linalg.norm(pin.log3(A.T @ B))), abs=1e-9)
+
+
+def test_free_flyer_integrate_kernel_agrees_with_pin_integrate(robot, rng):
+    model = robot.model
+    for _ in range(CASES):
+        q = robot.random_configuration(rng)
+        for scale in (1.0, 1e-3, 1e-6):
+            dq = scale * rng.normal(size=robot.nv)
+            ours = q.copy()
+            compiled.integrate_free_flyer(ours, 0, dq, 0, 1.0, robot.nv)
+            np.testing.assert_allclose(ours, pin.integrate(model, q, dq), rtol=0, atol=5e-15)
