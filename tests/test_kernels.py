@@ -140,3 +140,27 @@ def test_free_flyer_integrate_kernel_agrees_with_pin_integrate(robot, rng):
             ours = q.copy()
             compiled.integrate_free_flyer(ours, 0, dq, 0, 1.0, robot.nv)
             np.testing.assert_allclose(ours, pin.integrate(model, q, dq), rtol=0, atol=5e-15)
+
+
+def test_the_batch_kernels_equal_one_vehicle_at_a_time(robot, rng):
+    """Vehicles laid end to end in one vector tick exactly as each alone (what sweeps loop over)."""
+    from aerialmanip import scenarios
+    from aerialmanip.stack import VehicleState, make_stack
+    from aerialmanip.stack.layout import reference_size
+
+    config = scenarios.get("arm-sweep").stack_config()
+    stacks = [make_stack(config, robot) for _ in range(3)]
+    rows = rng.normal(size=(3, reference_size(robot.n_arm)))
+    for stack in stacks:
+        q = robot.random_configuration(rng)
+        stack.reset(0.0, VehicleState(q, rng.normal(size=robot.nv)))
+    stride = stacks[0].W.size
+    W = np.concatenate([stack.W for stack in stacks])
+    G = np.concatenate([stack.gravity() for stack in stacks])
+    compiled.batch_tick(W, stride, 3, rows.ravel(), rows.shape[1], 1e-3, G, robot.nv)
+    A = rng.normal(size=3 * robot.nv)
+    compiled.batch_euler_advance(W, stride, 3, A, robot.nv, 1e-3)
+    for i, stack in enumerate(stacks):
+        stack.tick(1e-3, rows[i], 0)
+        compiled.euler_advance(stack.W, 0, A[i * robot.nv:(i + 1) * robot.nv], 0, 1e-3)
+        np.testing.assert_array_equal(W[i * stride:(i + 1) * stride], stack.W)

@@ -224,9 +224,9 @@ class Simulator:
                         if k % control_every == 0:
                             if oracle is not None:
                                 oracle()
-                            stack_tick(W, flat, row, k * dt, g)
+                            stack_tick(W, 0, flat, row, k * dt, g, 0)
                         else:
-                            arm_tick(W, flat, row, g)
+                            arm_tick(W, 0, flat, row, g, 0)
                     if k >= self._next_payload_step:
                         self._apply_due_payloads(k * dt)
                     f_ext = None if external_wrench is None else external_wrench(k * dt, q)
@@ -239,7 +239,7 @@ class Simulator:
                         self._row = rows[k // control_every - first_tick]
                         self._record(k * dt, a)
                     if euler:
-                        euler_advance(W, a, dt)
+                        euler_advance(W, 0, a, 0, dt)
                     else:
                         q[:], v[:] = q_next, v_next
                     k += 1
@@ -263,9 +263,9 @@ class Simulator:
                 if to_joint == 0:
                     to_joint = joint_every
                     if to_control == 0:
-                        stack_tick(W, flat, (k // control_every - first_tick) * width, k * dt, gravity(*gravity_args))
+                        stack_tick(W, 0, flat, (k // control_every - first_tick) * width, k * dt, gravity(*gravity_args), 0)
                     else:
-                        arm_tick(W, flat, (k // control_every - first_tick) * width, gravity(*gravity_args))
+                        arm_tick(W, 0, flat, (k // control_every - first_tick) * width, gravity(*gravity_args), 0)
                 if to_control == 0:
                     to_control = control_every
                 a = aba(model, data, q, v, tau)
@@ -273,12 +273,12 @@ class Simulator:
                     to_log = log_every
                     self._row = rows[k // control_every - first_tick]
                     self._record(k * dt, a)
-                    euler_advance(W, a, dt)
+                    euler_advance(W, 0, a, 0, dt)
                     k += 1
                     if self._diverged(q, v, k * dt):
                         return k
                 else:
-                    euler_advance(W, a, dt)
+                    euler_advance(W, 0, a, 0, dt)
                     k += 1
                 to_joint -= 1
                 to_control -= 1

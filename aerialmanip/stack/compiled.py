@@ -77,11 +77,12 @@ def angle_between_deg(x, o, R):
 # One workspace vector W per stack: [x | p (fixed) | p (sized by the robot) | q | v | tau | rotors |
 # oracle].  Few array arguments matter: numba's dispatch costs ~0.1-0.25 us per array.
 @kernel
-def workspace_offsets(W):
-    """(joint gains, effort limits, allocation, q, v, tau, rotors, oracle) offsets in W."""
-    n = int(W[L.P0 + L.P_N_ARM])
-    r = int(W[L.P0 + L.P_N_ROTORS])
-    joint = L.P0 + L.P_SIZED
+def workspace_offsets(W, b):
+    """(joint gains, effort limits, allocation, q, v, tau, rotors, oracle) offsets of the
+    workspace that starts at W[b] (several vehicles' workspaces may share one vector)."""
+    n = int(W[b + L.P0 + L.P_N_ARM])
+    r = int(W[b + L.P0 + L.P_N_ROTORS])
+    joint = b + L.P0 + L.P_SIZED
     limit = joint + 2 * n
     alloc = limit + n
     q = alloc + (2 + 13 * r if r > 0 else 0)
@@ -93,36 +94,36 @@ def workspace_offsets(W):
 
 
 @kernel
-def arm_tick(W, ref, ro, g):
+def arm_tick(W, b, ref, ro, g, go):
     """The arm's joint PD (eq 3.65) and effort limits, into tau[6:].  g (nv,): gravity at q."""
-    n = int(W[L.P0 + L.P_N_ARM])
+    n = int(W[b + L.P0 + L.P_N_ARM])
     if n == 0:
         return
-    joint, limit, _, q, v, tau, _, _ = workspace_offsets(W)
+    joint, limit, _, q, v, tau, _, _ = workspace_offsets(W, b)
     u = tau + 6
     # the law reads joint angles at q + 7 and rates at v + 6 of the same vector W
-    joint_pd_law(W, joint, n, g, 6, W, q + 7, W, v + 6, ref, ro + L.R_ARM, ro + L.R_ARM + n, W, u)
-    if W[L.P0 + L.P_ARM_LIMITED] != 0.0:
+    joint_pd_law(W, joint, n, g, go + 6, W, q + 7, W, v + 6, ref, ro + L.R_ARM, ro + L.R_ARM + n, W, u)
+    if W[b + L.P0 + L.P_ARM_LIMITED] != 0.0:
         saturated = clip_joint_torques(W, u, W, limit, n)
-        W[L.S_ARM_SAT] = 1.0 if saturated else 0.0
+        W[b + L.S_ARM_SAT] = 1.0 if saturated else 0.0
         if saturated:
-            W[L.S_ARM_SAT_TICKS] += 1.0
+            W[b + L.S_ARM_SAT_TICKS] += 1.0
 
 
 @kernel
-def stack_tick(W, ref, ro, t, g):
+def stack_tick(W, b, ref, ro, t, g, go):
     """One control tick at time t (s) from the measured (q, v) in W: writes tau and rotors.
 
     ref[ro:]: the packed reference row.  g (nv,): generalized gravity at q (its arm
     part feeds the joint PD).  W's oracle slot (F_a_W, T_B) serves 'model' compensation.
     """
-    P0 = L.P0
-    _, _, alloc, q, v, tau, rotors, oracle = workspace_offsets(W)
+    P0 = b + L.P0
+    _, _, alloc, q, v, tau, rotors, oracle = workspace_offsets(W, b)
     control_dt = W[P0 + L.P_CONTROL_DT]
-    dt = t - W[L.S_LAST_T]
+    dt = t - W[b + L.S_LAST_T]
     if abs(dt - control_dt) < 1e-9 * control_dt:
         dt = control_dt  # k * dt differences wobble in the last bits
-    W[L.S_LAST_T] = t
+    W[b + L.S_LAST_T] = t
     R = rotation_of_quaternion(W, q + 3)
     r00, r01, r02, r10, r11, r12, r20, r21, r22 = R
     v0, v1, v2, w0, w1, w2 = W[v], W[v + 1], W[v + 2], W[v + 3], W[v + 4], W[v + 5]
@@ -131,14 +132,14 @@ def stack_tick(W, ref, ro, t, g):
     vWz = r20 * v0 + r21 * v1 + r22 * v2
     # The observers advance over the interval that ended, with what was APPLIED during it:
     # the thrust of the last tick with the attitude at its start.
-    a = L.S_R_APPLIED
-    force_observer_step(W, L.S_FORCE, W, P0 + L.P_FORCE, vWx, vWy, vWz, W[L.S_THRUST], W[a + 2], W[a + 5], W[a + 8], dt)
-    s = L.S_TORQUE
-    torque_observer_step(W, L.S_TORQUE_OBS, W, P0 + L.P_TORQUE_OBS, w0, w1, w2, W[s], W[s + 1], W[s + 2], dt)
+    a = b + L.S_R_APPLIED
+    force_observer_step(W, b + L.S_FORCE, W, P0 + L.P_FORCE, vWx, vWy, vWz, W[b + L.S_THRUST], W[a + 2], W[a + 5], W[a + 8], dt)
+    s = b + L.S_TORQUE
+    torque_observer_step(W, b + L.S_TORQUE_OBS, W, P0 + L.P_TORQUE_OBS, w0, w1, w2, W[s], W[s + 1], W[s + 2], dt)
     compensation = W[P0 + L.P_COMPENSATION]
     if compensation == 0.0:  # observer
-        f = L.S_FORCE + 3
-        o = L.S_TORQUE_OBS + 3
+        f = b + L.S_FORCE + 3
+        o = b + L.S_TORQUE_OBS + 3
         Fx, Fy, Fz, Tx, Ty, Tz = W[f], W[f + 1], W[f + 2], W[o], W[o + 1], W[o + 2]
     elif compensation == 2.0:  # model: the oracle
         Fx, Fy, Fz = W[oracle], W[oracle + 1], W[oracle + 2]
@@ -149,40 +150,40 @@ def stack_tick(W, ref, ro, t, g):
         thrust, _, _, _ = thrust_law(W, P0 + L.P_THRUST, W[q], W[q + 1], W[q + 2], vWx, vWy, vWz, r02, r12, r22,
                                      ref[ro], ref[ro + 1], ref[ro + 2], ref[ro + 3], ref[ro + 4], ref[ro + 5],
                                      ref[ro + 6], ref[ro + 7], ref[ro + 8], Fx, Fy, Fz)
-        h = L.S_TORQUE_OBS  # eq 3.6 feeds back the observer's w_hat
+        h = b + L.S_TORQUE_OBS  # eq 3.6 feeds back the observer's w_hat
         w = ro + L.R_W
         d = ro + L.R_DW
         mx, my, mz = rate_law(W, P0 + L.P_RATE, w0, w1, w2, ref[w], ref[w + 1], ref[w + 2],
                               ref[d], ref[d + 1], ref[d + 2], Tx, Ty, Tz, W[h], W[h + 1], W[h + 2])
         for i in range(3):
-            W[L.S_W_REF + i] = ref[w + i]
+            W[b + L.S_W_REF + i] = ref[w + i]
         turn = exp3_rows(ref[w] * control_dt, ref[w + 1] * control_dt, ref[w + 2] * control_dt)
-        _turn_reference(W, L.S_R_REF, turn)
-        W[L.S_ATT_ERR] = angle_between_deg(W, L.S_R_REF, R)
+        _turn_reference(W, b + L.S_R_REF, turn)
+        W[b + L.S_ATT_ERR] = angle_between_deg(W, b + L.S_R_REF, R)
     else:  # SE(3)
         y = ro + L.R_YAW
-        thrust, mx, my, mz = se3_law(W, L.S_SE3, W, P0 + L.P_SE3, W[q], W[q + 1], W[q + 2], vWx, vWy, vWz, R,
+        thrust, mx, my, mz = se3_law(W, b + L.S_SE3, W, P0 + L.P_SE3, W[q], W[q + 1], W[q + 2], vWx, vWy, vWz, R,
                                      w0, w1, w2, ref, ro + L.R_P, ref[y], ref[y + 1], ref[y + 2], Fx, Fy, Fz, Tx, Ty, Tz)
-        e = L.S_SE3
+        e = b + L.S_SE3
         for i in range(3):
-            W[L.S_W_REF + i] = W[e + 39 + i]
+            W[b + L.S_W_REF + i] = W[e + 39 + i]
         sin = math.sqrt(W[e + 24] * W[e + 24] + W[e + 25] * W[e + 25] + W[e + 26] * W[e + 26])
-        W[L.S_ATT_ERR] = math.degrees(math.atan2(sin, W[e + 42]))
+        W[b + L.S_ATT_ERR] = math.degrees(math.atan2(sin, W[e + 42]))
     n_rotors = int(W[P0 + L.P_N_ROTORS])
     if n_rotors > 0:
         fx, fy, fz, mx, my, mz, saturated = allocate_rotors(W, alloc, n_rotors, thrust, mx, my, mz, W, rotors)
     else:  # an ideal actuator: the wrench as requested
         fx, fy, fz, saturated = 0.0, 0.0, thrust, False
-    W[L.S_THRUST] = fz
+    W[b + L.S_THRUST] = fz
     W[s], W[s + 1], W[s + 2] = mx, my, mz
     for i in range(9):
         W[a + i] = R[i]
     W[tau], W[tau + 1], W[tau + 2], W[tau + 3], W[tau + 4], W[tau + 5] = fx, fy, fz, mx, my, mz
-    W[L.S_ROTOR_SAT] = 1.0 if saturated else 0.0
-    W[L.S_TICKS] += 1.0
+    W[b + L.S_ROTOR_SAT] = 1.0 if saturated else 0.0
+    W[b + L.S_TICKS] += 1.0
     if saturated:
-        W[L.S_ROTOR_SAT_TICKS] += 1.0
-    arm_tick(W, ref, ro, g)
+        W[b + L.S_ROTOR_SAT_TICKS] += 1.0
+    arm_tick(W, b, ref, ro, g, go)
 
 
 @kernel
@@ -197,14 +198,37 @@ def _turn_reference(x, o, turn):
 
 
 @kernel
-def euler_advance(W, a, dt):
+def euler_advance(W, b, a, ao, dt):
     """Semi-implicit Euler on the free flyer, in place on W's (q, v): ``v += a dt``,
     ``q = q (+) v dt`` (:func:`integrate_free_flyer`)."""
-    _, _, _, q, v, _, _, _ = workspace_offsets(W)
-    nv = 6 + int(W[L.P0 + L.P_N_ARM])
+    _, _, _, q, v, _, _, _ = workspace_offsets(W, b)
+    nv = 6 + int(W[b + L.P0 + L.P_N_ARM])
     for i in range(nv):
-        W[v + i] = W[v + i] + a[i] * dt
+        W[v + i] = W[v + i] + a[ao + i] * dt
     integrate_free_flyer(W, q, W, v, dt, nv)
+
+
+# -- N vehicles: the same kernels over workspaces laid end to end (sweeps) ----------------------
+@kernel
+def batch_tick(W, stride, count, ref, ref_stride, t, G, nv):
+    """:func:`stack_tick` for ``count`` vehicles: vehicle i's workspace starts at
+    W[i * stride], its reference row at ref[i * ref_stride], its gravity at G[i * nv]."""
+    for i in range(count):
+        stack_tick(W, i * stride, ref, i * ref_stride, t, G, i * nv)
+
+
+@kernel
+def batch_arm_tick(W, stride, count, ref, ref_stride, G, nv):
+    """:func:`arm_tick` for ``count`` vehicles laid out as in :func:`batch_tick`."""
+    for i in range(count):
+        arm_tick(W, i * stride, ref, i * ref_stride, G, i * nv)
+
+
+@kernel
+def batch_euler_advance(W, stride, count, A, nv, dt):
+    """:func:`euler_advance` for ``count`` vehicles; vehicle i's acceleration at A[i * nv]."""
+    for i in range(count):
+        euler_advance(W, i * stride, A, i * nv, dt)
 
 
 @kernel
@@ -277,7 +301,7 @@ class CompiledStack:
         actuator = make_actuator(config, robot)
         self.n_rotors = actuator.n
         self.W = self._workspace(config, robot, actuator)
-        _, _, _, q, v, tau, rotors, oracle_at = workspace_offsets(self.W)
+        _, _, _, q, v, tau, rotors, oracle_at = workspace_offsets(self.W, 0)
         self.q = self.W[q:q + robot.nq]
         self.v = self.W[v:v + robot.nv]
         self.tau = self.W[tau:tau + robot.nv]
@@ -382,10 +406,10 @@ class CompiledStack:
         """One control tick at time t (s) with the packed reference rows[row_offset:]."""
         if self._model_compensation:
             self.load_oracle()
-        stack_tick(self.W, rows, row_offset, t, self.gravity())
+        stack_tick(self.W, 0, rows, row_offset, t, self.gravity(), 0)
 
     def tick_arm(self, rows, row_offset) -> None:
-        arm_tick(self.W, rows, row_offset, self.gravity())
+        arm_tick(self.W, 0, rows, row_offset, self.gravity(), 0)
 
     def output(self) -> StackOutput:
         x, n = self.W, self.n_arm
