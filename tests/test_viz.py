@@ -406,10 +406,20 @@ def test_live_viewer_sends_the_scene_to_a_browser(robot, flight):
     assert np.linalg.norm(shift[:3, 3]) > 0.5  # the flight's centre is moved to the camera's target
 
 
-def test_play_main_serves_until_ctrl_c(flight_file):
+def _ignore_sigint():  # what a child of a background job (`cmd &` in a script) inherits
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@pytest.mark.parametrize("stop, inherited", [
+    (signal.SIGINT, "default"),
+    (signal.SIGINT, "ignored"),  # hung forever before play_main set its own handler
+    (signal.SIGTERM, "default"),
+])
+def test_play_main_serves_until_ctrl_c(flight_file, stop, inherited):
     port = _free_port()
     code = f"import sys; from aerialmanip.viz import play_main; sys.exit(play_main({str(flight_file)!r}, port={port}))"
-    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=_ignore_sigint if inherited == "ignored" else None)
     try:
         line = process.stdout.readline()
         assert f"http://127.0.0.1:{port}/static/" in line, line + process.stderr.read() if process.poll() else line
@@ -417,7 +427,7 @@ def test_play_main_serves_until_ctrl_c(flight_file):
             assert response.status == 200
         time.sleep(0.5)  # playing
         assert process.poll() is None
-        process.send_signal(signal.SIGINT)
+        process.send_signal(stop)
         out, err = process.communicate(timeout=15)
     finally:
         if process.poll() is None:

@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import contextlib
 import io
+import signal
 import sys
+import threading
 import time
 
 import numpy as np
@@ -105,6 +107,32 @@ def play(result, robot=None, *, speed: float = 1.0, port: int | None = None, ope
         viewer.play(result, speed=speed, loop=loop)
 
 
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """SIGINT and SIGTERM stop the server (KeyboardInterrupt), whatever this process inherited.
+
+    Python turns SIGINT into KeyboardInterrupt only when its parent left SIGINT at
+    its default: a process started from a background job of a script (``cmd &``
+    without job control), or from a parent that ignores SIGINT, inherits SIG_IGN, and
+    then ``kill -INT`` (or the test's Ctrl-C) did nothing: the server played on
+    forever.  SIGTERM, the polite stop of service managers, killed it without
+    closing its sockets.  Both now unwind through the ``with LiveViewer`` block.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield  # signal handlers can only be set from the main thread
+        return
+    previous = {number: signal.signal(number, _raise_interrupt) for number in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for number, handler in previous.items():
+            signal.signal(number, handler)
+
+
 def play_main(result_path, speed: float = 1.0, html=None, port: int | None = None, open_browser: bool = False) -> int:
     """``aerialmanip play RESULT.npz [--speed X] [--html FILE] [--port N]``; returns the exit code.
 
@@ -122,7 +150,8 @@ def play_main(result_path, speed: float = 1.0, html=None, port: int | None = Non
             path = write_flight_html(result, robot, html, speed=speed)
             print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser, no network needed")
             return 0
-        play(result, robot, speed=speed, port=port, open_browser=open_browser)
+        with _stop_on_signals():
+            play(result, robot, speed=speed, port=port, open_browser=open_browser)
         return 0
     except AerialManipError as error:
         print(f"aerialmanip play: error: {error}", file=sys.stderr)

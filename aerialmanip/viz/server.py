@@ -4,8 +4,11 @@
 from __future__ import annotations
 
 import errno
+import json
+import logging
 import socket
 import threading
+from urllib.parse import urlsplit
 
 from ..errors import AerialManipError, ConfigError
 from .scene import _meshcat
@@ -15,6 +18,51 @@ LOOPBACK = "127.0.0.1"
 
 DEFAULT_PORT = 7000
 """First web port tried when none is given (MeshCat's default); the next free one is taken."""
+
+LOCAL_NAMES = ("localhost", "127.0.0.1", "::1")
+"""Host names the viewer answers to when no other host was given (a DNS-rebinding page has another name)."""
+
+MAX_MESSAGE_BYTES = 8 * 2**20
+"""Largest websocket message accepted from a browser (MeshCat only sends back screenshots), bytes."""
+
+log = logging.getLogger("aerialmanip.viz.server")
+
+
+def _host_name(value: str) -> str:
+    """The name part of a Host header or an Origin's netloc, lower case, without port or brackets."""
+    value = value.strip().lower()
+    if value.startswith("["):  # [::1]:7000
+        return value[1:].split("]", 1)[0]
+    if value.count(":") == 1:
+        return value.split(":", 1)[0]
+    return value
+
+
+def request_refusal(headers, allowed_names) -> str | None:
+    """Why a request with these HTTP headers is refused, or None when it is accepted.
+
+    The Host header must name this machine (:data:`LOCAL_NAMES`, or the host the
+    server was given): a page of another site whose name was re-pointed at
+    127.0.0.1 (DNS rebinding) sends its own name.  An Origin header, which browsers
+    send with every websocket, must be ``http://`` one of those names too.  Clients
+    that send no Origin (not browsers) are accepted.
+    """
+    host = headers.get("Host")
+    if host is None or _host_name(host) not in allowed_names:
+        return f"Host header {_shorten(host)!r} is not one of {sorted(allowed_names)}"
+    origin = headers.get("Origin")
+    if origin is not None:
+        parts = urlsplit(origin.strip())
+        if parts.scheme not in ("http", "https") or _host_name(parts.netloc) not in allowed_names:
+            return f"Origin {_shorten(origin)!r} is not http:// one of {sorted(allowed_names)}"
+    return None
+
+
+def _shorten(text, limit: int = 80):
+    if text is None:
+        return None
+    text = str(text)
+    return text if len(text) <= limit else text[:limit] + "..."
 
 
 def _bridge_class():
@@ -31,8 +79,43 @@ def _bridge_class():
     import meshcat.servers.zmqserver as zmqserver
     from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
-    class QuietWebSocketHandler(zmqserver.WebSocketHandler):
-        """meshcat's handler without its prints to stderr on every browser connection."""
+    class LocalRequestsOnly:
+        """Refuse (403, one log line) requests whose Host or Origin is not this machine's.
+
+        In ``prepare``, which tornado runs before serving a file or upgrading to a
+        websocket: tornado 6.6 skips ``check_origin`` when Origin matches Host, which
+        is exactly what a DNS-rebinding page sends.
+        """
+
+        def prepare(self):
+            refusal = request_refusal(self.request.headers, self.application.settings["allowed_names"])
+            if refusal is not None:
+                log.warning("refused %s %s from %s: %s", self.request.method, _shorten(self.request.path),
+                            self.request.remote_ip, refusal)
+                self.set_status(403)
+                self.finish("forbidden: " + refusal)
+
+    class LocalStaticFileHandler(LocalRequestsOnly, zmqserver.StaticFileHandlerNoCache):
+        pass
+
+    class QuietWebSocketHandler(LocalRequestsOnly, zmqserver.WebSocketHandler):
+        """meshcat's handler without its prints to stderr on every browser connection,
+        and with one log line (not a traceback) for a message it cannot use."""
+
+        def check_origin(self, origin):  # prepare() has checked it
+            return True
+
+        def on_message(self, message):
+            # meshcat's page answers a capture_image command with {"data": "data:image/png;base64,..."}
+            try:
+                data = json.loads(message)
+                image = data["data"]
+                if not (isinstance(image, str) and "," in image):
+                    raise ValueError("no image data URL")
+                self.bridge.send_image(image)
+            except Exception as error:  # anything a browser (or anyone on this machine) sends
+                log.warning("ignored a websocket message from %s (%d bytes): %s: %s", self.request.remote_ip,
+                            len(message), error.__class__.__name__, _shorten(error))
 
         def open(self):
             self.bridge.websocket_pool.add(self)
@@ -44,16 +127,22 @@ def _bridge_class():
     class LoopbackBridge(ZMQWebSocketBridge):
         http_server = None
         pending_zmq = None
+        bind_address = LOOPBACK
+        allowed_names = frozenset(LOCAL_NAMES)
 
         def make_app(self):
             app = super().make_app()
             for rule in app.wildcard_router.rules:
                 if rule.target is zmqserver.WebSocketHandler:
                     rule.target = QuietWebSocketHandler
+                elif rule.target is zmqserver.StaticFileHandlerNoCache:
+                    rule.target = LocalStaticFileHandler
+            app.settings["allowed_names"] = self.allowed_names
+            app.settings["websocket_max_message_size"] = MAX_MESSAGE_BYTES
             listen = app.listen
 
             def listen_on_loopback(port, address=None, **kwargs):
-                self.http_server = listen(port, address=LOOPBACK, **kwargs)
+                self.http_server = listen(port, address=self.bind_address, **kwargs)
                 return self.http_server
 
             app.listen = listen_on_loopback
@@ -77,11 +166,12 @@ def _bridge_class():
     return LoopbackBridge
 
 
-def _port_is_free(port: int) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+def _port_is_free(port: int, address: str = LOOPBACK) -> bool:
+    family = socket.AF_INET6 if ":" in address else socket.AF_INET
+    with socket.socket(family, socket.SOCK_STREAM) as probe:
         probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as tornado does
         try:
-            probe.bind((LOOPBACK, port))
+            probe.bind((address, port))
         except OSError:
             return False
     return True
@@ -102,16 +192,21 @@ class MeshcatServer:
     """MeshCat's web and ZeroMQ server in a background thread of this process, on 127.0.0.1 only.
 
     port : the web port; None takes the first free one from :data:`DEFAULT_PORT` up.
+    host : the address to serve on and the one other name requests may carry in their
+        Host and Origin headers (None: 127.0.0.1, answering only to :data:`LOCAL_NAMES`).
     A busy port raises :class:`AerialManipError` naming it.  Use as a context manager,
     or call :meth:`close`.  Attributes: ``port``, ``web_url``
-    (``http://127.0.0.1:PORT/static/``), ``zmq_url``.
+    (``http://127.0.0.1:PORT/static/``), ``zmq_url``.  Requests naming another host
+    are refused with 403 and one log line (see :func:`request_refusal`).
     """
 
-    def __init__(self, port: int | None = None):
+    def __init__(self, port: int | None = None, host: str | None = None):
+        self.host = LOOPBACK if host is None else str(host)
+        self.allowed_names = frozenset(LOCAL_NAMES) | ({_host_name(self.host)} if host is not None else set())
         if port is None:
-            port = next((p for p in range(DEFAULT_PORT, DEFAULT_PORT + 100) if _port_is_free(p)), None)
+            port = next((p for p in range(DEFAULT_PORT, DEFAULT_PORT + 100) if _port_is_free(p, self.host)), None)
             if port is None:
-                raise AerialManipError(f"no free port on {LOOPBACK} from {DEFAULT_PORT} to {DEFAULT_PORT + 99}: choose one with --port")
+                raise AerialManipError(f"no free port on {self.host} from {DEFAULT_PORT} to {DEFAULT_PORT + 99}: choose one with --port")
         self.port = _check_port(port)
         self._bridge = None
         self._error: BaseException | None = None
@@ -123,16 +218,16 @@ class MeshcatServer:
         if self._error is not None:
             error, self._error = self._error, None
             if isinstance(error, OSError) and error.errno == errno.EADDRINUSE:
-                raise AerialManipError(f"port {self.port} on {LOOPBACK} is already in use: choose another with --port") from None
+                raise AerialManipError(f"port {self.port} on {self.host} is already in use: choose another with --port") from None
             if isinstance(error, OSError):
-                raise AerialManipError(f"cannot listen on {LOOPBACK}:{self.port}: {error.strerror or error}") from None
+                raise AerialManipError(f"cannot listen on {self.host}:{self.port}: {error.strerror or error}") from None
             raise AerialManipError(f"MeshCat's server failed to start: {error.__class__.__name__}: {error}") from None
-        self.web_url = f"http://{LOOPBACK}:{self.port}/static/"
+        shown = f"[{self.host}]" if ":" in self.host else self.host
+        self.web_url = f"http://{shown}:{self.port}/static/"
         self.zmq_url = self._bridge.zmq_url
 
     def _run(self) -> None:
         import asyncio
-        import logging
 
         logging.getLogger("tornado.access").setLevel(logging.ERROR)  # no line per 404 (favicon.ico)
 
@@ -142,6 +237,7 @@ class MeshcatServer:
         try:
             Bridge = _bridge_class()
             bridge = Bridge.__new__(Bridge)
+            bridge.bind_address, bridge.allowed_names = self.host, self.allowed_names
             try:
                 Bridge.__init__(bridge, zmq_url=f"tcp://{LOOPBACK}:*", host=LOOPBACK, port=self.port)
             except BaseException:
