@@ -81,3 +81,56 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.array(
         (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
     )
+
+
+# -- MAVLink's frames: NED world, FRD body (aerospace convention) -----------------------
+# PX4 and MAVLink state positions in a local NED frame (x north, y east, z down) and
+# attitudes of an FRD body (x forward, y right, z down).  Both are reflections of ours:
+# NED swaps ENU's x and y and flips z; FRD flips FLU's y and z.  Each matrix is its own
+# inverse, so one matrix converts both ways.
+
+R_NED_ENU = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])
+"""Maps ENU world coordinates to NED (and, being an involution, NED to ENU)."""
+
+R_FLU_FRD = np.diag([1.0, -1.0, -1.0])
+"""Maps FRD body coordinates to FLU (and FLU to FRD)."""
+
+
+def ned_from_enu(vector_W: np.ndarray) -> np.ndarray:
+    """A world vector (3,) in ENU -> the same vector in NED (any unit)."""
+    return R_NED_ENU @ np.asarray(vector_W, dtype=float)
+
+
+def enu_from_ned(vector_NED: np.ndarray) -> np.ndarray:
+    """A world vector (3,) in NED -> the same vector in ENU (any unit)."""
+    return R_NED_ENU @ np.asarray(vector_NED, dtype=float)
+
+
+def frd_from_flu(vector_B: np.ndarray) -> np.ndarray:
+    """A body vector (3,) in FLU -> FRD (angular rates, forces, torques)."""
+    return R_FLU_FRD @ np.asarray(vector_B, dtype=float)
+
+
+def flu_from_frd(vector_FRD: np.ndarray) -> np.ndarray:
+    """A body vector (3,) in FRD -> FLU."""
+    return R_FLU_FRD @ np.asarray(vector_FRD, dtype=float)
+
+
+def R_NED_FRD_from_R_WB(R_WB: np.ndarray) -> np.ndarray:
+    """Attitude (3, 3) of the FRD body in NED, from ours (FLU body in ENU world)."""
+    return R_NED_ENU @ np.asarray(R_WB, dtype=float) @ R_FLU_FRD
+
+
+def R_WB_from_R_NED_FRD(R_NED_FRD: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`R_NED_FRD_from_R_WB`: our attitude R_WB (3, 3)."""
+    return R_NED_ENU @ np.asarray(R_NED_FRD, dtype=float) @ R_FLU_FRD
+
+
+def yaw_ned_from_enu(yaw_enu: float) -> float:
+    """Heading, rad: ENU's (from east, counter-clockwise) -> NED's (from north,
+    clockwise), wrapped to [-pi, pi).  Its own inverse."""
+    return float((0.5 * np.pi - yaw_enu + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+yaw_enu_from_ned = yaw_ned_from_enu
+"""Heading, rad: NED's -> ENU's (the same map; see :func:`yaw_ned_from_enu`)."""
