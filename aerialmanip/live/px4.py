@@ -1,0 +1,539 @@
+"""A PX4-like flight-mode state machine: MAVLink-level inputs in, live-session setpoints out.
+
+No I/O and no pymavlink here (:mod:`aerialmanip.live.mavlink` does the wire).  The
+machine reads the vehicle as the live session broadcasts it (:class:`VehicleView`, ENU
+world / FLU body, :mod:`aerialmanip.frames`) and emits commands for the session:
+``("setpoint", fields)`` with :class:`~aerialmanip.live.commands.Setpoint` field names
+(``position_W``, ``velocity_W``, ``yaw``, ``yaw_rate``, ``arm_target``; ENU, SI), or
+``("hold", {})``: the session's failsafe hold (position and arm frozen where they are).
+
+Modes, with PX4's custom-mode numbers (main << 16 | sub << 24):
+POSITION (MANUAL_CONTROL sticks -> velocity), OFFBOARD (SET_POSITION_TARGET_LOCAL_NED,
+refused until setpoints arrive), and the AUTO modes TAKEOFF, LOITER (Hold), LAND, RTL.
+
+Deviations from PX4, on purpose (docs/mavlink.md):
+- losing the operator (COM_OF_LOSS_T in Offboard, COM_RC_LOSS_T in Position) holds
+  position and arm (Hold), the live console's failsafe, instead of PX4's Return;
+- the simulator has no ground contact: "the ground" is the plane z = ``ground_z`` (ENU);
+  landing tracks a target on it and a disarmed vehicle is held there by the controller,
+  it does not rest on anything;
+- disarming in the air is denied, forced or not (nothing here cuts the rotors);
+- the session starts hovering: if the vehicle is above the ground at start it is
+  reported armed, in the air, in Hold.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .. import frames
+
+# PX4 main modes and AUTO sub-modes (px4_custom_mode.h)
+MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 5, 6, 7
+SUB_READY, SUB_TAKEOFF, SUB_LOITER, SUB_MISSION, SUB_RTL, SUB_LAND = 1, 2, 3, 4, 5, 6
+
+POSITION = (MAIN_POSCTL, 0)
+OFFBOARD = (MAIN_OFFBOARD, 0)
+TAKEOFF = (MAIN_AUTO, SUB_TAKEOFF)
+HOLD = (MAIN_AUTO, SUB_LOITER)
+LAND = (MAIN_AUTO, SUB_LAND)
+RTL = (MAIN_AUTO, SUB_RTL)
+MODE_NAMES = {POSITION: "POSITION", OFFBOARD: "OFFBOARD", TAKEOFF: "TAKEOFF", HOLD: "HOLD", LAND: "LAND", RTL: "RTL"}
+
+# COMMAND_ACK results (MAV_RESULT)
+ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+
+# EXTENDED_SYS_STATE.landed_state (MAV_LANDED_STATE)
+ON_GROUND, IN_AIR, TAKING_OFF, LANDING = 1, 2, 3, 4
+
+
+def custom_mode(mode: tuple[int, int]) -> int:
+    """PX4's HEARTBEAT custom_mode of a (main, sub) mode."""
+    main, sub = mode
+    return (main << 16) | (sub << 24)
+
+
+@dataclass(frozen=True)
+class Param:
+    """A parameter of the parameter protocol: PX4's name, default, bounds, and type."""
+
+    name: str
+    default: float
+    minimum: float
+    maximum: float
+    is_int: bool = False
+    doc: str = ""
+
+
+PARAMS = (
+    Param("COM_OF_LOSS_T", 1.0, 0.1, 60.0, doc="offboard setpoint timeout, s (then Hold)"),
+    Param("COM_RC_LOSS_T", 0.5, 0.1, 35.0, doc="manual-control timeout in Position mode, s (then Hold)"),
+    Param("COM_DISARM_LAND", 2.0, -1.0, 20.0, doc="auto-disarm this long after landing, s (< 0: never)"),
+    Param("COM_DISARM_PRFLT", 10.0, -1.0, 20.0, doc="auto-disarm if armed on the ground without taking off, s"),
+    Param("MIS_TAKEOFF_ALT", 2.5, 0.5, 20.0, doc="takeoff altitude above home, m (a NaN takeoff altitude)"),
+    Param("MPC_TKO_SPEED", 1.0, 0.2, 3.0, doc="takeoff climb speed, m/s"),
+    Param("MPC_LAND_SPEED", 0.7, 0.2, 2.0, doc="landing descent speed, m/s"),
+    Param("MPC_XY_CRUISE", 1.0, 0.2, 5.0, doc="RTL horizontal speed, m/s"),
+    Param("RTL_RETURN_ALT", 3.0, 0.5, 20.0, doc="RTL climbs to at least this altitude above home, m"),
+    Param("MPC_VEL_MANUAL", 2.0, 0.1, 10.0, doc="Position mode: horizontal speed at full stick, m/s"),
+    Param("MPC_Z_VEL_MAX_UP", 1.0, 0.1, 5.0, doc="Position mode: climb speed at full stick, m/s"),
+    Param("MPC_Z_VEL_MAX_DN", 1.0, 0.1, 5.0, doc="Position mode: descent speed at full stick, m/s"),
+    Param("MPC_MAN_Y_MAX", 60.0, 5.0, 400.0, doc="Position mode: yaw rate at full stick, deg/s"),
+    Param("MAV_SYS_ID", 1, 1, 250, is_int=True, doc="MAVLink system id (read at start)"),
+    Param("MAV_TYPE", 2, 2, 2, is_int=True, doc="vehicle type: quadrotor (read only)"),
+    Param("SYS_AUTOSTART", 10015, 10015, 10015, is_int=True, doc="airframe id, PX4 SITL's quadrotor (read only)"),
+)
+
+
+class Parameters:
+    """Values of :data:`PARAMS` by name; ``set`` validates (finite, within bounds)."""
+
+    def __init__(self, overrides: dict[str, float] | None = None):
+        self.specs = {p.name: p for p in PARAMS}
+        self.values = {p.name: float(p.default) for p in PARAMS}
+        for name, value in (overrides or {}).items():
+            if not self.set(name, value):
+                from ..errors import ConfigError
+                raise ConfigError(f"MAVLink parameter {name}={value!r}: unknown or out of bounds")
+
+    def __getitem__(self, name: str) -> float:
+        return self.values[name]
+
+    def names(self) -> list[str]:
+        return list(self.values)
+
+    def set(self, name: str, value: float) -> bool:
+        """Set a parameter; False (value unchanged) if unknown, not finite or out of bounds."""
+        spec = self.specs.get(name)
+        if spec is None or not math.isfinite(value) or not spec.minimum <= value <= spec.maximum:
+            return False
+        self.values[name] = float(round(value)) if spec.is_int else float(value)
+        return True
+
+
+@dataclass
+class VehicleView:
+    """The vehicle as the session broadcasts it (ENU world, FLU body, SI units).
+
+    t: session time, s.  p_W (3,) m, R_WB (3, 3), v_W (3,) m/s, w_B (3,) rad/s,
+    q_arm (n_arm,) rad, F_hat_W (3,) m/s^2, T_hat_B (3,) rad/s^2 (the arm-reaction
+    estimates), mode: the session's reference mode ("flying" | "hold" | "failsafe").
+    """
+
+    t: float
+    p_W: np.ndarray
+    R_WB: np.ndarray
+    v_W: np.ndarray
+    w_B: np.ndarray
+    q_arm: np.ndarray
+    F_hat_W: np.ndarray
+    T_hat_B: np.ndarray
+    mode: str = "flying"
+    rotor_saturated: bool = False
+
+    @classmethod
+    def from_state(cls, state: dict) -> "VehicleView":
+        """From the session's state-broadcast dict (commands-spec)."""
+        return cls(
+            t=float(state["t"]), p_W=np.asarray(state["p_WB"], float), R_WB=frames.rotation_from_quat_xyzw(state["quat_WB"]),
+            v_W=np.asarray(state["v_W"], float), w_B=np.asarray(state["w_B"], float), q_arm=np.asarray(state["q_arm"], float),
+            F_hat_W=np.asarray(state.get("F_hat_W", np.zeros(3)), float), T_hat_B=np.asarray(state.get("T_hat_B", np.zeros(3)), float),
+            mode=str(state.get("mode", "flying")), rotor_saturated=bool(state.get("rotor_saturated", False)),
+        )
+
+    @property
+    def yaw(self) -> float:
+        """ENU heading of the body x axis, rad."""
+        return math.atan2(self.R_WB[1, 0], self.R_WB[0, 0])
+
+    @property
+    def tilt_deg(self) -> float:
+        """Angle between body z and world z, degrees."""
+        return math.degrees(math.acos(max(-1.0, min(1.0, self.R_WB[2, 2]))))
+
+
+@dataclass
+class Event:
+    """A transition the machine made: wall time (s), mode name, why."""
+
+    wall: float
+    mode: str
+    reason: str
+
+
+@dataclass
+class _Ramp:
+    """A position target moving at a bounded speed from ``start`` to ``goal`` (ENU, m)."""
+
+    start: np.ndarray
+    goal: np.ndarray
+    speed: float
+    t0: float
+
+    def at(self, now: float) -> np.ndarray:
+        delta = self.goal - self.start
+        distance = float(np.linalg.norm(delta))
+        if distance < 1e-9:
+            return self.goal.copy()
+        travelled = min(distance, self.speed * max(0.0, now - self.t0))
+        return self.start + delta * (travelled / distance)
+
+    def done(self, now: float) -> bool:
+        return self.speed * (now - self.t0) >= float(np.linalg.norm(self.goal - self.start))
+
+
+LAND_DETECT_HEIGHT = 0.15
+"""Within this height of the ground (m) and slower than LAND_DETECT_SPEED: landed."""
+LAND_DETECT_SPEED = 0.2
+LAND_DETECT_TIME = 0.5
+"""...for this long, s."""
+TARGET_REACHED = 0.1
+"""A takeoff/RTL leg is done within this distance of its goal, m."""
+RESEND_PERIOD = 0.1
+"""Autonomous modes re-send their target this often, s, so that it never goes stale."""
+PREARM_MAX_TILT_DEG = 30.0
+
+
+@dataclass
+class Px4Machine:
+    """PX4's commander and navigator, as far as this vehicle needs them (module doc).
+
+    Inputs: ``arm``, ``set_mode``, ``takeoff``, ``land``, ``rtl``, ``offboard_setpoint``,
+    ``manual_control``, ``set_arm_target``; ``update(now, view)`` at the telemetry rate
+    runs failsafes and the autonomous modes.  Each returns commands for the session
+    (module doc) in ``self.outbox``; the caller drains it with :meth:`take_commands`.
+    ``now`` is wall time, s (monotonic): operator timeouts are wall-clock, as PX4's.
+    """
+
+    params: Parameters
+    q_arm_lower: np.ndarray
+    q_arm_upper: np.ndarray
+    ground_z: float = 0.0
+    armed: bool = False
+    mode: tuple[int, int] = HOLD
+    landed: bool = True
+    view: VehicleView | None = None
+    home_W: np.ndarray | None = None
+    events: list[Event] = field(default_factory=list)
+    outbox: list[tuple[str, dict]] = field(default_factory=list)
+
+    def __post_init__(self):
+        self._last_offboard = -math.inf
+        self._offboard_fields: dict | None = None
+        self._last_manual = -math.inf
+        self._ramps: list[_Ramp] = []
+        self._rtl_phase = ""
+        self._hold_W: np.ndarray | None = None
+        self._hold_yaw = 0.0
+        self._last_resend = -math.inf
+        self._low_since: float | None = None
+        self._landed_at: float | None = None
+        self._armed_at = -math.inf
+        self._arm_target: np.ndarray | None = None
+        self._started = False
+
+    # -- state ------------------------------------------------------------------------------
+    def take_commands(self) -> list[tuple[str, dict]]:
+        out, self.outbox = self.outbox, []
+        return out
+
+    @property
+    def mode_name(self) -> str:
+        return MODE_NAMES.get(self.mode, str(self.mode))
+
+    @property
+    def landed_state(self) -> int:
+        if self.landed:
+            return ON_GROUND
+        if self.mode == TAKEOFF:
+            return TAKING_OFF
+        if self.mode == LAND or (self.mode == RTL and self._rtl_phase == "land"):
+            return LANDING
+        return IN_AIR
+
+    def prearm_ok(self) -> bool:
+        """PX4's pre-arm checks, ours: a fresh vehicle state, level (< 30 deg), rotors not saturated."""
+        v = self.view
+        return v is not None and v.tilt_deg < PREARM_MAX_TILT_DEG and not v.rotor_saturated
+
+    def height(self) -> float:
+        """Height above the ground (m), 0 before the first state."""
+        return 0.0 if self.view is None else float(self.view.p_W[2] - self.ground_z)
+
+    def _event(self, now: float, reason: str) -> None:
+        self.events.append(Event(now, self.mode_name, reason))
+
+    # -- commands (each returns a MAV_RESULT) ---------------------------------------------------
+    def arm(self, now: float, arm: bool) -> int:
+        if arm:
+            if self.armed:
+                return ACCEPTED
+            if not self.prearm_ok():
+                return DENIED
+            self.armed, self._armed_at = True, now
+            self._event(now, "armed")
+            return ACCEPTED
+        if not self.armed:
+            return ACCEPTED
+        if not self.landed:
+            return DENIED  # in the air: nothing here cuts the rotors (module doc)
+        self._disarm(now, "disarmed")
+        return ACCEPTED
+
+    def set_mode(self, now: float, mode: tuple[int, int]) -> int:
+        if mode == self.mode:
+            return ACCEPTED
+        if mode == OFFBOARD:
+            if now - self._last_offboard > self.params["COM_OF_LOSS_T"]:
+                return DENIED  # PX4: offboard needs a setpoint stream first
+            self._enter(now, OFFBOARD, "set mode")
+            self._forward_offboard(now)
+            return ACCEPTED
+        if mode == POSITION:
+            if now - self._last_manual > self.params["COM_RC_LOSS_T"]:
+                return DENIED  # PX4: no manual control input
+            self._enter(now, POSITION, "set mode")
+            return ACCEPTED
+        if mode == HOLD:
+            self._enter_hold(now, "set mode")
+            return ACCEPTED
+        if mode == TAKEOFF:
+            return self.takeoff(now, math.nan)
+        if mode == LAND:
+            return self.land(now)
+        if mode == RTL:
+            return self.rtl(now)
+        return UNSUPPORTED
+
+    def takeoff(self, now: float, altitude_above_home: float) -> int:
+        """Climb to ``altitude_above_home`` m (NaN: MIS_TAKEOFF_ALT), then Hold."""
+        if not self.armed or self.view is None:
+            return DENIED
+        if not math.isfinite(altitude_above_home):
+            altitude_above_home = self.params["MIS_TAKEOFF_ALT"]
+        if not 0.0 < altitude_above_home <= 100.0:
+            return DENIED
+        home_z = self.home_W[2] if self.home_W is not None else self.ground_z
+        p = self.view.p_W
+        goal = np.array([p[0], p[1], home_z + altitude_above_home])
+        self._enter(now, TAKEOFF, "takeoff")
+        self._hold_yaw = self.view.yaw
+        self._ramps = [_Ramp(p.copy(), goal, self.params["MPC_TKO_SPEED"], now)]
+        self.landed = False
+        self._fly_ramp(now)
+        return ACCEPTED
+
+    def land(self, now: float) -> int:
+        if self.view is None:
+            return DENIED
+        if self.landed:
+            return ACCEPTED
+        p = self.view.p_W
+        self._enter(now, LAND, "land")
+        self._hold_yaw = self.view.yaw
+        self._ramps = [_Ramp(p.copy(), np.array([p[0], p[1], self.ground_z]), self.params["MPC_LAND_SPEED"], now)]
+        self._fly_ramp(now)
+        return ACCEPTED
+
+    def rtl(self, now: float) -> int:
+        """Climb to RTL_RETURN_ALT (if lower), fly over home at MPC_XY_CRUISE, land."""
+        if self.view is None or self.home_W is None or not self.armed:
+            return DENIED
+        if self.landed:
+            return DENIED
+        p = self.view.p_W.copy()
+        up = np.array([p[0], p[1], max(p[2], self.home_W[2] + self.params["RTL_RETURN_ALT"])])
+        over_home = np.array([self.home_W[0], self.home_W[1], up[2]])
+        down = np.array([self.home_W[0], self.home_W[1], self.ground_z])
+        self._enter(now, RTL, "return")
+        self._hold_yaw = self.view.yaw
+        self._ramps = [
+            _Ramp(p, up, self.params["MPC_TKO_SPEED"], now),
+            _Ramp(up, over_home, self.params["MPC_XY_CRUISE"], math.inf),
+            _Ramp(over_home, down, self.params["MPC_LAND_SPEED"], math.inf),
+        ]
+        self._rtl_phase = "climb"
+        self._fly_ramp(now)
+        return ACCEPTED
+
+    def go_to(self, now: float, goal_W: np.ndarray) -> int:
+        """Fly to goal_W (3,) m and hold there (QGC's "go to location")."""
+        if not self.armed or self.landed or self.view is None:
+            return DENIED
+        self._enter(now, HOLD, "go to")
+        self._hold_W = np.array([goal_W[0], goal_W[1], max(goal_W[2], self.ground_z + LAND_DETECT_HEIGHT)])
+        self._hold_yaw = self.view.yaw
+        self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+        return ACCEPTED
+
+    def set_arm_target(self, now: float, actuator: list[float]) -> int:
+        """MAV_CMD_DO_SET_ACTUATOR: actuator i in -1..1 maps joint i linearly over its
+        range (-1 -> lower limit, 1 -> upper); NaN leaves that joint's target as it is."""
+        n = len(self.q_arm_lower)
+        values = [float(a) for a in actuator[:n]]
+        if any(math.isfinite(a) and not -1.0 <= a <= 1.0 for a in values):
+            return DENIED
+        if all(not math.isfinite(a) for a in values):
+            return ACCEPTED
+        base = self._arm_target if self._arm_target is not None else (
+            self.view.q_arm.copy() if self.view is not None else 0.5 * (self.q_arm_lower + self.q_arm_upper))
+        target = base.copy()
+        for i, a in enumerate(values):
+            if math.isfinite(a):
+                target[i] = self.q_arm_lower[i] + 0.5 * (a + 1.0) * (self.q_arm_upper[i] - self.q_arm_lower[i])
+        self._arm_target = target
+        self.outbox.append(("setpoint", {"arm_target": target.copy()}))
+        return ACCEPTED
+
+    @property
+    def arm_target(self) -> np.ndarray | None:
+        return None if self._arm_target is None else self._arm_target.copy()
+
+    # -- operator streams -------------------------------------------------------------------------
+    def offboard_setpoint(self, now: float, fields: dict) -> None:
+        """A SET_POSITION_TARGET_LOCAL_NED already converted to setpoint fields (ENU)."""
+        self._last_offboard = now
+        self._offboard_fields = fields
+        if self.mode == OFFBOARD:
+            self._forward_offboard(now)
+
+    def manual_control(self, now: float, forward: float, right: float, up: float, yaw_right: float) -> None:
+        """MANUAL_CONTROL sticks, each in -1..1 (``up``: 0 at centre).  In Position mode:
+        velocity in the heading frame, PX4's MPC_* speeds at full stick."""
+        self._last_manual = now
+        if self.mode != POSITION or not self.armed or self.view is None:
+            return
+        yaw = self.view.yaw
+        c, s = math.cos(yaw), math.sin(yaw)
+        v_fwd = forward * self.params["MPC_VEL_MANUAL"]
+        v_left = -right * self.params["MPC_VEL_MANUAL"]
+        v_up = up * (self.params["MPC_Z_VEL_MAX_UP"] if up > 0 else self.params["MPC_Z_VEL_MAX_DN"])
+        if self.landed:
+            if v_up <= 0.0:
+                return  # sticks on the ground do nothing until the throttle goes up
+            self.landed = False
+            self._event(now, "take off in Position mode")
+        velocity_W = np.array([c * v_fwd - s * v_left, s * v_fwd + c * v_left, v_up])
+        yaw_rate = -math.radians(self.params["MPC_MAN_Y_MAX"]) * yaw_right  # NED yaw right = ENU negative
+        self._send_setpoint(now, {"velocity_W": velocity_W, "yaw_rate": yaw_rate})
+
+    # -- the periodic step --------------------------------------------------------------------------
+    def update(self, now: float, view: VehicleView | None) -> None:
+        """Failsafes, autonomous modes, landing detection, auto-disarm (call at >= 10 Hz)."""
+        if view is None:
+            return
+        self.view = view
+        if not self._started:
+            self._start(now, view)
+        if self.mode == OFFBOARD and now - self._last_offboard > self.params["COM_OF_LOSS_T"]:
+            self._failsafe(now, "offboard setpoints lost (COM_OF_LOSS_T)")
+        elif self.mode == POSITION and now - self._last_manual > self.params["COM_RC_LOSS_T"]:
+            self._failsafe(now, "manual control lost (COM_RC_LOSS_T)")
+        if self.mode in (TAKEOFF, LAND, RTL):
+            self._fly_ramp(now)
+        elif self.mode == HOLD and self._hold_W is not None and now - self._last_resend >= RESEND_PERIOD:
+            self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+        self._detect_landing(now, view)
+        self._auto_disarm(now)
+
+    def _start(self, now: float, view: VehicleView) -> None:
+        """First state: home on the ground below; a vehicle in the air is armed, holding."""
+        self._started = True
+        self.home_W = np.array([view.p_W[0], view.p_W[1], self.ground_z])
+        self.landed = view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT
+        self.armed = not self.landed
+        self._event(now, "start " + ("landed" if self.landed else "in the air, armed"))
+
+    # -- helpers ------------------------------------------------------------------------------------
+    def _enter(self, now: float, mode: tuple[int, int], reason: str) -> None:
+        self.mode = mode
+        self._ramps = []
+        self._rtl_phase = ""
+        self._hold_W = None
+        self._event(now, reason)
+
+    def _enter_hold(self, now: float, reason: str, at_W: np.ndarray | None = None) -> None:
+        """Hold at at_W (3,) m, default where the vehicle is (on the ground if landed)."""
+        self._enter(now, HOLD, reason)
+        if self.view is not None:
+            self._hold_W = self.view.p_W.copy() if at_W is None else np.array(at_W, float)
+            if self.landed:
+                self._hold_W[2] = self.ground_z
+            self._hold_yaw = self.view.yaw
+            self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+
+    def _failsafe(self, now: float, reason: str) -> None:
+        """Operator lost: the session's hold (position and arm frozen), reported as Hold."""
+        self._enter(now, HOLD, "failsafe: " + reason)
+        self._arm_target = None
+        self.outbox.append(("hold", {}))  # the session freezes its references; nothing re-sent
+
+    def _forward_offboard(self, now: float) -> None:
+        if self._offboard_fields is None or not self.armed:
+            return
+        fields = dict(self._offboard_fields)
+        if "position_W" in fields:
+            fields["position_W"] = fields["position_W"].copy()
+            fields["position_W"][2] = max(fields["position_W"][2], self.ground_z)
+            if self.landed and fields["position_W"][2] > self.ground_z + LAND_DETECT_HEIGHT:
+                self.landed = False
+        if self.landed and "velocity_W" in fields:
+            if fields["velocity_W"][2] <= 0.0:
+                return
+            self.landed = False
+        self._send_setpoint(now, fields)
+
+    def _fly_ramp(self, now: float) -> None:
+        if not self._ramps:
+            return
+        ramp = self._ramps[0]
+        if ramp.t0 == math.inf:
+            ramp.t0 = now
+        target = ramp.at(now)
+        if now - self._last_resend >= RESEND_PERIOD or ramp.done(now):
+            self._send_setpoint(now, {"position_W": target, "yaw": self._hold_yaw})
+        reached = self.view is not None and float(np.linalg.norm(self.view.p_W - ramp.goal)) < TARGET_REACHED
+        if not ramp.done(now) or not reached:
+            return
+        if self.mode == TAKEOFF:
+            self._enter_hold(now, "takeoff done", at_W=ramp.goal)
+        elif self.mode == RTL and len(self._ramps) > 1:
+            self._ramps.pop(0)
+            self._rtl_phase = "cruise" if len(self._ramps) == 2 else "land"
+
+    def _detect_landing(self, now: float, view: VehicleView) -> None:
+        descending_mode = self.mode == LAND or (self.mode == RTL and self._rtl_phase == "land")
+        low = (view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT and float(np.linalg.norm(view.v_W)) < LAND_DETECT_SPEED)
+        if self.landed or not descending_mode or not low:
+            self._low_since = None
+            return
+        if self._low_since is None:
+            self._low_since = now
+        elif now - self._low_since >= LAND_DETECT_TIME:
+            self.landed, self._landed_at = True, now
+            self._event(now, "landed")
+
+    def _auto_disarm(self, now: float) -> None:
+        if not self.armed or not self.landed:
+            return
+        after_landing = self.params["COM_DISARM_LAND"]
+        preflight = self.params["COM_DISARM_PRFLT"]
+        if self._landed_at is not None and after_landing >= 0 and now - self._landed_at >= after_landing:
+            self._disarm(now, "auto-disarm after landing (COM_DISARM_LAND)")
+        elif self._landed_at is None and preflight >= 0 and now - self._armed_at >= preflight:
+            self._disarm(now, "auto-disarm, no takeoff (COM_DISARM_PRFLT)")
+
+    def _disarm(self, now: float, reason: str) -> None:
+        self.armed = False
+        self._landed_at = None
+        self._enter_hold(now, reason)
+
+    def _send_setpoint(self, now: float, fields: dict) -> None:
+        fields = dict(fields)
+        if self._arm_target is not None and "arm_target" not in fields:
+            fields["arm_target"] = self._arm_target.copy()
+        self._last_resend = now
+        self.outbox.append(("setpoint", fields))
