@@ -83,6 +83,7 @@ class SessionPort(Protocol):
     ``submit(fields)``: a setpoint, as a dict of :class:`~aerialmanip.live.commands.Setpoint`
     fields (ENU, SI); the port adds ``source="mavlink"``.  ``hold()``: the failsafe hold.
     ``state()``: the latest state broadcast (dict, commands-spec) or None before the first.
+    ``takeover()``: make this client the session's operator.
     """
 
     def submit(self, fields: dict) -> None: ...
@@ -90,6 +91,8 @@ class SessionPort(Protocol):
     def hold(self) -> None: ...
 
     def state(self) -> dict | None: ...
+
+    def takeover(self) -> None: ...
 
 
 def _mavutil():
@@ -306,6 +309,8 @@ class MavlinkEndpoint:
         for kind, fields in self.machine.take_commands():
             if kind == "hold":
                 self.port.hold()
+            elif kind == "takeover":
+                self.port.takeover()
             else:
                 self.port.submit(fields)
 
@@ -738,3 +743,119 @@ def _decode_param(value: float, is_int: bool) -> float:
 def _bounded(values, limit: float) -> bool:
     array = np.asarray(values, float)
     return bool(np.all(np.isfinite(array)) and np.all(np.abs(array) <= limit))
+
+
+# -- the live session as a SessionPort, and the endpoint as one of its front ends ------------
+class SessionLink:
+    """A :class:`SessionPort` over a :class:`~aerialmanip.live.session.LiveSession`: its
+    state broadcast (subscribed here, so build this before ``session.start()``) and its
+    input queue, as client ``mavlink``."""
+
+    def __init__(self, session):
+        self.session = session
+        self._states = session.subscribe()
+        self._latest: dict | None = None
+        self.refused = 0
+        self.ended = ""
+        self._running = True
+        self._thread = threading.Thread(target=self._drain, daemon=True, name="mavlink-states")
+        self._thread.start()
+
+    def _drain(self) -> None:
+        import queue
+        while self._running:
+            try:
+                message = self._states.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            except (EOFError, OSError):
+                return
+            if message.get("type") == "state":
+                self._latest = message
+            elif message.get("type") == "stopped":
+                self.ended = str(message.get("reason", "stopped"))
+
+    def state(self) -> dict | None:
+        return None if self.ended else self._latest
+
+    def submit(self, fields: dict) -> None:
+        from .commands import Setpoint
+        plain = {k: (tuple(float(x) for x in v) if isinstance(v, np.ndarray) else v) for k, v in fields.items()}
+        try:
+            setpoint = Setpoint(source=px4.CLIENT_ID, **plain)
+        except ConfigError:
+            self.refused += 1
+            return
+        self.session.send(px4.CLIENT_ID, setpoint)
+
+    def hold(self) -> None:
+        from .commands import Control
+        self.session.send(px4.CLIENT_ID, Control("failsafe", reason="MAVLink operator lost"))
+
+    def takeover(self) -> None:
+        from .commands import Control
+        self.session.send(px4.CLIENT_ID, Control("takeover", reason="MAVLink command"))
+
+    def close(self) -> None:
+        self._running = False
+        self._thread.join(timeout=1.0)
+
+
+def add_mavlink_arguments(parser) -> None:
+    """``--mavlink URL`` (repeatable), ``--mavlink-key FILE``, ``--mavlink-origin LAT,LON,ALT``
+    on the ``teleop`` parser."""
+    group = parser.add_argument_group("MAVLink (docs/mavlink.md)")
+    group.add_argument("--mavlink", action="append", default=[], metavar="URL",
+                       help="a MAVLink link, pymavlink connection string (udpout:127.0.0.1:14550, udpin:127.0.0.1:14540, "
+                            "tcpin:127.0.0.1:5760); 'px4' = udpout 14540 + 14550 like PX4 SITL; repeatable")
+    group.add_argument("--mavlink-key", metavar="FILE", default=None,
+                       help="MAVLink 2 signing key (64 hex digits, or a passphrase): unsigned or wrongly signed input is dropped")
+    group.add_argument("--mavlink-origin", metavar="LAT,LON,ALT", default=None,
+                       help="geodetic origin of the world frame (default PX4 SITL's: 47.397742,8.545594,488)")
+
+
+def parse_origin(text: str | None) -> GeodeticOrigin:
+    if text is None:
+        return GeodeticOrigin()
+    try:
+        lat, lon, alt = (float(x) for x in text.split(","))
+    except ValueError:
+        raise ConfigError(f"--mavlink-origin {text!r}: expected LAT,LON,ALT (degrees, degrees, metres)") from None
+    return GeodeticOrigin(lat, lon, alt)
+
+
+class MavlinkFrontEnd:
+    """The endpoint as a front end of the ``teleop`` command: built with (session, args)
+    before ``session.start()``, then ``start()``, ``description``, ``stop()``.
+
+    args needs ``mavlink`` (list of URLs), ``mavlink_key`` and ``mavlink_origin`` (or
+    pass ``urls=``, ``key=``, ``origin=`` directly).  The ground the vehicle lands on is
+    the session geofence's floor (the simulator has no ground contact).
+    """
+
+    def __init__(self, session, args=None, *, urls: list[str] | None = None, key: bytes | None = None,
+                 origin: GeodeticOrigin | None = None, params: dict | None = None):
+        from ..robot import load
+        if args is not None:
+            urls = args.mavlink
+            key = load_signing_key(args.mavlink_key) if getattr(args, "mavlink_key", None) else None
+            origin = parse_origin(getattr(args, "mavlink_origin", None))
+        urls = expand_urls(urls or ["px4"])
+        robot = load(session.scenario.robot)
+        ground_z = float(session.options.limits.geofence_min_W[2])
+        self.link = SessionLink(session)
+        self.endpoint = MavlinkEndpoint(self.link, urls, robot.q_arm_lower, robot.q_arm_upper,
+                                        origin=origin or GeodeticOrigin(), key=key, params=params, ground_z=ground_z)
+
+    @property
+    def description(self) -> str:
+        signed = ", signed" if self.endpoint.key is not None else ""
+        return "MAVLink: " + ", ".join(link.url for link in self.endpoint.links) + signed + " (docs/mavlink.md)"
+
+    def start(self) -> "MavlinkFrontEnd":
+        self.endpoint.start()
+        return self
+
+    def stop(self) -> None:
+        self.endpoint.stop()
+        self.link.close()

@@ -5,7 +5,13 @@ machine reads the vehicle as the live session broadcasts it (:class:`VehicleView
 world / FLU body, :mod:`aerialmanip.frames`) and emits commands for the session:
 ``("setpoint", fields)`` with :class:`~aerialmanip.live.commands.Setpoint` field names
 (``position_W``, ``velocity_W``, ``yaw``, ``yaw_rate``, ``arm_target``; ENU, SI), or
-``("hold", {})``: the session's failsafe hold (position and arm frozen where they are).
+``("hold", {})``: the session's failsafe hold (position and arm frozen where they are);
+``("takeover", {})``: an explicit MAVLink command (arm, a mode, takeoff...) makes MAVLink
+the session's operator, as pressing a button in QGroundControl would.  Only one client
+commands at a time: while another one (the console) has control, the machine sends no
+setpoints and reports Hold.  Every setpoint carries a ``timeout``: COM_OF_LOSS_T in
+Offboard, COM_RC_LOSS_T in Position, AUTO_TIMEOUT in the modes that re-send their
+target themselves.
 
 Modes, with PX4's custom-mode numbers (main << 16 | sub << 24):
 POSITION (MANUAL_CONTROL sticks -> velocity), OFFBOARD (SET_POSITION_TARGET_LOCAL_NED,
@@ -133,6 +139,7 @@ class VehicleView:
     T_hat_B: np.ndarray
     mode: str = "flying"
     rotor_saturated: bool = False
+    operator: str | None = None
 
     @classmethod
     def from_state(cls, state: dict) -> "VehicleView":
@@ -142,6 +149,7 @@ class VehicleView:
             v_W=np.asarray(state["v_W"], float), w_B=np.asarray(state["w_B"], float), q_arm=np.asarray(state["q_arm"], float),
             F_hat_W=np.asarray(state.get("F_hat_W", np.zeros(3)), float), T_hat_B=np.asarray(state.get("T_hat_B", np.zeros(3)), float),
             mode=str(state.get("mode", "flying")), rotor_saturated=bool(state.get("rotor_saturated", False)),
+            operator=state.get("operator"),
         )
 
     @property
@@ -195,6 +203,12 @@ TARGET_REACHED = 0.1
 RESEND_PERIOD = 0.1
 """Autonomous modes re-send their target this often, s, so that it never goes stale."""
 PREARM_MAX_TILT_DEG = 30.0
+AUTO_TIMEOUT = 1.0
+"""s: how long an autonomous mode's (re-sent) target stays fresh in the session."""
+TAKEOVER_GRACE = 0.3
+"""s of session time for a takeover to show in the state broadcast."""
+CLIENT_ID = "mavlink"
+"""The session's client id of every MAVLink link."""
 
 
 @dataclass
@@ -234,6 +248,7 @@ class Px4Machine:
         self._armed_at = -math.inf
         self._arm_target: np.ndarray | None = None
         self._started = False
+        self._took_over_t = -math.inf
 
     # -- state ------------------------------------------------------------------------------
     def take_commands(self) -> list[tuple[str, dict]]:
@@ -267,6 +282,16 @@ class Px4Machine:
         self.events.append(Event(now, self.mode_name, reason))
 
     # -- commands (each returns a MAV_RESULT) ---------------------------------------------------
+    def _take_control(self) -> None:
+        self.outbox.append(("takeover", {}))
+        self._took_over_t = self.view.t if self.view is not None else -math.inf
+
+    def has_control(self) -> bool:
+        """No other client (the console) is the session's operator (a takeover we sent
+        counts until a state newer than it has had time to show it)."""
+        v = self.view
+        return v is None or v.operator in (None, CLIENT_ID) or v.t - self._took_over_t < TAKEOVER_GRACE
+
     def arm(self, now: float, arm: bool) -> int:
         if arm:
             if self.armed:
@@ -284,8 +309,10 @@ class Px4Machine:
         return ACCEPTED
 
     def set_mode(self, now: float, mode: tuple[int, int]) -> int:
-        if mode == self.mode:
+        if mode == self.mode and self.has_control():
             return ACCEPTED
+        if mode in MODE_NAMES:
+            self._take_control()
         if mode == OFFBOARD:
             if now - self._last_offboard > self.params["COM_OF_LOSS_T"]:
                 return DENIED  # PX4: offboard needs a setpoint stream first
@@ -316,6 +343,7 @@ class Px4Machine:
             altitude_above_home = self.params["MIS_TAKEOFF_ALT"]
         if not 0.0 < altitude_above_home <= 100.0:
             return DENIED
+        self._take_control()
         home_z = self.home_W[2] if self.home_W is not None else self.ground_z
         p = self.view.p_W
         goal = np.array([p[0], p[1], home_z + altitude_above_home])
@@ -331,6 +359,7 @@ class Px4Machine:
             return DENIED
         if self.landed:
             return ACCEPTED
+        self._take_control()
         p = self.view.p_W
         self._enter(now, LAND, "land")
         self._hold_yaw = self.view.yaw
@@ -344,6 +373,7 @@ class Px4Machine:
             return DENIED
         if self.landed:
             return DENIED
+        self._take_control()
         p = self.view.p_W.copy()
         up = np.array([p[0], p[1], max(p[2], self.home_W[2] + self.params["RTL_RETURN_ALT"])])
         over_home = np.array([self.home_W[0], self.home_W[1], up[2]])
@@ -363,6 +393,7 @@ class Px4Machine:
         """Fly to goal_W (3,) m and hold there (QGC's "go to location")."""
         if not self.armed or self.landed or self.view is None:
             return DENIED
+        self._take_control()
         self._enter(now, HOLD, "go to")
         self._hold_W = np.array([goal_W[0], goal_W[1], max(goal_W[2], self.ground_z + LAND_DETECT_HEIGHT)])
         self._hold_yaw = self.view.yaw
@@ -385,7 +416,8 @@ class Px4Machine:
             if math.isfinite(a):
                 target[i] = self.q_arm_lower[i] + 0.5 * (a + 1.0) * (self.q_arm_upper[i] - self.q_arm_lower[i])
         self._arm_target = target
-        self.outbox.append(("setpoint", {"arm_target": target.copy()}))
+        self._take_control()
+        self.outbox.append(("setpoint", {"arm_target": target.copy(), "timeout": AUTO_TIMEOUT}))
         return ACCEPTED
 
     @property
@@ -418,7 +450,7 @@ class Px4Machine:
             self._event(now, "take off in Position mode")
         velocity_W = np.array([c * v_fwd - s * v_left, s * v_fwd + c * v_left, v_up])
         yaw_rate = -math.radians(self.params["MPC_MAN_Y_MAX"]) * yaw_right  # NED yaw right = ENU negative
-        self._send_setpoint(now, {"velocity_W": velocity_W, "yaw_rate": yaw_rate})
+        self._send_setpoint(now, {"velocity_W": velocity_W, "yaw_rate": yaw_rate, "timeout": self.params["COM_RC_LOSS_T"]})
 
     # -- the periodic step --------------------------------------------------------------------------
     def update(self, now: float, view: VehicleView | None) -> None:
@@ -428,7 +460,9 @@ class Px4Machine:
         self.view = view
         if not self._started:
             self._start(now, view)
-        if self.mode == OFFBOARD and now - self._last_offboard > self.params["COM_OF_LOSS_T"]:
+        if not self.has_control() and (self.mode != HOLD or self._hold_W is not None):
+            self._enter(now, HOLD, f"{view.operator} took control")
+        elif self.mode == OFFBOARD and now - self._last_offboard > self.params["COM_OF_LOSS_T"]:
             self._failsafe(now, "offboard setpoints lost (COM_OF_LOSS_T)")
         elif self.mode == POSITION and now - self._last_manual > self.params["COM_RC_LOSS_T"]:
             self._failsafe(now, "manual control lost (COM_RC_LOSS_T)")
@@ -474,7 +508,7 @@ class Px4Machine:
     def _forward_offboard(self, now: float) -> None:
         if self._offboard_fields is None or not self.armed:
             return
-        fields = dict(self._offboard_fields)
+        fields = dict(self._offboard_fields, timeout=self.params["COM_OF_LOSS_T"])
         if "position_W" in fields:
             fields["position_W"] = fields["position_W"].copy()
             fields["position_W"][2] = max(fields["position_W"][2], self.ground_z)
@@ -532,8 +566,11 @@ class Px4Machine:
         self._enter_hold(now, reason)
 
     def _send_setpoint(self, now: float, fields: dict) -> None:
+        self._last_resend = now
+        if not self.has_control():
+            return  # the session would refuse it: another client is the operator
         fields = dict(fields)
+        fields.setdefault("timeout", AUTO_TIMEOUT)
         if self._arm_target is not None and "arm_target" not in fields:
             fields["arm_target"] = self._arm_target.copy()
-        self._last_resend = now
         self.outbox.append(("setpoint", fields))
