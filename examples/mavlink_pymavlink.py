@@ -25,9 +25,16 @@ POSCTL = 3 << 16  # PX4 custom mode: main mode 3 (Position)
 MAV_CMD_DO_SET_ACTUATOR = 187
 
 
+def drain(gcs) -> None:
+    """Read and drop what queued up while we were not reading."""
+    while gcs.recv_match(blocking=False) is not None:
+        pass
+
+
 def command(gcs, cmd: int, *params: float, timeout_s: float = 3.0) -> int:
     """COMMAND_LONG; returns the COMMAND_ACK result."""
     p = list(params) + [0.0] * (7 - len(params))
+    drain(gcs)  # a socket left unread overflows (50 Hz streams) and would drop the ACK
     gcs.mav.command_long_send(gcs.target_system, gcs.target_component, cmd, 0, *p)
     ack = gcs.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout_s)
     if ack is None:
@@ -110,24 +117,40 @@ def fly_position_mode(gcs, seconds: float = 2.0) -> dict:
     while time.monotonic() < t_end:
         sticks(500)
         time.sleep(0.04)
+    release = local_position(gcs)
     for _ in range(25):
         sticks(0)
         time.sleep(0.04)
+    # Hold before letting go of the sticks (else COM_RC_LOSS_T's failsafe holds, arm frozen)
+    out["hold"] = command(gcs, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 4, 3)
     end = local_position(gcs)
     heading = latest(gcs, "ATTITUDE").yaw
-    forward = (end.x - start.x) * math.cos(heading) + (end.y - start.y) * math.sin(heading)
-    out.update(forward_m=forward, climb_m=-(end.z - start.z))
+
+    def forward(a, b):
+        return (b.x - a.x) * math.cos(heading) + (b.y - a.y) * math.sin(heading)
+
+    # time_boot_ms is simulated time: speeds hold however fast the simulation runs
+    stick_s = (release.time_boot_ms - start.time_boot_ms) * 1e-3
+    out.update(forward_m=forward(start, end), stick_s=stick_s, stick_speed_m_s=forward(start, release) / stick_s,
+               climb_m=-(end.z - start.z))
     return out
 
 
-def move_arm(gcs, actuator1: float, actuator2: float, wait_s: float = 3.0) -> dict:
-    """Arm joint targets via MAV_CMD_DO_SET_ACTUATOR; the angles come back in DEBUG_VECT ARM_Q."""
+def move_arm(gcs, actuator1: float, actuator2: float, timeout_s: float = 10.0) -> dict:
+    """Arm joint targets via MAV_CMD_DO_SET_ACTUATOR; the vehicle reports the angles
+    (DEBUG_VECT ARM_Q) and the targets (ARM_QREF): wait until they agree within 0.02 rad."""
     result = command(gcs, MAV_CMD_DO_SET_ACTUATOR, actuator1, actuator2, math.nan, math.nan, math.nan, math.nan, 0)
-    time.sleep(wait_s)
-    newest = latest(gcs, "DEBUG_VECT", condition=lambda m: m.name == "ARM_Q")
-    while newest.name != "ARM_Q":
-        newest = gcs.recv_match(type="DEBUG_VECT", blocking=True, timeout=2)
-    return {"set_actuator": result, "q_arm": [newest.x, newest.y]}
+    vectors = {}
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        vector = gcs.recv_match(type="DEBUG_VECT", blocking=True, timeout=1)
+        if vector is None:
+            continue
+        vectors[vector.name] = [vector.x, vector.y]
+        if "ARM_Q" in vectors and "ARM_QREF" in vectors and vector.name == "ARM_Q":
+            if max(abs(a - b) for a, b in zip(vectors["ARM_Q"], vectors["ARM_QREF"])) < 0.02:
+                break
+    return {"set_actuator": result, "q_arm": vectors.get("ARM_Q"), "q_arm_target": vectors.get("ARM_QREF")}
 
 
 def main(url: str) -> dict:

@@ -607,7 +607,9 @@ class MavlinkEndpoint:
         """The message (or list of messages) of a stream, None if there is nothing to say yet."""
         mav = self.links[0].conn.mav
         m = self.machine
-        boot_ms = int((now - self._t0) * 1000) & 0xFFFFFFFF
+        # time_boot_ms is the simulation's clock, as in PX4 SITL's lockstep
+        clock = self._view.t if self._view is not None else now - self._t0
+        boot_ms = int(clock * 1000) & 0xFFFFFFFF
         if name == "HEARTBEAT":
             return mav.heartbeat_encode(2, 12, _base_mode(m), px4.custom_mode(m.mode), 4 if m.armed else 3, 3)
         if name == "SYS_STATUS":

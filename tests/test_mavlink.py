@@ -1,0 +1,285 @@
+"""The MAVLink endpoint with real clients (MAVSDK 4.1, pymavlink), on loopback, against the
+live session in its own process.  Each test is bounded in time (timeouts everywhere).
+
+Two sessions: one flown by the MAVSDK example (which then vanishes: offboard failsafe),
+and one shared by the pymavlink tests, with a plain and a signed endpoint on it.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+os.environ["MAVLINK20"] = "1"
+pytest.importorskip("pymavlink")
+from pymavlink import mavutil  # noqa: E402
+from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
+
+from aerialmanip.live import px4  # noqa: E402
+from aerialmanip.live.mavlink import PX4_SITL_ORIGIN, MavlinkFrontEnd  # noqa: E402
+from aerialmanip.live.session import LiveSession  # noqa: E402
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+KEY = bytes(range(32))
+
+
+def free_udp_port() -> int:
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+def run_example(name: str, url: str, timeout: float = 60.0) -> dict:
+    done = subprocess.run([sys.executable, str(EXAMPLES / name), url], capture_output=True, text=True, timeout=timeout)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def wait_until(predicate, timeout: float, period: float = 0.05) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(period)
+    return predicate()
+
+
+@pytest.fixture
+def mavsdk_vehicle(tmp_path):
+    """A live session with an endpoint sending to a free port (MAVSDK listens there)."""
+    port = free_udp_port()
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    front = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{port}"])
+    session.start()
+    front.start()
+    yield front, port
+    front.stop()
+    session.stop()
+
+
+def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_vehicle):
+    pytest.importorskip("mavsdk")
+    front, port = mavsdk_vehicle
+    machine = front.endpoint.machine
+    flown = run_example("mavlink_mavsdk.py", f"udpin://127.0.0.1:{port}")
+    assert flown["relative_altitude_m"] == pytest.approx(2.5, abs=0.2)
+    assert flown["north_m"] >= 1.5  # 1 m/s for 2 s, north = our +y
+    assert abs(flown["east_m"]) < 0.2
+    assert flown["flight_mode"] == "OFFBOARD"
+    # The example has exited: its 20 Hz setpoints stopped.  Hold within COM_OF_LOSS_T + 0.2 s.
+    assert wait_until(lambda: machine.mode == px4.HOLD, timeout=3.0)
+    failsafe = [e for e in machine.events if e.reason.startswith("failsafe: offboard")]
+    assert len(failsafe) == 1
+    assert failsafe[0].wall - machine._last_offboard <= machine.params["COM_OF_LOSS_T"] + 0.2
+    # ...and the session holds: its reference frozen, the vehicle coming to rest.
+    assert wait_until(lambda: front.link.state()["mode"] == "failsafe", timeout=1.0)
+    time.sleep(1.5)
+    state = front.link.state()
+    assert np.linalg.norm(state["v_W"]) < 0.15
+    assert np.linalg.norm(np.subtract(state["p_WB"], state["p_ref_W"])) < 0.15
+
+
+# -- the pymavlink ground station ----------------------------------------------------------------
+class GroundStation:
+    """A pymavlink client on a free port the vehicle sends to (udpout on its side)."""
+
+    def __init__(self, port: int, key: bytes | None = None, system: int = 255):
+        self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=system, source_component=190)
+        if key is not None:
+            self.conn.setup_signing(key, sign_outgoing=True)
+        # The vehicle sends first (udpout); its address is known once anything arrives
+        # (with a wrong key nothing it sends parses, but it arrives).
+        deadline = time.monotonic() + 10
+        while not self.conn.clients and time.monotonic() < deadline:
+            self.conn.recv_match(blocking=True, timeout=0.1)
+        assert self.conn.clients
+
+    def command(self, cmd: int, *params: float, timeout: float = 2.0):
+        p = list(params) + [0.0] * (7 - len(params))
+        self.drain()  # an unread socket overflows and would drop the ACK
+        self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
+        return self.conn.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout)
+
+    def drain(self) -> None:
+        while self.conn.recv_match(blocking=False) is not None:
+            pass
+
+    def latest(self, kind: str, timeout: float = 2.0):
+        self.drain()
+        return self.conn.recv_match(type=kind, blocking=True, timeout=timeout)
+
+    def close(self) -> None:
+        self.conn.close()
+
+
+@pytest.fixture(scope="module")
+def gcs_vehicle(tmp_path_factory):
+    """One session, two endpoints on it: plain (ports[0]) and signed with KEY (ports[1])."""
+    ports = [free_udp_port(), free_udp_port()]
+    session = LiveSession(record=tmp_path_factory.mktemp("mavlink") / "rec", quiet=True)
+    plain = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{ports[0]}"])
+    signed = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{ports[1]}"], key=KEY)
+    session.start()
+    plain.start()
+    signed.start()
+    yield plain, signed, ports
+    plain.stop()
+    signed.stop()
+    session.stop()
+
+
+def test_pymavlink_example_qgc_sequence_position_mode_and_arm(gcs_vehicle):
+    plain, _, ports = gcs_vehicle
+    out = run_example("mavlink_pymavlink.py", f"udpin:127.0.0.1:{ports[0]}")
+    assert out["request_autopilot_version"] == px4.ACCEPTED
+    assert out["capabilities"] & mavlink2.MAV_PROTOCOL_CAPABILITY_MAVLINK2
+    assert out["request_protocol_version"] == px4.UNSUPPORTED
+    assert out["param_count"] == len(px4.PARAMS) == out["params_received"]
+    assert out["COM_OF_LOSS_T"] == pytest.approx(1.0)
+    assert out["COM_RC_LOSS_T_set"] == pytest.approx(0.8) and out["COM_RC_LOSS_T_read"] == pytest.approx(0.8)
+    assert plain.endpoint.machine.params["COM_RC_LOSS_T"] == pytest.approx(0.8)
+    assert out["mission_counts"] == [0, 0, 0]
+    assert out["arm"] == px4.ACCEPTED and out["set_mode"] == px4.ACCEPTED and out["hold"] == px4.ACCEPTED
+    # half stick forward at MPC_VEL_MANUAL 2 m/s: 1 m/s, less v^2 / 2a = 0.25 m lost accelerating at 2 m/s^2
+    assert out["stick_speed_m_s"] == pytest.approx(1.0 - 0.25 / out["stick_s"], abs=0.1)
+    assert out["forward_m"] > out["stick_speed_m_s"] * out["stick_s"]  # and it stops, not jumps back
+    assert abs(out["climb_m"]) < 0.15
+    # actuators 0.5, -0.5 over joint ranges (-pi/2, pi/2) and (-3pi/4, 3pi/4)
+    assert out["set_actuator"] == px4.ACCEPTED
+    np.testing.assert_allclose(out["q_arm_target"], [math.pi / 4, -3 * math.pi / 8], atol=1e-6)
+    np.testing.assert_allclose(out["q_arm"], out["q_arm_target"], atol=0.03)
+
+
+def test_telemetry_rates_within_ten_percent(gcs_vehicle):
+    _, _, ports = gcs_vehicle
+    gcs = GroundStation(ports[0])
+    try:
+        gcs.drain()
+        counts: dict[str, int] = {}
+        window = 3.0
+        end = time.monotonic() + window
+        while time.monotonic() < end:
+            message = gcs.conn.recv_match(blocking=True, timeout=0.1)
+            if message is not None:
+                counts[message.get_type()] = counts.get(message.get_type(), 0) + 1
+    finally:
+        gcs.close()
+    for name in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
+        assert counts.get(name, 0) / window == pytest.approx(50.0, rel=0.1), (name, counts)
+    for name, hz in (("GPS_RAW_INT", 5.0), ("EXTENDED_SYS_STATE", 5.0), ("VFR_HUD", 10.0)):
+        assert counts.get(name, 0) / window == pytest.approx(hz, rel=0.1, abs=1.0 / window), (name, counts)
+    assert counts.get("HEARTBEAT", 0) >= 2 and counts.get("SYS_STATUS", 0) >= 5
+
+
+def test_global_position_is_the_tangent_plane_of_the_origin(gcs_vehicle):
+    import pymap3d
+    plain, _, ports = gcs_vehicle
+    gcs = GroundStation(ports[0])
+    try:
+        local = gcs.latest("LOCAL_POSITION_NED")
+        glob = gcs.conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=2)
+    finally:
+        gcs.close()
+    east, north, up = pymap3d.geodetic2enu(glob.lat * 1e-7, glob.lon * 1e-7, glob.alt * 1e-3, *PX4_SITL_ORIGIN)
+    np.testing.assert_allclose([north, east, -up], [local.x, local.y, local.z], atol=0.05)  # NED
+    assert glob.relative_alt * 1e-3 == pytest.approx(-local.z - plain.endpoint.machine.ground_z, abs=0.05)
+
+
+def test_signing_refuses_unsigned_and_wrongly_signed_commands(gcs_vehicle):
+    _, signed, ports = gcs_vehicle
+    for key in (None, bytes(32)):  # unsigned, then signed with the wrong key
+        gcs = GroundStation(ports[1], key=key)  # its telemetry (signed) still arrives
+        try:
+            ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148, timeout=1.0)
+            assert ack is None
+        finally:
+            gcs.close()
+    assert signed.endpoint.dropped["bad_signature"] >= 2
+    gcs = GroundStation(ports[1], key=KEY)
+    try:
+        ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148)
+        assert ack is not None and ack.result == px4.ACCEPTED
+    finally:
+        gcs.close()
+
+
+def _random_message(rng: np.random.Generator, classes):
+    """A valid-CRC message of a random type with random (often absurd) field values."""
+    cls = classes[rng.integers(len(classes))]
+    values = []
+    for name, kind in zip(cls.fieldnames, cls.fieldtypes):
+        length = cls.array_lengths[cls.ordered_fieldnames.index(name)] if name in cls.ordered_fieldnames else 0
+        if kind == "char":
+            values.append(bytes(rng.integers(32, 127, size=max(length, 1)).astype(np.uint8)))
+            continue
+        if kind in ("float", "double"):
+            pool = [math.nan, math.inf, -math.inf, 0.0, 1.0, -1.0, 1e9]
+            draw = lambda: float(rng.choice(pool)) if rng.random() < 0.3 else float(rng.normal(0.0, 100.0))  # noqa: E731
+        else:
+            bits = int("".join(c for c in kind if c.isdigit()))
+            low, high = (0, 2**bits - 1) if kind.startswith("uint") else (-(2 ** (bits - 1)), 2 ** (bits - 1) - 1)
+            draw = lambda: int(rng.integers(low, high, endpoint=True))  # noqa: E731
+        values.append([draw() for _ in range(length)] if length else draw())
+    return cls(*values)
+
+
+def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_vehicle):
+    plain, _, ports = gcs_vehicle
+    endpoint = plain.endpoint
+    rng = np.random.default_rng(10)
+    handled = [mavlink2.mavlink_map[i] for i in (76, 75, 84, 69, 21, 20, 23, 43, 44, 45, 51, 40, 111, 11)]
+    everything = list(mavlink2.mavlink_map.values())
+    gcs = GroundStation(ports[0])
+    sent = {"bytes": 0, "bad_crc": 0, "messages": 0}
+    try:
+        end = time.monotonic() + 4.0
+        while time.monotonic() < end:
+            roll = rng.random()
+            if roll < 0.3:
+                gcs.conn.write(bytes(rng.integers(0, 256, size=rng.integers(1, 300)).astype(np.uint8)))
+                sent["bytes"] += 1
+            else:
+                try:
+                    message = _random_message(rng, handled if roll < 0.8 else everything)
+                    packed = bytearray(message.pack(gcs.conn.mav))
+                except Exception:  # a random value the packer cannot represent: not sent
+                    continue
+                if rng.random() < 0.2:
+                    packed[-1] ^= 0xFF  # break the CRC
+                    sent["bad_crc"] += 1
+                else:
+                    sent["messages"] += 1
+                gcs.conn.write(bytes(packed))
+            time.sleep(0.002)
+        assert sent["messages"] > 300 and sent["bytes"] > 100
+        assert endpoint.dropped["bad_data"] >= sent["bad_crc"] // 2  # garbage often parses as nothing at all
+        assert endpoint.dropped["handler_error"] == 0 and endpoint.dropped["tick_error"] == 0, list(endpoint.errors)
+        assert all(thread.is_alive() for thread in endpoint._threads)
+        # Let the vehicle work through what queued up, then: still flies (hold, arm, take off to 3 m).
+        def total():
+            return sum(endpoint.received.values()) + sum(endpoint.dropped.values())
+        def settled():
+            before = total()
+            time.sleep(0.2)
+            return total() == before
+        assert wait_until(settled, timeout=10.0)
+        gcs.drain()
+        assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_AUTO, px4.SUB_LOITER).result == px4.ACCEPTED
+        assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == px4.ACCEPTED
+        amsl = PX4_SITL_ORIGIN[2] + endpoint.machine.ground_z + 3.0
+        assert gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, amsl).result == px4.ACCEPTED
+        assert wait_until(lambda: endpoint.machine.mode == px4.HOLD and endpoint.machine.events[-1].reason == "takeoff done",
+                          timeout=12.0)
+        relative = gcs.latest("GLOBAL_POSITION_INT").relative_alt * 1e-3
+        assert relative == pytest.approx(3.0, abs=0.2)
+    finally:
+        gcs.close()
