@@ -225,6 +225,11 @@ class Simulator:
         F_a_W, T_B, _, _ = self._true_reaction(q, v, self._last_a)
         return F_a_W, T_B
 
+    def true_disturbance(self):
+        """The arm's true reaction now: (F_a_W (3,) m/s^2, T_B (3,) rad/s^2) at the current
+        state and the last step's acceleration (what a live display shows beside the estimates)."""
+        return self._true_disturbance(self.q, self.v)
+
     def _record(self, t: float, a: np.ndarray) -> None:
         truth = self._true_reaction(self.q, self.v, a)
         self._log.append(t, self.q, self.v, self._reference, self.stack.output(), truth, self._payload_mass)

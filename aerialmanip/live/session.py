@@ -1,0 +1,512 @@
+"""The live session: the coupled simulator flown by an operator, paced to the wall clock.
+
+:class:`SessionCore` is the session itself, free of time and processes (tests drive it
+step by step): a :class:`~aerialmanip.sim.simulator.Simulator` whose references are
+:class:`~aerialmanip.live.commands.OperatorReferences`, one operator at a time, the
+state snapshot front ends display, and the recording.
+
+:class:`LiveSession` runs a core in ITS OWN PROCESS (multiprocessing, spawn: a server
+thread in the same process disturbs the pacing, docs/teleop.md), advancing it in chunks
+of a few milliseconds, each ending at its wall-clock deadline (sleep, then a short
+spin).  Front ends (the console server, a MAVLink endpoint) talk to it through two
+channels only:
+
+* ``session.inputs``: a queue of ``(client_id, Setpoint | Control)``;
+* ``session.subscribe()``: a queue of state snapshots (dicts, JSON-plain) at
+  ``state_rate`` (default 60 Hz); see :meth:`SessionCore.snapshot` for the keys.
+
+Stopping (``stop()``, Ctrl-C or SIGTERM to the session's process, or the parent's
+death) saves the recording: ``result.npz`` and ``summary.json`` in the schema of
+``aerialmanip simulate`` plus ``commands.json`` (every operator input with its source).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+import os
+import queue
+import signal
+import sys
+import time
+from collections import deque
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .. import frames
+from ..errors import AerialManipError, ConfigError
+from ..sim.scenario import InitialState, References, Scenario, SimConfig
+from ..stack.contract import VehicleState
+from ..trajectories import Constant
+from .commands import CommandLimits, Control, OperatorReferences, Setpoint
+
+HOVER_HEIGHT = 1.5  # m, the default start
+LIVE_DURATION = 1e7  # s: a live run has no planned end
+LIVE_SIM = SimConfig(dt=5e-4, control_dt=1e-3, log_dt=1e-2, integrator="rk4")
+FALLBACK_ROTORS = {"type": "x", "arm_length": 0.25, "height": 0.03, "max_thrust": 15.0, "moment_coefficient": 0.016}
+CHUNK = 0.004  # s of simulated time per paced chunk
+STATE_RATE = 60.0  # Hz of state snapshots
+SPIN = 2e-4  # s spent spinning before each deadline (sleep wakes up ~0.1 ms late)
+MAX_BEHIND = 0.1  # s behind the wall clock before the session slows down (re-anchors) instead of catching up
+RTF_WINDOW = 2.0  # s of wall time the real-time factor is measured over
+
+
+def hover_scenario(controller: str = "se3", compensation: str = "observer", gains: str = "default", robot: str | None = None) -> Scenario:
+    """The default live start: hover at 1.5 m, arm hanging, SE(3) control with observer compensation."""
+    return Scenario(
+        name="teleop",
+        description="live teleoperation from hover at 1.5 m",
+        duration=LIVE_DURATION,
+        references=References(position=Constant((0.0, 0.0, HOVER_HEIGHT))),
+        robot=robot,
+        initial=InitialState(p_WB=(0.0, 0.0, HOVER_HEIGHT)),
+        controller=controller,
+        compensation=compensation,
+        gains=gains,
+        sim=LIVE_SIM,
+        transient=1.0,
+        rotor_layout=FALLBACK_ROTORS,
+    )
+
+
+def live_scenario(scenario: Scenario | None = None, **overrides) -> Scenario:
+    """A scenario made open-ended for a live session (None: :func:`hover_scenario`).
+
+    A given scenario keeps its robot, start, events, controller and rates; its
+    reference profiles are replaced by the operator's.  ``overrides``: Scenario fields
+    (controller, compensation, gains, robot) that are not None.
+    """
+    changes = {key: value for key, value in overrides.items() if value is not None}
+    if scenario is None:
+        return hover_scenario(**changes)
+    return scenario.replace(duration=LIVE_DURATION, **changes)
+
+
+def default_record_dir() -> Path:
+    """results/teleop-YYYYmmdd-HHMMSS (UTC)."""
+    return Path("results") / time.strftime("teleop-%Y%m%d-%H%M%S", time.gmtime())
+
+
+def _plain(array) -> list:
+    return [float(x) for x in np.asarray(array).ravel()]
+
+
+class SessionCore:
+    """A live session without a clock: advance it, feed it inputs, read snapshots, save it.
+
+    scenario : a live scenario (:func:`live_scenario`).  robot : a loaded robot (default:
+    the scenario's).  limits : the operator's :class:`CommandLimits`.
+    """
+
+    def __init__(self, scenario: Scenario, robot=None, limits: CommandLimits = CommandLimits()):
+        from ..robot import load
+        from ..sim.simulator import Simulator
+
+        self.robot = robot if robot is not None else load(scenario.robot)
+        q0 = self._initial_configuration(scenario)
+        self.references = OperatorReferences.for_robot(self.robot, q0, limits)
+        self.sim = Simulator(scenario, robot=self.robot, references=self.references)
+        self.references.measure = lambda: (self.sim.q[:3].copy(), self.sim.q[7:].copy())
+        self._start_observers_at_static_reaction()
+        self._kinematics = self.robot.model.createData()
+        self.operator: str | None = None
+        self.commands: list[dict] = []
+        self.refused = 0
+        self.stop_requested = ""
+        self.wall_started = time.time()
+
+    def _initial_configuration(self, scenario: Scenario) -> np.ndarray:
+        init = scenario.initial
+        q_arm = init.q_arm if init.q_arm is not None else np.zeros(self.robot.n_arm)
+        if len(q_arm) != self.robot.n_arm:
+            raise ConfigError(f"initial q_arm has {len(q_arm)} entries, robot '{self.robot.name}' has {self.robot.n_arm} arm joints")
+        return self.robot.configuration(p_WB=init.p_WB, R_WB=pin.rpy.rpyToMatrix(*init.rpy), q_arm=q_arm)
+
+    def _start_observers_at_static_reaction(self) -> None:
+        """Reset the stack with the arm's static reaction as its estimates: the first second does not sag."""
+        sim = self.sim
+        zero = np.zeros(self.robot.nv)
+        F_hat_W, T_hat_B = self.robot.disturbance_terms(sim.q, zero, zero)
+        sim.stack.reset(sim.t, VehicleState(sim.q, sim.v), F_hat_W=F_hat_W, T_hat_B=T_hat_B)
+
+    # -- time --------------------------------------------------------------------------------
+    @property
+    def t(self) -> float:
+        """Simulated time, s."""
+        return self.sim.t
+
+    @property
+    def running(self) -> bool:
+        return not self.sim.done and not self.stop_requested
+
+    def advance(self, duration: float) -> None:
+        """Simulate ``duration`` s more (whole physics steps)."""
+        sim = self.sim
+        end_step = sim.step_index + max(1, int(round(duration / sim.config.dt)))
+        started = time.perf_counter()
+        while sim.step_index < end_step and sim.step():
+            pass
+        sim.wall_time += time.perf_counter() - started
+
+    # -- inputs -------------------------------------------------------------------------------
+    def handle(self, client_id: str, message) -> str | None:
+        """Take one message from a client; returns None, or why it was refused (one line)."""
+        t = self.t
+        if isinstance(message, Control):
+            return self._control(client_id, message, t)
+        if not isinstance(message, Setpoint):
+            return f"not a Setpoint or Control: {type(message).__name__}"
+        if self.operator not in (None, client_id):
+            self.refused += 1
+            return f"{self.operator} has control; send a takeover to take it"
+        try:
+            self.references.command(t, message)
+        except AerialManipError as error:
+            return str(error)
+        self.operator = client_id
+        self._log_command(t, client_id, "setpoint", message.source, message.given())
+        return None
+
+    def _control(self, client_id: str, message: Control, t: float) -> str | None:
+        kind = message.kind
+        if kind == "takeover":
+            self.operator = client_id
+        elif kind == "release":
+            if self.operator != client_id:
+                return None
+            self.operator = None
+            self.references.hold(t, failsafe=True)
+        elif kind == "hold":
+            self.references.hold(t)
+        elif kind == "failsafe":
+            if self.operator != client_id:
+                return f"{self.operator} has control"
+            self.references.hold(t, failsafe=True)
+        elif kind == "stop":
+            self.stop_requested = message.reason or f"stopped by {client_id}"
+        self._log_command(t, client_id, kind, "", {"reason": message.reason} if message.reason else {})
+        return None
+
+    def _log_command(self, t: float, client_id: str, kind: str, source: str, fields: dict) -> None:
+        self.commands.append({"t": t, "wall": time.time() - self.wall_started, "client": client_id, "kind": kind,
+                              "source": source, **fields})
+
+    # -- what front ends see ------------------------------------------------------------------
+    def snapshot(self, pacing: dict | None = None) -> dict:
+        """The state front ends display, JSON-plain.
+
+        t s; p_WB m; quat_WB (x, y, z, w); v_W m/s (world); w_B rad/s (body); q_arm rad;
+        p_ee_W m; F_hat_W, F_true_W m/s^2 (W); T_hat_B, T_true_B rad/s^2 (B);
+        rotor_thrusts N; rotor_saturated; p_ref_W m, yaw_ref rad, q_arm_ref rad (the
+        operator's references); ee_target_W m or None; mode ("flying", "hold",
+        "failsafe"); source (of the last input); operator (client id or None);
+        status ("running", or why the simulation ended); and from ``pacing``: rtf,
+        lateness_p50_ms, lateness_p99_ms, overruns.
+        """
+        sim, robot, references = self.sim, self.robot, self.references
+        q, v = sim.q, sim.v
+        R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
+        output = sim.stack.output()
+        F_true_W, T_true_B = sim.true_disturbance()
+        p_ee_W = None
+        if robot.ee_frame_id is not None:
+            pin.framesForwardKinematics(robot.model, self._kinematics, q)
+            p_ee_W = _plain(self._kinematics.oMf[robot.ee_frame_id].translation)
+        target = references.ee_target_W
+        snapshot = {
+            "type": "state", "t": self.t, "p_WB": _plain(q[:3]), "quat_WB": _plain(q[frames.QUAT_WB]),
+            "v_W": _plain(R_WB @ v[:3]), "w_B": _plain(v[3:6]), "q_arm": _plain(q[7:]), "p_ee_W": p_ee_W,
+            "F_hat_W": _plain(output.F_hat_W), "F_true_W": _plain(F_true_W), "T_hat_B": _plain(output.T_hat_B),
+            "T_true_B": _plain(T_true_B), "rotor_thrusts": _plain(output.rotor_thrusts),
+            "rotor_saturated": bool(output.rotor_saturated), "p_ref_W": _plain(references.p_W), "yaw_ref": references.yaw,
+            "q_arm_ref": _plain(references.q_arm), "ee_target_W": None if target is None else _plain(target),
+            "mode": references.mode, "source": references.source, "operator": self.operator,
+            "status": sim.status.value if sim.status else "running",
+            "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0,
+        }
+        if pacing:
+            snapshot.update(pacing)
+        return snapshot
+
+    # -- recording ------------------------------------------------------------------------------
+    def save(self, out_dir: str | os.PathLike, reason: str = "", pacing: dict | None = None) -> Path:
+        """Write result.npz, summary.json and commands.json into ``out_dir``; returns it."""
+        from ..sim.summary import summarize
+
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        result = self.sim.result()
+        if self.sim.status is None:
+            result.meta["status"] = "completed"
+            result.meta["message"] = f"teleop session of {self.t:.4g} s ended" + (f" ({reason})" if reason else "")
+        result.meta["teleop"] = {"commands": len(self.commands), "refused": self.refused, **(pacing or {})}
+        result.save(out / "result.npz")
+        (out / "summary.json").write_text(json.dumps(summarize(result), indent=2, allow_nan=True) + "\n")
+        (out / "commands.json").write_text(json.dumps(self.commands, indent=1) + "\n")
+        return out
+
+
+@dataclass
+class Pacer:
+    """Ends each chunk at its wall-clock deadline and measures how well it does.
+
+    lateness: how long after its deadline each chunk's wait ended, s.  overruns: chunks
+    whose computation ended after their deadline.  slowdowns: times the session fell
+    more than MAX_BEHIND behind and re-anchored its clock (it slowed down instead of
+    drifting).
+    """
+
+    wall_start: float = field(default_factory=time.perf_counter)
+    sim_start: float = 0.0
+    overruns: int = 0
+    slowdowns: int = 0
+    lateness: list = field(default_factory=list)
+    _window: deque = field(default_factory=lambda: deque(maxlen=4096))
+
+    def wait(self, sim_t: float) -> None:
+        """Return at the wall time when simulated time ``sim_t`` is due."""
+        deadline = self.wall_start + (sim_t - self.sim_start)
+        now = time.perf_counter()
+        if now > deadline:
+            self.overruns += 1
+            if now - deadline > MAX_BEHIND:
+                self.slowdowns += 1
+                self.wall_start += now - deadline
+                deadline = now
+        else:
+            if deadline - now > SPIN:
+                time.sleep(deadline - now - SPIN)
+            while time.perf_counter() < deadline:
+                pass
+        now = time.perf_counter()
+        self.lateness.append(now - deadline)
+        self._window.append((now, sim_t))
+
+    def rtf(self) -> float:
+        """Simulated over wall time across the last RTF_WINDOW s."""
+        if len(self._window) < 2:
+            return 1.0
+        now, sim_now = self._window[-1]
+        for wall, sim_t in self._window:
+            if now - wall <= RTF_WINDOW:
+                break
+        return (sim_now - sim_t) / (now - wall) if now > wall else 1.0
+
+    def stats(self, recent: int = 1000) -> dict:
+        """rtf, lateness p50/p99 (ms) over the last ``recent`` chunks, overruns, slowdowns."""
+        window = np.array(self.lateness[-recent:]) if self.lateness else np.zeros(1)
+        return {"rtf": self.rtf(), "lateness_p50_ms": float(np.percentile(window, 50) * 1e3),
+                "lateness_p99_ms": float(np.percentile(window, 99) * 1e3), "overruns": self.overruns,
+                "slowdowns": self.slowdowns}
+
+    def totals(self) -> dict:
+        """The whole run's pacing: chunks, real-time factor, lateness p50/p99/max (ms), overruns."""
+        wall = time.perf_counter() - self.wall_start
+        lateness = np.array(self.lateness) if self.lateness else np.zeros(1)
+        return {"chunks": len(self.lateness), "wall_time_paced_s": wall,
+                "lateness_p50_ms": float(np.percentile(lateness, 50) * 1e3),
+                "lateness_p99_ms": float(np.percentile(lateness, 99) * 1e3),
+                "lateness_max_ms": float(lateness.max() * 1e3), "overruns": self.overruns, "slowdowns": self.slowdowns}
+
+
+@dataclass(frozen=True)
+class SessionOptions:
+    """How a process runs a session: chunk s, state_rate Hz, record directory, limits."""
+
+    scenario: Scenario
+    record: str
+    limits: CommandLimits = CommandLimits()
+    chunk: float = CHUNK
+    state_rate: float = STATE_RATE
+    quiet: bool = False
+
+
+def _drain(inputs, core: SessionCore, limit: int = 200) -> None:
+    for _ in range(limit):
+        try:
+            client_id, message = inputs.get_nowait()
+        except queue.Empty:
+            return
+        except (EOFError, OSError, ValueError):
+            return
+        core.handle(client_id, message)
+
+
+def _broadcast(outputs, snapshot: dict) -> None:
+    for channel in outputs:
+        try:
+            channel.put_nowait(snapshot)
+        except queue.Full:
+            pass  # a slow reader misses snapshots; it never slows the session
+
+
+def run_paced(core: SessionCore, inputs, outputs, stop_event, chunk: float = CHUNK, state_rate: float = STATE_RATE,
+              parent_alive=None, report=None) -> dict:
+    """Advance ``core`` in chunks of ``chunk`` s paced to the wall clock until it stops.
+
+    Inputs are drained before each chunk; a snapshot goes to every output at
+    ``state_rate``.  Stops on ``stop_event``, a Control "stop", the simulation ending
+    (divergence) or ``parent_alive()`` turning False.  Returns the pacing totals.
+    """
+    pacer = Pacer(sim_start=core.t)
+    state_period = 1.0 / state_rate
+    next_state = core.t
+    next_check = time.perf_counter() + 1.0
+    warned = 0
+    while core.running and not stop_event.is_set():
+        _drain(inputs, core)
+        core.advance(chunk)
+        pacer.wait(core.t)
+        if core.t >= next_state - 1e-9:
+            next_state += state_period
+            _broadcast(outputs, core.snapshot(pacer.stats()))
+        if time.perf_counter() > next_check:
+            next_check += 1.0
+            if parent_alive is not None and not parent_alive():
+                core.stop_requested = "the parent process ended"
+            if report is not None and pacer.slowdowns > warned:
+                warned = pacer.slowdowns
+                report(f"cannot keep up with the wall clock: real-time factor {pacer.rtf():.2f}, slowing down")
+    return pacer.totals()
+
+
+def _session_process(options: SessionOptions, inputs, outputs, events, stop_event) -> None:
+    """The session's process: build, announce, run paced, save, announce."""
+    stop_reason = []
+
+    def on_signal(number, frame):
+        stop_reason.append(signal.Signals(number).name)
+        stop_event.set()
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+    for channel in outputs:
+        channel.cancel_join_thread()  # exiting never waits for a reader that went away
+    try:
+        core = SessionCore(options.scenario, limits=options.limits)
+    except Exception as error:  # reported to the parent as one line
+        events.put({"type": "error", "message": f"{error.__class__.__name__}: {error}" if not isinstance(error, AerialManipError) else str(error)})
+        return
+    parent = multiprocessing.parent_process()
+    events.put({"type": "ready", "t": core.t})
+
+    def report(line):
+        if not options.quiet:
+            print(f"aerialmanip teleop: {line}", file=sys.stderr, flush=True)
+
+    totals = {}
+    try:
+        totals = run_paced(core, inputs, outputs, stop_event, options.chunk, options.state_rate,
+                           parent_alive=(parent.is_alive if parent is not None else None), report=report)
+    finally:
+        reason = core.stop_requested or (stop_reason[0] if stop_reason else "") or (core.sim.message if core.sim.done else "stopped")
+        path = core.save(options.record, reason, totals)
+        events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": core.sim.status.value if core.sim.status else "completed", **totals})
+        _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason})
+
+
+class LiveSession:
+    """A :class:`SessionCore` in its own process, paced to the wall clock (module doc).
+
+    scenario : a Scenario or None (hover at 1.5 m); made open-ended by :func:`live_scenario`.
+    record : where the recording goes (default ``results/teleop-TIMESTAMP``).  limits :
+    :class:`CommandLimits`.  chunk : s per paced chunk.  state_rate : Hz of snapshots.
+
+    >>> with LiveSession(record="out") as session:        # doctest: +SKIP
+    ...     states = session.subscribe()   # before start()
+    ...     session.start()
+    ...     session.send("me", Setpoint(velocity_W=(0.5, 0, 0), source="script"))
+    ...     print(states.get(timeout=1)["p_WB"])
+    """
+
+    def __init__(self, scenario: Scenario | None = None, record=None, limits: CommandLimits = CommandLimits(),
+                 chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, **overrides):
+        if not (math.isfinite(chunk) and 0.0 < chunk <= 0.05):
+            raise ConfigError(f"chunk must be in (0, 0.05] s, got {chunk!r}")
+        if not (math.isfinite(state_rate) and 1.0 <= state_rate <= 1000.0):
+            raise ConfigError(f"state_rate must be in [1, 1000] Hz, got {state_rate!r}")
+        self.scenario = live_scenario(scenario, **overrides)
+        self.record = Path(record) if record is not None else default_record_dir()
+        self.options = SessionOptions(self.scenario, str(self.record), limits, chunk, state_rate, quiet)
+        self._context = multiprocessing.get_context("spawn")
+        self.inputs = self._context.Queue(maxsize=1024)
+        self._outputs: list = []
+        self._events = self._context.Queue()
+        self._stop = self._context.Event()
+        self._process = None
+        self.saved: dict | None = None
+
+    def subscribe(self, maxsize: int = 256):
+        """A new queue of state snapshots (call before :meth:`start`)."""
+        if self._process is not None:
+            raise AerialManipError("subscribe() before start(): the session's process takes its channels when it starts")
+        channel = self._context.Queue(maxsize=maxsize)
+        self._outputs.append(channel)
+        return channel
+
+    def start(self, timeout: float = 120.0) -> "LiveSession":
+        """Start the session's process and wait until it flies (or report why not, one line)."""
+        self._process = self._context.Process(
+            target=_session_process, args=(self.options, self.inputs, self._outputs, self._events, self._stop),
+            name="aerialmanip-session", daemon=False)
+        self._process.start()
+        try:
+            event = self._events.get(timeout=timeout)
+        except queue.Empty:
+            self.kill()
+            raise AerialManipError(f"the session did not start within {timeout:g} s") from None
+        if event["type"] == "error":
+            self._process.join(5.0)
+            raise AerialManipError(f"the session could not start: {event['message']}")
+        return self
+
+    @property
+    def alive(self) -> bool:
+        return self._process is not None and self._process.is_alive()
+
+    def send(self, client_id: str, message) -> bool:
+        """Queue ``(client_id, Setpoint | Control)`` for the session; False if the queue is full."""
+        try:
+            self.inputs.put_nowait((client_id, message))
+            return True
+        except queue.Full:
+            return False
+
+    def stop(self, timeout: float = 60.0) -> dict | None:
+        """Stop the session, wait for its recording; returns {"record": dir, pacing totals...}."""
+        if self._process is None:
+            return self.saved
+        self._stop.set()
+        self.wait(timeout)
+        return self.saved
+
+    def wait(self, timeout: float | None = None) -> dict | None:
+        """Wait for the session to end by itself (or be stopped) and save."""
+        if self._process is None:
+            return self.saved
+        if self.saved is None:
+            try:
+                event = self._events.get(timeout=timeout)
+                if event.get("type") == "saved":
+                    self.saved = event
+            except queue.Empty:
+                pass
+        self._process.join(10.0)
+        if self._process.is_alive():
+            self.kill()
+        return self.saved
+
+    def kill(self) -> None:
+        if self._process is not None and self._process.is_alive():
+            self._process.terminate()
+            self._process.join(5.0)
+
+    def __enter__(self) -> "LiveSession":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.stop()

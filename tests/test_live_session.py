@@ -1,0 +1,133 @@
+"""The live session: hover start, one operator, failsafe, recording; and its own paced process."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+
+import numpy as np
+import pytest
+
+from aerialmanip.live.commands import Control, Setpoint
+from aerialmanip.live.session import LiveSession, SessionCore, live_scenario
+from aerialmanip.sim.result import SimResult
+
+CHUNK = 0.004  # s
+
+
+@pytest.fixture
+def core(robot):
+    return SessionCore(live_scenario(), robot=robot)
+
+
+def run(core, duration, client=None, setpoint=None, resend=0.05):
+    """Advance ``duration`` s in chunks, resending ``setpoint`` from ``client`` every ``resend`` s;
+    the speeds seen and the time of the first failsafe (None: none)."""
+    speeds, next_send, failsafe_at = [], core.t, None
+    for _ in range(int(round(duration / CHUNK))):
+        if setpoint is not None and core.t >= next_send - 1e-9:
+            assert core.handle(client, setpoint) is None
+            next_send += resend
+        core.advance(CHUNK)
+        state = core.snapshot()
+        speeds.append(np.linalg.norm(state["v_W"]))
+        if failsafe_at is None and state["mode"] == "failsafe":
+            failsafe_at = state["t"]
+    return np.array(speeds), failsafe_at
+
+
+def test_hover_start_does_not_sag_and_observers_start_at_the_static_reaction(core):
+    first = core.snapshot()
+    assert first["p_WB"] == pytest.approx([0.0, 0.0, 1.5])
+    assert first["F_hat_W"] == pytest.approx(first["F_true_W"], abs=1e-6)
+    assert first["T_hat_B"] == pytest.approx(first["T_true_B"], abs=1e-6)
+    assert np.linalg.norm(first["F_true_W"]) > 0.5  # the arm's weight is there to be compensated
+    heights = []
+    for _ in range(250):
+        core.advance(CHUNK)
+        heights.append(core.sim.q[2])
+    assert np.max(np.abs(np.array(heights) - 1.5)) < 2e-3
+    assert core.snapshot()["mode"] == "hold"
+
+
+def test_velocity_command_moves_the_vehicle_then_failsafe_brakes_it(core):
+    run(core, 2.0, "ws:1", Setpoint(velocity_W=(1.0, 0.0, 0.0), source="ws"))
+    state = core.snapshot()
+    assert state["mode"] == "flying" and state["source"] == "ws" and state["operator"] == "ws:1"
+    assert state["v_W"][0] == pytest.approx(1.0, abs=0.1)
+    assert state["p_WB"][0] > 1.0
+    last_input = core.references.last_input_t
+    speeds, failsafe_at = run(core, 2.0)
+    assert core.snapshot()["mode"] == "failsafe"
+    assert 0.5 < failsafe_at - last_input <= 0.5 + CHUNK + 1e-9  # seen at the end of the chunk it happened in
+    assert speeds[-1] < 0.05
+    assert abs(core.snapshot()["p_WB"][2] - 1.5) < 0.05
+
+
+def test_one_operator_at_a_time_until_takeover_or_release(core):
+    assert core.handle("a", Setpoint(velocity_W=(0.2, 0.0, 0.0))) is None
+    assert "a has control" in core.handle("b", Setpoint(velocity_W=(0.0, 0.2, 0.0)))
+    assert core.refused == 1
+    assert core.handle("b", Control("takeover")) is None
+    assert core.handle("b", Setpoint(velocity_W=(0.0, 0.2, 0.0))) is None
+    assert core.operator == "b"
+    core.handle("a", Control("release"))  # a is no longer the operator: nothing happens
+    assert core.references.mode == "flying"
+    core.handle("b", Control("release"))  # the operator left: failsafe
+    assert core.operator is None and core.references.mode == "failsafe"
+    assert core.handle("a", Setpoint()) is None and core.references.mode == "flying"
+    assert "arm_rate has 3 entries" in core.handle("a", Setpoint(arm_rate=(1.0, 2.0, 3.0)))
+
+
+def test_recording_has_the_simulate_schema_and_the_commands(core, tmp_path):
+    run(core, 0.5, "ws:7", Setpoint(velocity_W=(0.3, 0.0, 0.1), arm_rate=(0.2, 0.0), source="keyboard"))
+    core.handle("ws:7", Control("hold", reason="test"))
+    out = core.save(tmp_path / "rec", "test over")
+    result = SimResult.load(out / "result.npz")
+    assert result.status.value == "completed" and "test over" in result.message
+    assert result.t[-1] == pytest.approx(0.5, abs=0.02)
+    assert result.q[-1, 0] > 0.01
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed" and summary["samples"] == len(result)
+    commands = json.loads((out / "commands.json").read_text())
+    assert commands[0]["source"] == "keyboard" and commands[0]["velocity_W"] == [0.3, 0.0, 0.1]
+    assert commands[-1]["kind"] == "hold" and commands[-1]["reason"] == "test"
+    assert result.meta["teleop"]["commands"] == len(commands)
+
+
+def test_a_recorded_session_plays_back(core, tmp_path, robot):
+    from aerialmanip.viz import write_flight_html
+
+    run(core, 0.3, "a", Setpoint(velocity_W=(0.3, 0.0, 0.0)))
+    out = core.save(tmp_path / "rec")
+    html = write_flight_html(SimResult.load(out / "result.npz"), robot, tmp_path / "flight.html")
+    assert html.stat().st_size > 10_000
+
+
+def test_paced_session_in_its_own_process_streams_state_and_saves_on_sigterm(tmp_path):
+    session = LiveSession(record=tmp_path / "live", quiet=True)
+    states = session.subscribe()
+    session.start()
+    try:
+        snapshots = [states.get(timeout=10) for _ in range(30)]
+        assert all(s["type"] == "state" for s in snapshots)
+        periods = np.diff([s["t"] for s in snapshots])
+        assert np.max(periods) <= 1 / 50 + 1e-9  # simulated time between snapshots: 50 Hz or more
+        assert session.send("script:1", Setpoint(velocity_W=(0.0, 0.0, 0.5), timeout=5.0))
+        start_z = snapshots[-1]["p_WB"][2]
+        moved = None
+        for _ in range(200):
+            state = states.get(timeout=10)
+            if state["p_WB"][2] > start_z + 0.05:
+                moved = state
+                break
+        assert moved is not None and moved["mode"] == "flying" and moved["operator"] == "script:1"
+        os.kill(session._process.pid, signal.SIGTERM)
+        saved = session.wait(timeout=30)
+    finally:
+        session.kill()
+    assert saved is not None and saved["reason"] == "SIGTERM"
+    result = SimResult.load(tmp_path / "live" / "result.npz")
+    assert result.q[-1, 2] > start_z + 0.05
+    assert json.loads((tmp_path / "live" / "commands.json").read_text())[0]["client"] == "script:1"
