@@ -1,0 +1,109 @@
+"""``aerialmanip teleop``: a live session and its front ends, until Ctrl-C.
+
+cli.py needs two lines: ``from .console.command import add_teleop_parser`` and
+``add_teleop_parser(commands)``.  The session runs in its own process; the front ends
+(the console server; others, such as a MAVLink endpoint, join through
+:func:`_front_ends`) run here and talk to it only through its input queue and state
+subscriptions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+import webbrowser
+
+from ..errors import ConfigError
+
+
+def add_teleop_parser(commands) -> argparse.ArgumentParser:
+    """The ``teleop`` subcommand on an ``add_subparsers()`` object."""
+    from ..stack import registry
+
+    teleop = commands.add_parser(
+        "teleop",
+        help="fly the vehicle and arm live from a browser console (keyboard, gamepad, VR) or a websocket program",
+        description="Run a live session paced to the wall clock and serve its console on http://HOST:PORT/ "
+        "(websocket protocol at ws://HOST:PORT/ws, docs/teleop.md). Starts hovering at 1.5 m unless SCENARIO "
+        "starts elsewhere. Runs until Ctrl-C; the session is recorded (result.npz, summary.json, commands.json).",
+    )
+    teleop.add_argument("scenario", nargs="?", default=None,
+                        help="a built-in scenario or a scenario file to start from (its robot, start, controller and rates; "
+                        "the operator replaces its references); default: hover at 1.5 m")
+    teleop.add_argument("--robot", metavar="SOURCE", help="a URDF file or an example-robot-data name")
+    teleop.add_argument("--controller", choices=registry.names(registry.CONTROLLERS), help="default: se3 (or the scenario's)")
+    teleop.add_argument("--compensation", choices=registry.names(registry.COMPENSATIONS), help="default: observer (or the scenario's)")
+    teleop.add_argument("--gains", metavar="NAME", help=f"gain set: {registry.help_text(registry.GAIN_SETS)}")
+    teleop.add_argument("--port", type=int, default=8765, metavar="N", help="console port (default 8765; 0: any free port)")
+    teleop.add_argument("--host", default="127.0.0.1", metavar="ADDRESS",
+                        help="address to serve on (default 127.0.0.1; another address exposes the console to that network)")
+    teleop.add_argument("--record", metavar="DIR", help="where to save the session (default results/teleop-TIMESTAMP)")
+    teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
+    teleop.set_defaults(run=run_teleop)
+    return teleop
+
+
+def _scenario(args):
+    from ..runner import scenario_from_arguments
+    from ..stack import registry
+
+    if args.gains is not None:
+        registry.check("gain set", registry.GAIN_SETS, args.gains)
+    if args.scenario is None:
+        return None
+    return scenario_from_arguments(args.scenario, controller=args.controller, compensation=args.compensation,
+                                   robot=args.robot, gains=args.gains)
+
+
+def _front_ends(args, session, robot) -> list:
+    """The front ends to run beside the session (each subscribes to it before it starts)."""
+    from .server import ConsoleServer
+
+    return [ConsoleServer(session, robot, host=args.host, port=args.port)]
+
+
+def _terminate_as_interrupt(number, frame):
+    raise KeyboardInterrupt
+
+
+def run_teleop(args) -> int:
+    from ..live.session import LiveSession
+    from ..robot import load
+
+    if not 0 <= args.port <= 65535:
+        raise ConfigError(f"--port must be in 0..65535, got {args.port}")
+    scenario = _scenario(args)
+    overrides = {} if scenario is not None else {"controller": args.controller, "compensation": args.compensation,
+                                                  "gains": args.gains, "robot": args.robot}
+    session = LiveSession(scenario, record=args.record, **overrides)
+    robot = load(session.scenario.robot)
+    front_ends = _front_ends(args, session, robot)
+    signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    started = []
+    try:
+        for front_end in front_ends:  # ready before the vehicle flies
+            front_end.start()
+            started.append(front_end)
+        session.start()
+        for front_end in front_ends:
+            print(f"aerialmanip teleop: {front_end.description}", flush=True)
+        print("aerialmanip teleop: flying; Ctrl-C to stop and save", flush=True)
+        if args.open and front_ends:
+            webbrowser.open(front_ends[0].url)
+        while session.alive:
+            time.sleep(0.2)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for front_end in started:
+            front_end.stop()
+        saved = session.stop()
+    if saved is None:
+        print("aerialmanip teleop: the session ended without saving", file=sys.stderr)
+        return 1
+    print(f"aerialmanip teleop: {saved['reason']}; {saved['t']:.1f} s flown, lateness p50 {saved['lateness_p50_ms']:.2f} ms, "
+          f"p99 {saved['lateness_p99_ms']:.2f} ms, {saved['overruns']} overruns of {saved['chunks']} chunks")
+    print(f"wrote {saved['record']}/result.npz, summary.json, commands.json")
+    return 0 if saved.get("status") == "completed" else 1

@@ -1,0 +1,144 @@
+"""The console's 3D scene: playback's :class:`~aerialmanip.viz.FlightScene`, fed live.
+
+meshcat-python's ``Visualizer`` accepts any window with ``send(command)``; ours keeps
+the scene tree (so a browser that connects late gets the whole scene) and batches the
+commands of one frame into one websocket message for the bundled MeshCat viewer:
+repeated ``[u32 little-endian length][msgpack command]`` (the page hands each command
+to ``viewer.handle_command_bytestring``, what meshcat's own client does).
+"""
+
+from __future__ import annotations
+
+import struct
+from collections import deque
+
+import numpy as np
+
+from .. import frames
+
+TRAIL_POINTS = 600  # flown-path samples kept (10 s at the 60 Hz state rate)
+PATH_PERIOD = 0.5  # s between redraws of the flown path and the reference path
+TARGET_COLOUR = 0x43A047  # the operator's position reference
+EE_TARGET_COLOUR = 0xFF6F00  # the end-effector target
+
+
+def pack_batch(commands: list[bytes]) -> bytes:
+    """Commands as one message: each prefixed by its length (u32, little-endian)."""
+    return b"".join(struct.pack("<I", len(command)) + command for command in commands)
+
+
+class SceneFeed:
+    """A meshcat window that keeps the scene and hands out what changed."""
+
+    def __init__(self):
+        from meshcat.servers.tree import SceneTree
+
+        self.tree = SceneTree()
+        self.pending: list[bytes] = []
+
+    def send(self, command) -> None:
+        import umsgpack
+        from meshcat.servers.tree import SceneTree, find_node
+
+        data = command.lower()
+        packed = umsgpack.packb(data)
+        path = [part for part in data.get("path", "").split("/") if part]
+        kind = data["type"]
+        if kind == "delete":
+            if path:
+                find_node(self.tree, path[:-1]).pop(path[-1], None)
+            else:
+                self.tree = SceneTree()
+        else:
+            node = find_node(self.tree, path)
+            if kind == "set_object":
+                node.object, node.properties = packed, []
+            elif kind == "set_transform":
+                node.transform = packed
+            elif kind == "set_property":
+                # keep only the latest value of each property
+                name = data.get("property")
+                node.properties = [p for p in node.properties if umsgpack.unpackb(p).get("property") != name] + [packed]
+        self.pending.append(packed)
+
+    def flush(self) -> bytes:
+        """What changed since the last flush, as one batch."""
+        batch, self.pending = pack_batch(self.pending), []
+        return batch
+
+    def whole_scene(self) -> bytes:
+        """The entire scene as one batch (for a viewer that just connected)."""
+        from meshcat.servers.tree import walk
+
+        commands = []
+        for node in walk(self.tree):
+            if node.object is not None:
+                commands.append(node.object)
+            commands.extend(node.properties)
+            if node.transform is not None:
+                commands.append(node.transform)
+        return pack_batch(commands)
+
+    def get_image(self):  # pinocchio's MeshcatVisualizer only checks that it exists
+        raise NotImplementedError("the console cannot capture images")
+
+
+class ConsoleScene:
+    """Vehicle, arm, body axes, flown path, operator's targets and the arm-reaction arrows."""
+
+    def __init__(self, robot):
+        import meshcat
+        import meshcat.geometry as mg
+
+        from ..viz import FlightScene
+
+        self.robot = robot
+        self.feed = SceneFeed()
+        self.vis = meshcat.Visualizer(window=self.feed)
+        self.scene = FlightScene(self.vis, robot)
+        self.scene.frame(np.array([[-1.5, -1.5, 0.0], [1.5, 1.5, 2.0]]))
+        self.scene.display(robot.neutral())
+        for name, colour, radius in (("position_target", TARGET_COLOUR, 0.035), ("ee_target", EE_TARGET_COLOUR, 0.025)):
+            self.vis["operator"][name].set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=colour, opacity=0.75, transparent=True))
+        self.vis["operator"]["ee_target"].set_property("visible", False)
+        self.trail: deque = deque(maxlen=TRAIL_POINTS)
+        self.reference: deque = deque(maxlen=TRAIL_POINTS)
+        self._next_paths = 0.0
+        self._m_B = robot.base_mass
+        self._J_B = robot.base_inertia_B
+        self._ee_visible = False
+        self.feed.flush()
+
+    def wrench(self, state: dict) -> dict[str, np.ndarray]:
+        """The arrows' world vectors (N, N m), as playback draws them (viz.result_wrenches)."""
+        R_WB = frames.rotation_from_quat_xyzw(np.array(state["quat_WB"]))
+        return {
+            "force_true": self._m_B * np.array(state["F_true_W"]),
+            "force_estimate": self._m_B * np.array(state["F_hat_W"]),
+            "torque_true": R_WB @ (self._J_B @ np.array(state["T_true_B"])),
+            "torque_estimate": R_WB @ (self._J_B @ np.array(state["T_hat_B"])),
+        }
+
+    def update(self, state: dict) -> bytes:
+        """Draw a state snapshot; returns the batch of commands to send."""
+        q = np.concatenate([state["p_WB"], state["quat_WB"], state["q_arm"]])
+        self.scene.display(q, self.wrench(state))
+        self.vis["operator"]["position_target"].set_transform(_translation(state["p_ref_W"]))
+        target = state.get("ee_target_W")
+        if (target is not None) != self._ee_visible:
+            self._ee_visible = target is not None
+            self.vis["operator"]["ee_target"].set_property("visible", self._ee_visible)
+        if target is not None:
+            self.vis["operator"]["ee_target"].set_transform(_translation(target))
+        self.trail.append(state["p_WB"])
+        self.reference.append(state["p_ref_W"])
+        if state["t"] >= self._next_paths:
+            self._next_paths = state["t"] + PATH_PERIOD
+            self.scene.draw_paths(np.array(self.trail), np.array(self.reference))
+        return self.feed.flush()
+
+
+def _translation(p_W) -> np.ndarray:
+    matrix = np.eye(4)
+    matrix[:3, 3] = p_W
+    return matrix

@@ -1,0 +1,379 @@
+"""The console server: HTTP page, the state/command websocket and the 3D scene feed.
+
+One ``websockets`` server on one port (127.0.0.1 unless the user asks otherwise):
+
+* ``GET /``: the console page; ``/static/...``: its script and style; ``/viewer/main.min.js``:
+  MeshCat's bundled viewer, served from the installed ``meshcat`` package (no CDN);
+* ``ws://HOST:PORT/ws``: the versioned JSON protocol (docs/teleop.md): state to every
+  client, commands from the operator;
+* ``ws://HOST:PORT/scene``: meshcat commands for the page's viewer (binary batches,
+  :mod:`aerialmanip.console.scene`).
+
+Every request's Host header must name this machine's loopback (``localhost``,
+``127.0.0.1``, ``[::1]``) or the ``--host`` given; websocket Origins must be this
+server's own page (or absent: programs).  Anything else is refused with 403: no DNS
+rebinding.  Messages that are not valid JSON objects of a known type with known
+fields, finite numbers and the right lengths get ``{"type": "error"}`` and change
+nothing; so do messages over MAX_MESSAGE bytes or beyond the rate limit.
+
+The server runs an asyncio loop in a thread of the front-end process; the session runs
+in its own process (:class:`aerialmanip.live.session.LiveSession`) and is reached only
+through its input queue and a state subscription.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import http
+import itertools
+import json
+import queue
+import threading
+import time
+from pathlib import Path
+
+from ..errors import AerialManipError, ConfigError
+from ..live.commands import Control, Setpoint
+
+PROTOCOL = 1
+MAX_MESSAGE = 4096  # bytes: a longer message is refused with an error reply
+MAX_FRAME = 1 << 16  # bytes: websockets closes the connection (1009) beyond this
+RATE = 100.0  # messages/s a client may send on average ...
+BURST = 200.0  # ... and at once
+SCENE_RATE = 30.0  # Hz of scene updates sent to viewers
+LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
+STATIC = Path(__file__).parent / "static"
+CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8"}
+
+VECTOR_FIELDS = {"velocity_W": 3, "p_W": 3, "position_W": 3}
+MESSAGES = {
+    # type: allowed fields (besides "type" and "protocol")
+    "command": {"velocity_W", "yaw_rate", "arm_rate", "frame", "source"},
+    "ee_target": {"p_W", "source"},
+    "target": {"position_W", "yaw", "arm_target", "source"},
+    "hold": set(),
+    "takeover": set(),
+    "release": set(),
+    "failsafe": {"reason"},
+    "ping": {"id"},
+}
+CLIENT_SOURCES = ("ws", "keyboard", "gamepad", "xr")
+
+
+class MessageError(Exception):
+    """A client message that cannot be used; its text goes back in {"type": "error"}."""
+
+
+def _refuse_constant(name: str):
+    raise MessageError(f"{name} is not a number this protocol accepts")
+
+
+def parse_message(text) -> dict:
+    """A client's message as a dict, checked against MESSAGES (raises MessageError)."""
+    if isinstance(text, bytes):
+        raise MessageError("binary messages are not part of the protocol: send JSON text")
+    if len(text.encode("utf-8", "replace")) > MAX_MESSAGE:
+        raise MessageError(f"message of {len(text)} characters exceeds {MAX_MESSAGE} bytes")
+    try:
+        message = json.loads(text, parse_constant=_refuse_constant)
+    except MessageError:
+        raise
+    except (ValueError, RecursionError) as error:
+        raise MessageError(f"not JSON: {error}") from None
+    if not isinstance(message, dict):
+        raise MessageError("a message is a JSON object with a \"type\"")
+    kind = message.get("type")
+    if not isinstance(kind, str) or kind not in MESSAGES:
+        raise MessageError(f"unknown message type {kind!r}: use one of {', '.join(MESSAGES)}")
+    if "protocol" in message and message["protocol"] != PROTOCOL:
+        raise MessageError(f"protocol {message['protocol']!r} is not supported: this server speaks protocol {PROTOCOL}")
+    unknown = set(message) - MESSAGES[kind] - {"type", "protocol"}
+    if unknown:
+        raise MessageError(f"unknown field(s) for {kind}: {', '.join(sorted(unknown))}")
+    source = message.get("source", "ws")
+    if source not in CLIENT_SOURCES:
+        raise MessageError(f"source must be one of {', '.join(CLIENT_SOURCES)}, got {source!r}")
+    return message
+
+
+def setpoint_of(message: dict) -> Setpoint:
+    """The Setpoint a command, ee_target or target message asks for (raises MessageError)."""
+    kind, source = message["type"], message.get("source", "ws")
+    try:
+        if kind == "command":
+            # A missing field means zero.
+            return Setpoint(velocity_W=message.get("velocity_W", (0.0, 0.0, 0.0)), yaw_rate=message.get("yaw_rate", 0.0),
+                            arm_rate=message.get("arm_rate"), frame=message.get("frame", "world"), source=source)
+        if kind == "ee_target":
+            if "p_W" not in message:
+                raise MessageError("ee_target needs p_W: [x, y, z] in m")
+            return Setpoint(ee_target_W=message["p_W"], source=source)
+        return Setpoint(position_W=message.get("position_W"), yaw=message.get("yaw"), arm_target=message.get("arm_target"),
+                        source=source)
+    except ConfigError as error:
+        raise MessageError(str(error)) from None
+
+
+class TokenBucket:
+    """At most ``rate`` messages/s on average and ``burst`` at once."""
+
+    def __init__(self, rate: float = RATE, burst: float = BURST, clock=time.monotonic):
+        self.rate, self.burst, self.clock = rate, burst, clock
+        self.tokens, self.stamp = burst, clock()
+
+    def take(self) -> bool:
+        now = self.clock()
+        self.tokens = min(self.burst, self.tokens + (now - self.stamp) * self.rate)
+        self.stamp = now
+        if self.tokens < 1.0:
+            return False
+        self.tokens -= 1.0
+        return True
+
+
+def host_of(header: str | None) -> str | None:
+    """The host name of a Host header or of an Origin's authority (brackets and port removed)."""
+    if not header:
+        return None
+    text = header.strip().lower()
+    if "://" in text:
+        text = text.split("://", 1)[1]
+    text = text.split("/", 1)[0]
+    if text.startswith("["):
+        return text[1:].split("]", 1)[0]
+    return text.rsplit(":", 1)[0] if text.count(":") == 1 else text
+
+
+class ConsoleServer:
+    """The console's HTTP + websocket server, a front end of a :class:`LiveSession`.
+
+    session : the LiveSession (not yet started: the server subscribes to its state).
+    robot : the loaded robot (for the scene).  host : the address to bind (127.0.0.1).
+    port : the port (0: any free one).  scene : False to skip the 3D feed (programs only).
+    """
+
+    def __init__(self, session, robot=None, host: str = "127.0.0.1", port: int = 8765, scene: bool = True):
+        if not isinstance(port, int) or not 0 <= port <= 65535:
+            raise ConfigError(f"--port must be in 0..65535, got {port!r}")
+        self.session = session
+        self.robot = robot
+        self.host = host
+        self.requested_port = port
+        self.port: int | None = None
+        self.allowed_hosts = set(LOOPBACK_NAMES) | ({host_of(host)} if host not in ("127.0.0.1", "localhost") else set())
+        self.states = session.subscribe()
+        self.with_scene = scene
+        self.latest: dict | None = None
+        self.operator: str | None = None
+        self._clients: dict = {}
+        self._viewers: set = set()
+        self._ids = itertools.count(1)
+        self._loop: asyncio.AbstractEventLoop | None = None
+        self._thread: threading.Thread | None = None
+        self._ready = threading.Event()
+        self._error: BaseException | None = None
+        self._stopping = threading.Event()
+        self._next_scene = 0.0
+        self.scene = None
+        self.ended: dict | None = None
+
+    # -- life ------------------------------------------------------------------------------
+    @property
+    def url(self) -> str:
+        host = self.host if ":" not in self.host else f"[{self.host}]"
+        return f"http://{host}:{self.port}/"
+
+    @property
+    def description(self) -> str:
+        return f"console: {self.url}  (programs: ws://{self.url.split('://', 1)[1]}ws)"
+
+    def start(self, timeout: float = 30.0) -> "ConsoleServer":
+        """Bind and serve in a background thread; raises AerialManipError (one line) if it cannot bind."""
+        if self.with_scene and self.scene is None:
+            from .scene import ConsoleScene
+
+            self.scene = ConsoleScene(self.robot)
+        self._thread = threading.Thread(target=self._run, name="aerialmanip-console", daemon=True)
+        self._thread.start()
+        self._ready.wait(timeout)
+        if self._error is not None:
+            raise AerialManipError(f"cannot serve on {self.host}:{self.requested_port}: {self._error}")
+        threading.Thread(target=self._read_states, name="aerialmanip-console-states", daemon=True).start()
+        return self
+
+    def stop(self) -> None:
+        self._stopping.set()
+        if self._loop is not None and self._loop.is_running():
+            self._loop.call_soon_threadsafe(self._shutdown.set)
+        if self._thread is not None:
+            self._thread.join(5.0)
+
+    def _run(self) -> None:
+        try:
+            asyncio.run(self._serve())
+        except BaseException as error:  # reported by start()
+            self._error = error
+            self._ready.set()
+
+    async def _serve(self) -> None:
+        from websockets.asyncio.server import serve
+
+        self._loop = asyncio.get_running_loop()
+        self._shutdown = asyncio.Event()
+        async with serve(self._connection, self.host, self.requested_port, process_request=self._http,
+                         max_size=MAX_FRAME, ping_interval=5, ping_timeout=5, compression=None) as server:
+            self.port = server.sockets[0].getsockname()[1]
+            self._ready.set()
+            await self._shutdown.wait()
+
+    # -- HTTP ------------------------------------------------------------------------------
+    def _http(self, connection, request):
+        """Refuse foreign Host and Origin headers; serve the page's files; let /ws and /scene through."""
+        host = host_of(request.headers.get("Host"))
+        if host not in self.allowed_hosts:
+            return connection.respond(http.HTTPStatus.FORBIDDEN, f"Host {request.headers.get('Host')!r} is not served here\n")
+        path = request.path.split("?", 1)[0]
+        if path in ("/ws", "/scene"):
+            origin = request.headers.get("Origin")
+            if origin is not None and host_of(origin) not in self.allowed_hosts:
+                return connection.respond(http.HTTPStatus.FORBIDDEN, f"Origin {origin!r} is not allowed\n")
+            return None
+        return self._file(connection, path)
+
+    def _file(self, connection, path: str):
+        from websockets.datastructures import Headers
+        from websockets.http11 import Response
+
+        if path == "/":
+            file = STATIC / "index.html"
+        elif path == "/viewer/main.min.js":
+            file = viewer_script()
+        elif path.startswith("/static/") and "/" not in path[len("/static/"):] and not path.endswith("/static/"):
+            file = STATIC / path[len("/static/"):]
+        else:
+            file = None
+        if file is None or not file.is_file():
+            return connection.respond(http.HTTPStatus.NOT_FOUND, "not found\n")
+        body = file.read_bytes()
+        headers = Headers([("Content-Type", CONTENT_TYPES.get(file.suffix, "application/octet-stream")),
+                           ("Content-Length", str(len(body))), ("Cache-Control", "no-cache"),
+                           ("X-Content-Type-Options", "nosniff"), ("Connection", "close")])
+        return Response(200, "OK", headers, body)
+
+    # -- websockets --------------------------------------------------------------------------
+    async def _connection(self, websocket) -> None:
+        path = websocket.request.path.split("?", 1)[0]
+        if path == "/scene":
+            await self._viewer(websocket)
+        elif path == "/ws":
+            await self._client(websocket)
+        else:
+            await websocket.close(1008, "unknown path")
+
+    async def _viewer(self, websocket) -> None:
+        if self.scene is None:
+            await websocket.close(1008, "this console serves no scene")
+            return
+        await websocket.send(self.scene.feed.whole_scene())
+        self._viewers.add(websocket)
+        try:
+            await websocket.wait_closed()
+        finally:
+            self._viewers.discard(websocket)
+
+    async def _client(self, websocket) -> None:
+        client_id = f"ws:{next(self._ids)}"
+        bucket = TokenBucket()
+        self._clients[websocket] = client_id
+        warned_rate = 0.0
+        try:
+            await websocket.send(json.dumps({"type": "hello", "protocol": PROTOCOL, "client": client_id,
+                                             "operator": self.operator, "messages": sorted(MESSAGES)}))
+            async for text in websocket:
+                if not bucket.take():
+                    if time.monotonic() - warned_rate > 1.0:
+                        warned_rate = time.monotonic()
+                        await _error(websocket, f"rate limit: at most {RATE:g} messages/s (burst {BURST:g}); message dropped")
+                    continue
+                try:
+                    reply = self._handle(client_id, parse_message(text))
+                except MessageError as error:
+                    reply = {"type": "error", "message": str(error)}
+                if reply is not None:
+                    await websocket.send(json.dumps(reply))
+        except Exception:  # a connection dropped mid-message: the session goes on
+            pass
+        finally:
+            self._clients.pop(websocket, None)
+            self.session.send(client_id, Control("release", reason="websocket closed"))
+
+    def _handle(self, client_id: str, message: dict) -> dict | None:
+        kind = message["type"]
+        if kind == "ping":
+            return {"type": "pong", "id": message.get("id"), "t": self.latest["t"] if self.latest else 0.0}
+        if kind in ("hold", "takeover", "release", "failsafe"):
+            if kind == "takeover":
+                self.operator = client_id  # until the session's next state says otherwise
+            self._send(client_id, Control(kind, reason=str(message.get("reason", ""))[:200]))
+            return None
+        setpoint = setpoint_of(message)
+        n_arm = len(self.latest["q_arm"]) if self.latest else None
+        for name in ("arm_rate", "arm_target"):
+            value = getattr(setpoint, name)
+            if value is not None and n_arm is not None and len(value) != n_arm:
+                raise MessageError(f"{name} has {len(value)} entries, the arm has {n_arm} joints")
+        if self.operator not in (None, client_id):
+            raise MessageError(f"{self.operator} has control: watch, or send {{\"type\": \"takeover\"}}")
+        self.operator = client_id
+        self._send(client_id, setpoint)
+        return None
+
+    def _send(self, client_id: str, message) -> None:
+        if not self.session.send(client_id, message):
+            raise MessageError("the session's input queue is full; message dropped")
+
+    # -- state -----------------------------------------------------------------------------
+    def _read_states(self) -> None:
+        """Forward the session's snapshots to the loop (a blocking queue read, off the loop)."""
+        while not self._stopping.is_set():
+            try:
+                state = self.states.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            except (EOFError, OSError, ValueError):
+                return
+            loop = self._loop
+            if loop is None or loop.is_closed():
+                return
+            try:
+                loop.call_soon_threadsafe(self._on_state, state)
+            except RuntimeError:
+                return
+            if state.get("type") == "stopped":
+                self.ended = state
+                return
+
+    def _on_state(self, state: dict) -> None:
+        from websockets.asyncio.server import broadcast
+
+        if state.get("type") == "state":
+            self.latest = state
+            self.operator = state["operator"]
+        broadcast(list(self._clients), json.dumps(state))
+        if self.scene is not None and self._viewers and state.get("type") == "state":
+            now = time.monotonic()
+            if now >= self._next_scene:
+                self._next_scene = now + 1.0 / SCENE_RATE
+                broadcast(list(self._viewers), self.scene.update(state))
+
+
+async def _error(websocket, message: str) -> None:
+    await websocket.send(json.dumps({"type": "error", "message": message}))
+
+
+def viewer_script() -> Path:
+    """MeshCat's bundled viewer (three.js r132), from the installed meshcat package."""
+    from meshcat.servers import zmqserver
+
+    return Path(zmqserver.VIEWER_ROOT) / "main.min.js"
+

@@ -1,0 +1,275 @@
+// The aerialmanip teleop console: MeshCat's viewer fed by /scene, the HUD fed by /ws,
+// and the operator's inputs (keyboard, gamepad, WebXR) sent to /ws as protocol-1 messages.
+// Documented in docs/teleop.md; the command model is aerialmanip/live/commands.py.
+"use strict";
+
+(function () {
+  var PROTOCOL = 1;
+  var SEND_PERIOD_MS = 33;          // inputs are sent at 30 Hz while this page flies
+  var SPEED = { horizontal: 1.0, vertical: 0.5, yaw: 0.8, joint: 0.8 };  // m/s, rad/s at full input
+  var SLOW = 0.3;                   // Shift
+  var DEADZONE = 0.12;              // sticks
+  var XR_CLUTCH_SCALE = 1.0;        // m of tip target per m of hand motion while the grip is held
+
+  var consoleState = {
+    client: null, operator: null, state: null, latencyMs: null, keys: {}, lastSent: null,
+    gamepad: null, xr: { session: null, gripping: false, gripOrigin: null, tipOrigin: null, target: null }
+  };
+  window.aerialmanipConsole = consoleState;
+
+  // -- the 3D scene ------------------------------------------------------------------------
+  var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
+  consoleState.viewer = viewer;
+  function origin(scheme) { return scheme + "//" + window.location.host; }
+  var wsScheme = window.location.protocol === "https:" ? "wss:" : "ws:";
+
+  function connectScene() {
+    var scene = new WebSocket(origin(wsScheme) + "/scene");
+    scene.binaryType = "arraybuffer";
+    scene.onmessage = function (event) {
+      var buffer = event.data, view = new DataView(buffer), offset = 0;
+      while (offset + 4 <= buffer.byteLength) {
+        var length = view.getUint32(offset, true);
+        viewer.handle_command_bytearray(new Uint8Array(buffer, offset + 4, length));
+        offset += 4 + length;
+      }
+    };
+    scene.onclose = function () { setTimeout(connectScene, 1000); };
+  }
+  connectScene();
+
+  // -- the protocol socket -------------------------------------------------------------------
+  var socket = null;
+  function connect() {
+    socket = new WebSocket(origin(wsScheme) + "/ws");
+    socket.onmessage = function (event) {
+      var message = JSON.parse(event.data);
+      if (message.type === "hello") { consoleState.client = message.client; consoleState.operator = message.operator; }
+      else if (message.type === "state") { consoleState.state = message; consoleState.operator = message.operator; showState(message); }
+      else if (message.type === "pong") { consoleState.latencyMs = performance.now() - message.id; }
+      else if (message.type === "error") { showMessage(message.message); }
+      else if (message.type === "stopped") { showMode("stopped"); showMessage("session ended: " + message.reason); }
+    };
+    socket.onclose = function () { showMode("disconnected"); setTimeout(connect, 1000); };
+  }
+  connect();
+  function send(message) {
+    if (socket && socket.readyState === WebSocket.OPEN) {
+      message.protocol = PROTOCOL;
+      socket.send(JSON.stringify(message));
+      consoleState.lastSent = message;
+    }
+  }
+  setInterval(function () { send({ type: "ping", id: performance.now() }); }, 1000);
+
+  // -- HUD -------------------------------------------------------------------------------------
+  function $(id) { return document.getElementById(id); }
+  function vec(values, digits) {
+    if (!values) return "-";
+    return "(" + values.map(function (x) { return (x >= 0 ? " " : "") + x.toFixed(digits); }).join(", ") + ")";
+  }
+  function degrees(values) { return values.map(function (x) { return x * 180 / Math.PI; }); }
+  function rpy(q) {   // quaternion (x, y, z, w) -> roll, pitch, yaw (rad), ZYX
+    var x = q[0], y = q[1], z = q[2], w = q[3];
+    var roll = Math.atan2(2 * (w * x + y * z), 1 - 2 * (x * x + y * y));
+    var pitch = Math.asin(Math.max(-1, Math.min(1, 2 * (w * y - z * x))));
+    var yaw = Math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z));
+    return [roll, pitch, yaw];
+  }
+  var messageTimer = null;
+  function showMessage(text) {
+    $("message").textContent = text;
+    clearTimeout(messageTimer);
+    messageTimer = setTimeout(function () { $("message").textContent = ""; }, 4000);
+  }
+  function showMode(mode) { var badge = $("mode"); badge.textContent = mode; badge.className = "badge " + mode; }
+  function showState(s) {
+    showMode(s.mode);
+    var mine = s.operator && s.operator === consoleState.client;
+    $("control").textContent = mine ? "you fly (" + s.operator + ")" : s.operator ? s.operator + " flies: T to take over" : "nobody flies";
+    $("hud-t").textContent = s.t.toFixed(2) + " s";
+    $("hud-p").textContent = vec(s.p_WB, 3) + " m";
+    $("hud-v").textContent = vec(s.v_W, 2) + " m/s";
+    $("hud-att").textContent = vec(degrees(rpy(s.quat_WB)), 1) + " deg";
+    $("hud-q").textContent = vec(degrees(s.q_arm), 1) + " deg";
+    $("hud-ee").textContent = s.p_ee_W ? vec(s.p_ee_W, 3) + " m" : "-";
+    $("hud-F").textContent = vec(s.F_hat_W, 2) + " / " + vec(s.F_true_W, 2) + " m/s\u00b2";
+    $("hud-T").textContent = vec(s.T_hat_B, 2) + " / " + vec(s.T_true_B, 2) + " rad/s\u00b2";
+    var rotors = $("hud-rotors");
+    rotors.textContent = vec(s.rotor_thrusts, 2) + " N" + (s.rotor_saturated ? " SATURATED" : "");
+    rotors.className = s.rotor_saturated ? "saturated" : "";
+    $("hud-source").textContent = s.source || "-";
+    $("hud-latency").textContent = consoleState.latencyMs === null ? "-" : consoleState.latencyMs.toFixed(1) + " ms round trip";
+    $("hud-rtf").textContent = s.rtf.toFixed(3) + " (lateness p50 " + s.lateness_p50_ms.toFixed(2) + " ms, p99 "
+      + s.lateness_p99_ms.toFixed(2) + " ms, overruns " + s.overruns + ")";
+  }
+
+  // -- keyboard -------------------------------------------------------------------------------
+  var KEYS = {   // key -> [axis, sign]; axes: x, y, z (heading frame), yaw, j1, j2
+    w: ["x", 1], s: ["x", -1], a: ["y", 1], d: ["y", -1], r: ["z", 1], f: ["z", -1],
+    q: ["yaw", 1], e: ["yaw", -1], i: ["j1", 1], k: ["j1", -1], j: ["j2", 1], l: ["j2", -1]
+  };
+  window.addEventListener("keydown", function (event) {
+    var key = event.key.toLowerCase();
+    consoleState.keys.shift = event.shiftKey;
+    if (key === " ") { send({ type: "hold" }); event.preventDefault(); return; }
+    if (key === "t") { send({ type: "takeover" }); return; }
+    if (KEYS[key]) consoleState.keys[key] = true;
+  });
+  window.addEventListener("keyup", function (event) {
+    consoleState.keys.shift = event.shiftKey;
+    delete consoleState.keys[event.key.toLowerCase()];
+  });
+  window.addEventListener("blur", function () { consoleState.keys = {}; });
+  function keyboardAxes() {
+    var axes = { x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 }, any = false;
+    for (var key in consoleState.keys) {
+      if (KEYS[key]) { axes[KEYS[key][0]] += KEYS[key][1]; any = true; }
+    }
+    var scale = consoleState.keys.shift ? SLOW : 1;
+    for (var a in axes) axes[a] *= scale;
+    return any ? axes : null;
+  }
+
+  // -- gamepad (standard mapping) -------------------------------------------------------------
+  function dead(value) {
+    if (typeof value !== "number" || !isFinite(value) || Math.abs(value) < DEADZONE) return 0;
+    return value;
+  }
+  function buttonValue(pad, index) {
+    var b = pad.buttons && pad.buttons[index];
+    if (!b) return 0;
+    var v = typeof b === "object" ? (typeof b.value === "number" ? b.value : (b.pressed ? 1 : 0)) : Number(b);
+    return isFinite(v) ? v : 0;
+  }
+  var padButtonsBefore = {};
+  function gamepadAxes() {
+    if (!navigator.getGamepads) return null;
+    var pads = navigator.getGamepads() || [];
+    for (var n = 0; n < pads.length; n++) {
+      var pad = pads[n];
+      if (!pad || !pad.connected || !pad.axes || pad.axes.length < 4) continue;
+      consoleState.gamepad = pad.id;
+      // Mode 2: left stick climb (up) and yaw, right stick forward and sideways.
+      var axes = { x: -dead(pad.axes[3]), y: -dead(pad.axes[2]), z: -dead(pad.axes[1]), yaw: -dead(pad.axes[0]),
+                   j1: buttonValue(pad, 5) - buttonValue(pad, 4), j2: buttonValue(pad, 7) - buttonValue(pad, 6) };
+      edge(pad, 0, function () { send({ type: "takeover" }); });
+      edge(pad, 1, function () { send({ type: "hold" }); });
+      var any = false;
+      for (var a in axes) if (Math.abs(axes[a]) > 0) any = true;
+      return any ? axes : null;
+    }
+    return null;
+  }
+  function edge(pad, index, action) {
+    var pressed = buttonValue(pad, index) > 0.5, key = pad.index + ":" + index;
+    if (pressed && !padButtonsBefore[key]) action();
+    padButtonsBefore[key] = pressed;
+  }
+
+  // -- sending ---------------------------------------------------------------------------------
+  function commandOf(axes, source) {
+    return {
+      type: "command", frame: "heading", source: source,
+      velocity_W: [axes.x * SPEED.horizontal, axes.y * SPEED.horizontal, axes.z * SPEED.vertical],
+      yaw_rate: axes.yaw * SPEED.yaw,
+      arm_rate: [axes.j1 * SPEED.joint, axes.j2 * SPEED.joint]
+    };
+  }
+  function flying() { return consoleState.operator && consoleState.operator === consoleState.client; }
+  function tick() {
+    if (document.hidden) return;   // a hidden page sends nothing: the session fails safe
+    var xr = consoleState.xr;
+    if (xr.session) {
+      var xrAxes = xrInput();
+      if (xr.gripping && xr.target) { send({ type: "ee_target", p_W: xr.target, source: "xr" }); return; }
+      if (xrAxes || flying()) { send(commandOf(xrAxes || { x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 }, "xr")); }
+      return;
+    }
+    var keyboard = keyboardAxes(), pad = gamepadAxes();
+    if (keyboard) send(commandOf(keyboard, "keyboard"));
+    else if (pad) send(commandOf(pad, "gamepad"));
+    else if (flying()) send(commandOf({ x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 }, consoleState.lastSource || "keyboard"));
+    consoleState.lastSource = keyboard ? "keyboard" : pad ? "gamepad" : consoleState.lastSource;
+  }
+  setInterval(tick, SEND_PERIOD_MS);
+
+  // -- WebXR ------------------------------------------------------------------------------------
+  var xrFrame = null;   // the latest XR frame's controller poses, read by tick()
+  function xrInput() {
+    var xr = consoleState.xr;
+    if (!xrFrame) return null;
+    var axes = { x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 }, any = false;
+    xrFrame.sources.forEach(function (source) {
+      var pad = source.gamepad;
+      if (!pad) return;
+      // xr-standard: axes[2], axes[3] are the thumbstick; buttons[1] is the grip (squeeze).
+      var sx = dead(pad.axes[2]), sy = dead(pad.axes[3]);
+      if (source.handedness === "left") { axes.z += -sy; axes.yaw += -sx; }
+      else { axes.x += -sy; axes.y += -sx; }
+      if (sx || sy) any = true;
+      if (source.handedness === "right") {
+        var grip = buttonValue(pad, 1) > 0.5;
+        if (grip && !xr.gripping && source.position && consoleState.state && consoleState.state.p_ee_W) {
+          xr.gripOrigin = source.position.slice();
+          xr.tipOrigin = consoleState.state.p_ee_W.slice();
+        }
+        xr.gripping = grip && xr.gripOrigin !== null;
+        if (!grip) { xr.gripOrigin = null; xr.target = null; }
+        if (xr.gripping && source.position) {
+          // The hand's displacement in the XR space (y up, -z ahead) mapped to W (z up, x ahead).
+          var d = [source.position[0] - xr.gripOrigin[0], source.position[1] - xr.gripOrigin[1], source.position[2] - xr.gripOrigin[2]];
+          var dW = [-d[2], -d[0], d[1]];
+          xr.target = [0, 1, 2].map(function (i) { return xr.tipOrigin[i] + XR_CLUTCH_SCALE * dW[i]; });
+        }
+      }
+    });
+    return any ? axes : null;
+  }
+
+  var vrButton = $("enter-vr");
+  function setupXR() {
+    if (!navigator.xr || !navigator.xr.isSessionSupported) return;
+    navigator.xr.isSessionSupported("immersive-vr").then(function (supported) {
+      if (!supported) return;
+      vrButton.disabled = false;
+      vrButton.textContent = "Enter VR";
+    }).catch(function () {});
+  }
+  vrButton.addEventListener("click", function () {
+    if (consoleState.xr.session) { consoleState.xr.session.end(); return; }
+    navigator.xr.requestSession("immersive-vr", { optionalFeatures: ["local-floor"] }).then(startXR)
+      .catch(function (error) { showMessage("cannot enter VR: " + error); });
+  });
+  function startXR(session) {
+    var renderer = viewer.renderer, xr = consoleState.xr;
+    renderer.xr.enabled = true;
+    renderer.xr.setReferenceSpaceType("local-floor");
+    renderer.xr.setSession(session);
+    xr.session = session;
+    vrButton.textContent = "Exit VR";
+    session.requestReferenceSpace("local-floor").catch(function () { return session.requestReferenceSpace("local"); })
+      .then(function (space) { xr.space = space; });
+    // While presenting, three.js's XR manager drives the frames: draw and read the controllers in them.
+    renderer.setAnimationLoop(function (time, frame) {
+      renderer.render(viewer.scene, viewer.camera);
+      if (!frame || !xr.space) return;
+      var sources = [];
+      for (var i = 0; i < session.inputSources.length; i++) {
+        var source = session.inputSources[i], entry = { handedness: source.handedness, gamepad: source.gamepad, position: null };
+        var space = source.gripSpace || source.targetRaySpace, pose = space ? frame.getPose(space, xr.space) : null;
+        if (pose) { var p = pose.transform.position; entry.position = [p.x, p.y, p.z]; }
+        sources.push(entry);
+      }
+      xrFrame = { sources: sources };
+    });
+    session.addEventListener("end", function () {
+      // The XR session ending is a failsafe: the vehicle holds (PX4-like).
+      send({ type: "failsafe", reason: "XR session ended" });
+      renderer.setAnimationLoop(null);
+      xr.session = null; xrFrame = null; xr.gripping = false; xr.gripOrigin = null; xr.target = null;
+      vrButton.textContent = "Enter VR";
+    });
+  }
+  setupXR();
+})();
