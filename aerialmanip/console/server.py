@@ -373,7 +373,7 @@ async def _error(websocket, message: str) -> None:
 
 def viewer_script() -> Path:
     """MeshCat's bundled viewer (three.js r132), from the installed meshcat package."""
-    from meshcat.servers import zmqserver
+    import meshcat
 
-    return Path(zmqserver.VIEWER_ROOT) / "main.min.js"
+    return Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
 

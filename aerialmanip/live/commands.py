@@ -180,7 +180,8 @@ class OperatorReferences:
     references to t and returns them; ``hold(t)`` freezes them (``failsafe=True``: the
     same, reported as a failsafe).  ``measure``, when set, is a callable returning the
     vehicle's (p_WB (3,), q_arm (n_arm,)): a hold freezes there rather than at the
-    reference.  ``mode`` is "flying", "hold" or "failsafe"; ``source`` the last input's.
+    reference.  ``mode`` is "flying", "hold" or "failsafe" (since ``mode_since``, s);
+    ``source`` the last input's, received at ``last_input_t`` (s).
     """
 
     def __init__(self, n_arm: int, q_arm_lower, q_arm_upper, p_W=(0.0, 0.0, 1.5), yaw: float = 0.0, q_arm=None,
@@ -201,6 +202,7 @@ class OperatorReferences:
         self._q_arm = np.clip(q_arm, np.minimum(self._lower, q_arm), np.maximum(self._upper, q_arm))
         self._dq_arm = np.zeros(self.n_arm)
         self.mode = "hold"
+        self.mode_since = 0.0  # s: when the mode last changed
         self.source = ""
         self.last_input_t = -math.inf
         self._timeout = limits.stale_timeout
@@ -245,6 +247,8 @@ class OperatorReferences:
             raise ConfigError("Setpoint.ee_target_W: this robot has no end effector")
         self._advance(t)
         self._take(setpoint)
+        if self.mode != "flying":
+            self.mode_since = float(t)
         self.mode, self.source = "flying", setpoint.source
         self.last_input_t = float(t)
         self._timeout = setpoint.timeout if setpoint.timeout is not None else self.limits.stale_timeout
@@ -285,7 +289,10 @@ class OperatorReferences:
             self._p = np.clip(np.array(p_WB, dtype=float), self._fence_low, self._fence_high)
             self._q_arm = np.clip(np.array(q_arm, dtype=float), self._lower, self._upper)
         self._dq_arm[:] = 0.0
-        self.mode = "failsafe" if failsafe else "hold"
+        mode = "failsafe" if failsafe else "hold"
+        if mode != self.mode:
+            self.mode_since = float(t)
+        self.mode = mode
 
     def stale(self, t: float) -> bool:
         """True when flying on input older than its timeout at time t (s)."""

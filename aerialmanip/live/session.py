@@ -203,7 +203,8 @@ class SessionCore:
         p_ee_W m; F_hat_W, F_true_W m/s^2 (W); T_hat_B, T_true_B rad/s^2 (B);
         rotor_thrusts N; rotor_saturated; p_ref_W m, yaw_ref rad, q_arm_ref rad (the
         operator's references); ee_target_W m or None; mode ("flying", "hold",
-        "failsafe"); source (of the last input); operator (client id or None);
+        "failsafe") and mode_since s; source and input_t s (of the last input, None
+        before any); operator (client id or None);
         status ("running", or why the simulation ended); and from ``pacing``: rtf,
         lateness_p50_ms, lateness_p99_ms, overruns.
         """
@@ -224,7 +225,8 @@ class SessionCore:
             "T_true_B": _plain(T_true_B), "rotor_thrusts": _plain(output.rotor_thrusts),
             "rotor_saturated": bool(output.rotor_saturated), "p_ref_W": _plain(references.p_W), "yaw_ref": references.yaw,
             "q_arm_ref": _plain(references.q_arm), "ee_target_W": None if target is None else _plain(target),
-            "mode": references.mode, "source": references.source, "operator": self.operator,
+            "mode": references.mode, "mode_since": references.mode_since, "source": references.source,
+            "input_t": references.last_input_t if math.isfinite(references.last_input_t) else None, "operator": self.operator,
             "status": sim.status.value if sim.status else "running",
             "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0,
         }

@@ -1,0 +1,250 @@
+"""The console server with a real ``websockets`` client: state stream, commands, failsafe,
+bad input, one operator, Host and Origin checks, loopback only.
+
+One live session (its own process) and one server on an ephemeral port serve the whole
+module.  Times are the session's simulated time (the ``t`` of its states): the
+machine's load changes how fast they come, not what they say.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import http.client
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CONTROL_DT = 1e-3  # s, the live scenario's control period
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory):
+    import aerialmanip
+    from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.session import LiveSession
+
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", quiet=True)
+    server = ConsoleServer(session, aerialmanip.load(), port=0)
+    server.start()
+    session.start()
+    yield server
+    server.stop()
+    session.stop()
+
+
+def run(coroutine, timeout=60.0):
+    return asyncio.run(asyncio.wait_for(coroutine, timeout))
+
+
+async def connect(console, **kwargs):
+    from websockets.asyncio.client import connect as ws_connect
+
+    websocket = await ws_connect(f"ws://127.0.0.1:{console.port}/ws", **kwargs)
+    hello = json.loads(await websocket.recv())
+    assert hello["type"] == "hello" and hello["protocol"] == 1
+    return websocket, hello["client"]
+
+
+async def next_of(websocket, kind, predicate=lambda m: True, limit=2000):
+    for _ in range(limit):
+        message = json.loads(await websocket.recv())
+        if message["type"] == kind and predicate(message):
+            return message
+    raise AssertionError(f"no {kind} message within {limit}")
+
+
+async def command_for(websocket, duration, **fields):
+    """Send a command every 50 ms of session time for ``duration`` s; the last state seen."""
+    state = await next_of(websocket, "state")
+    end, next_send = state["t"] + duration, state["t"]
+    while state["t"] < end:
+        if state["t"] >= next_send:
+            await websocket.send(json.dumps({"type": "command", **fields}))
+            next_send += 0.05
+        state = await next_of(websocket, "state")
+    return state
+
+
+def test_state_streams_at_50_hz_or_more_with_every_field(console):
+    async def scenario():
+        websocket, _ = await connect(console)
+        async with websocket:
+            states = [await next_of(websocket, "state") for _ in range(40)]
+        return states
+
+    states = run(scenario())
+    fields = {"t", "p_WB", "quat_WB", "v_W", "q_arm", "p_ee_W", "F_hat_W", "F_true_W", "T_hat_B", "T_true_B",
+              "rotor_thrusts", "mode", "rtf"}
+    assert fields <= set(states[0])
+    assert np.max(np.diff([s["t"] for s in states])) <= 1 / 50 + 1e-9
+    assert np.linalg.norm(states[-1]["quat_WB"]) == pytest.approx(1.0)
+
+
+def test_velocity_command_moves_the_vehicle_and_failsafe_brakes_it(console):
+    async def scenario():
+        websocket, me = await connect(console)
+        async with websocket:
+            await websocket.send(json.dumps({"type": "takeover"}))
+            start = await next_of(websocket, "state", lambda s: s["operator"] == me)
+            moving = await command_for(websocket, 1.5, velocity_W=[0.8, 0.0, 0.0], source="ws")
+            failsafe = await next_of(websocket, "state", lambda s: s["mode"] == "failsafe")
+            after = [await next_of(websocket, "state") for _ in range(int(2.0 * 60))]
+        return start, moving, failsafe, after
+
+    start, moving, failsafe, after = run(scenario())
+    assert moving["mode"] == "flying" and moving["source"] == "ws"
+    assert moving["p_WB"][0] - start["p_WB"][0] > 0.4  # 0.8 m/s for 1.5 s, after the 0.4 s ramp
+    assert moving["v_W"][0] == pytest.approx(0.8, abs=0.15)
+    # failsafe 0.5 s (PX4's COM_RC_LOSS_T) after the last input, at the next control tick
+    assert 0.5 < failsafe["mode_since"] - failsafe["input_t"] <= 0.5 + CONTROL_DT + 1e-9
+    slow = [s for s in after if s["t"] <= failsafe["mode_since"] + 2.0]
+    assert slow and np.linalg.norm(slow[-1]["v_W"]) < 0.05
+    assert abs(after[-1]["p_WB"][2] - 1.5) < 0.05
+
+
+@pytest.mark.parametrize("text, problem", [
+    ("garbage", "not JSON"),
+    ("[1, 2]", "JSON object"),
+    ('{"type": "launch"}', "unknown message type"),
+    ('{"type": "command", "velocity_W": [NaN, 0, 0]}', "NaN"),
+    ('{"type": "command", "velocity_W": [1e400, 0, 0]}', "finite"),
+    ('{"type": "command", "velocity_W": ["1", 0, 0]}', "numbers"),
+    ('{"type": "command", "velocity_W": [1, 0]}', "3 numbers"),
+    ('{"type": "command", "yaw_rate": true}', "number"),
+    ('{"type": "command", "arm_rate": [1, 2, 3]}', "3 entries"),
+    ('{"type": "command", "warp": 9}', "unknown field"),
+    ('{"type": "command", "source": "mavlink"}', "source"),
+    ('{"type": "command", "protocol": 2}', "protocol"),
+    ('{"type": "ee_target"}', "p_W"),
+    ('{"type": "command", "pad": "' + "x" * 5000 + '"}', "exceeds"),
+])
+def test_bad_messages_are_answered_and_the_session_goes_on(console, text, problem):
+    async def scenario():
+        websocket, _ = await connect(console)
+        async with websocket:
+            await websocket.send(text)
+            error = await next_of(websocket, "error")
+            state = await next_of(websocket, "state")
+        return error, state
+
+    error, state = run(scenario())
+    assert problem in error["message"]
+    assert state["status"] == "running"
+
+
+def test_binary_messages_are_refused(console):
+    async def scenario():
+        websocket, _ = await connect(console)
+        async with websocket:
+            await websocket.send(b"\x00\x01")
+            return await next_of(websocket, "error")
+
+    assert "binary" in run(scenario())["message"]
+
+
+def test_rate_limit_refuses_a_flood(console):
+    async def scenario():
+        websocket, _ = await connect(console)
+        async with websocket:
+            for k in range(400):
+                await websocket.send(json.dumps({"type": "ping", "id": k}))
+            return await next_of(websocket, "error", limit=5000)
+
+    assert "rate limit" in run(scenario())["message"]
+
+
+def test_one_operator_at_a_time_until_takeover(console):
+    async def scenario():
+        first, first_id = await connect(console)
+        second, second_id = await connect(console)
+        async with first, second:
+            await first.send(json.dumps({"type": "takeover"}))
+            await next_of(first, "state", lambda s: s["operator"] == first_id)
+            await next_of(second, "state", lambda s: s["operator"] == first_id)
+            await second.send(json.dumps({"type": "command", "velocity_W": [0, 0.3, 0]}))
+            refused = await next_of(second, "error")
+            await second.send(json.dumps({"type": "takeover"}))
+            taken = await next_of(first, "state", lambda s: s["operator"] == second_id)
+            # the operator leaving is a failsafe
+        async with (await connect(console))[0] as watcher:
+            left = await next_of(watcher, "state", lambda s: s["operator"] is None)
+        return refused, taken, left, first_id
+
+    refused, taken, left, first_id = run(scenario())
+    assert f"{first_id} has control" in refused["message"]
+    assert left["mode"] == "failsafe"
+
+
+def test_foreign_host_and_origin_are_refused(console):
+    connection = http.client.HTTPConnection("127.0.0.1", console.port, timeout=10)
+    connection.request("GET", "/", headers={"Host": "evil.example:80"})
+    response = connection.getresponse()
+    assert response.status == 403
+    connection.close()
+    for host in ("localhost", "127.0.0.1"):
+        connection = http.client.HTTPConnection("127.0.0.1", console.port, timeout=10)
+        connection.request("GET", "/", headers={"Host": f"{host}:{console.port}"})
+        response = connection.getresponse()
+        assert response.status == 200 and b"aerialmanip teleop" in response.read()
+        connection.close()
+
+    from websockets.exceptions import InvalidStatus
+
+    async def scenario():
+        with pytest.raises(InvalidStatus) as refused:
+            await connect(console, origin="http://evil.example")
+        return refused.value.response.status_code
+
+    assert run(scenario()) == 403
+
+
+def test_the_viewer_script_is_served_from_the_meshcat_package_and_nothing_else(console):
+    import meshcat
+
+    connection = http.client.HTTPConnection("127.0.0.1", console.port, timeout=10)
+    connection.request("GET", "/viewer/main.min.js")
+    body = connection.getresponse().read()
+    bundled = Path(meshcat.__file__).parent / "viewer" / "dist" / "main.min.js"
+    assert body == bundled.read_bytes()
+    for path in ("/static/../server.py", "/etc/passwd", "/static/"):
+        connection.request("GET", path)
+        assert connection.getresponse().status == 404
+    connection.close()
+
+
+def _listening(path: str, port: int) -> list[str]:
+    rows = Path(path).read_text().splitlines()[1:] if Path(path).exists() else []
+    found = []
+    for row in rows:
+        fields = row.split()
+        local, state = fields[1], fields[3]
+        address, port_hex = local.split(":")
+        if state == "0A" and int(port_hex, 16) == port:
+            found.append(address)
+    return found
+
+
+def test_only_loopback_is_listening(console):
+    assert _listening("/proc/net/tcp", console.port) == ["0100007F"]  # 127.0.0.1
+    assert _listening("/proc/net/tcp6", console.port) == []
+
+
+def test_scene_feed_sends_the_whole_scene_then_updates(console):
+    from websockets.asyncio.client import connect as ws_connect
+
+    async def scenario():
+        async with ws_connect(f"ws://127.0.0.1:{console.port}/scene") as scene:
+            return await scene.recv(), await scene.recv()
+
+    import struct
+
+    import umsgpack
+
+    whole, update = run(scenario())
+    assert isinstance(whole, bytes) and len(whole) > len(update) > 0
+
+    length = struct.unpack_from("<I", update)[0]
+    command = umsgpack.unpackb(update[4:4 + length])
+    assert command["type"] in ("set_transform", "set_property", "set_object")
