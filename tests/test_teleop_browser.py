@@ -112,3 +112,49 @@ def test_a_gamepad_stick_moves_the_vehicle(browser, console):
     assert abs(moving["p_WB"][0] - start["p_WB"][0]) < 0.1
     page.close()
     assert errors == []
+
+
+EMULATED_HEADSET = """
+window.__xr = new IWER.XRDevice(IWER.metaQuest3);
+window.__xr.installRuntime({forceInstall: true});
+"""
+
+
+def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip(browser, console):
+    if not IWER.is_file():
+        pytest.fail(f"{IWER} is missing (the tests' copy of npm iwer@2.5.0)")
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.add_init_script(path=str(IWER))
+    page.add_init_script(EMULATED_HEADSET)
+    page.goto(console.url)
+    page.wait_for_function("window.aerialmanipConsole && window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
+    page.keyboard.press("t")
+    page.wait_for_function("window.aerialmanipConsole.state.operator === window.aerialmanipConsole.client", timeout=WAIT_MS)
+    button = page.locator("#enter-vr")
+    page.wait_for_function("!document.getElementById('enter-vr').disabled", timeout=WAIT_MS)
+    assert button.text_content() == "Enter VR"
+    button.click()
+    page.wait_for_function("window.aerialmanipConsole.xrFrame && window.aerialmanipConsole.xrFrame.sources.some("
+                           "s => s.handedness === 'right' && s.position)", timeout=WAIT_MS)
+    assert button.text_content() == "Exit VR"
+    tip_before = state(page)["p_ee_W"]
+    page.evaluate("window.__xr.controllers.right.updateButtonValue('squeeze', 1)")
+    page.wait_for_function("window.aerialmanipConsole.xr.gripping", timeout=WAIT_MS)
+    # 10 cm to the right in the headset's space: +x of three.js, which is +x of W in MeshCat's scene
+    page.evaluate("window.__xr.controllers.right.position.x += 0.1")
+    page.wait_for_function("window.aerialmanipConsole.state.ee_target_W !== null && "
+                           f"window.aerialmanipConsole.state.ee_target_W[0] > {tip_before[0] + 0.09}", timeout=WAIT_MS)
+    target = state(page)["ee_target_W"]
+    assert target == pytest.approx([tip_before[0] + 0.1, tip_before[1], tip_before[2]], abs=0.01)
+    page.wait_for_function(f"window.aerialmanipConsole.state.p_ee_W[0] > {tip_before[0] + 0.08}", timeout=WAIT_MS)
+    reached = state(page)
+    assert reached["source"] == "xr" and reached["mode"] == "flying"
+    assert abs(reached["p_ee_W"][2] - tip_before[2]) < 0.03
+    # releasing the grip, then the XR session ends (the headset's menu; iwer's overlay covers the page): a failsafe
+    page.evaluate("window.__xr.controllers.right.updateButtonValue('squeeze', 0)")
+    page.evaluate("window.aerialmanipConsole.xr.session.end()")
+    page.wait_for_function("window.aerialmanipConsole.state.mode === 'failsafe'", timeout=WAIT_MS)
+    page.close()
+    assert errors == []

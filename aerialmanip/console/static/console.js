@@ -217,9 +217,10 @@
         xr.gripping = grip && xr.gripOrigin !== null;
         if (!grip) { xr.gripOrigin = null; xr.target = null; }
         if (xr.gripping && source.position) {
-          // The hand's displacement in the XR space (y up, -z ahead) mapped to W (z up, x ahead).
+          // The hand's displacement in the XR space, which is three.js's world (y up), mapped to W the way
+          // MeshCat shows W in it (x_three = x_W, y_three = z_W, z_three = -y_W): the target moves as the hand does.
           var d = [source.position[0] - xr.gripOrigin[0], source.position[1] - xr.gripOrigin[1], source.position[2] - xr.gripOrigin[2]];
-          var dW = [-d[2], -d[0], d[1]];
+          var dW = [d[0], -d[2], d[1]];
           xr.target = [0, 1, 2].map(function (i) { return xr.tipOrigin[i] + XR_CLUTCH_SCALE * dW[i]; });
         }
       }
@@ -262,6 +263,7 @@
         sources.push(entry);
       }
       xrFrame = { sources: sources };
+      consoleState.xrFrame = xrFrame;
     });
     session.addEventListener("end", function () {
       // The XR session ending is a failsafe: the vehicle holds (PX4-like).
