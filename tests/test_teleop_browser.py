@@ -139,9 +139,15 @@ def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip
     page.wait_for_function("window.aerialmanipConsole.xrFrame && window.aerialmanipConsole.xrFrame.sources.some("
                            "s => s.handedness === 'right' && s.position)", timeout=WAIT_MS)
     assert button.text_content() == "Exit VR"
-    tip_before = state(page)["p_ee_W"]
+    # the right thumbstick pushed forward flies forward (heading +x)
+    start = state(page)
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, -1)")
+    page.wait_for_function(f"window.aerialmanipConsole.state.p_WB[0] > {start['p_WB'][0] + 0.15}", timeout=WAIT_MS)
+    assert state(page)["source"] == "xr"
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, 0)")
     page.evaluate("window.__xr.controllers.right.updateButtonValue('squeeze', 1)")
     page.wait_for_function("window.aerialmanipConsole.xr.gripping", timeout=WAIT_MS)
+    tip_before = page.evaluate("window.aerialmanipConsole.xr.tipOrigin")  # the tip where the grip closed
     # 10 cm to the right in the headset's space: +x of three.js, which is +x of W in MeshCat's scene
     page.evaluate("window.__xr.controllers.right.position.x += 0.1")
     page.wait_for_function("window.aerialmanipConsole.state.ee_target_W !== null && "

@@ -40,6 +40,7 @@ def add_teleop_parser(commands) -> argparse.ArgumentParser:
     teleop.add_argument("--host", default="127.0.0.1", metavar="ADDRESS",
                         help="address to serve on (default 127.0.0.1; another address exposes the console to that network)")
     teleop.add_argument("--record", metavar="DIR", help="where to save the session (default results/teleop-TIMESTAMP)")
+    teleop.add_argument("--plots", action="store_true", help="also write the figures of 'simulate' (fig_*.png) when the session ends")
     teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
     teleop.set_defaults(run=run_teleop)
     return teleop
@@ -81,6 +82,7 @@ def run_teleop(args) -> int:
     robot = load(session.scenario.robot)
     front_ends = _front_ends(args, session, robot)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
+    signal.signal(signal.SIGHUP, _terminate_as_interrupt)  # the terminal closed
     started = []
     try:
         for front_end in front_ends:  # ready before the vehicle flies
@@ -106,4 +108,10 @@ def run_teleop(args) -> int:
     print(f"aerialmanip teleop: {saved['reason']}; {saved['t']:.1f} s flown, lateness p50 {saved['lateness_p50_ms']:.2f} ms, "
           f"p99 {saved['lateness_p99_ms']:.2f} ms, {saved['overruns']} overruns of {saved['chunks']} chunks")
     print(f"wrote {saved['record']}/result.npz, summary.json, commands.json")
+    if args.plots:
+        from ..plots import save_all
+        from ..sim.result import SimResult
+
+        for path in save_all(SimResult.load(f"{saved['record']}/result.npz"), saved["record"], robot=robot):
+            print(f"wrote {path}")
     return 0 if saved.get("status") == "completed" else 1

@@ -384,8 +384,8 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
         stop_reason.append(signal.Signals(number).name)
         stop_event.set()
 
-    signal.signal(signal.SIGINT, on_signal)
-    signal.signal(signal.SIGTERM, on_signal)
+    for name in ("SIGINT", "SIGTERM", "SIGHUP"):  # Ctrl-C, kill, the terminal closing: stop and save
+        signal.signal(getattr(signal, name), on_signal)
     for channel in outputs:
         channel.cancel_join_thread()  # exiting never waits for a reader that went away
     try:
