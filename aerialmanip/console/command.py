@@ -105,7 +105,8 @@ def run_teleop(args) -> int:
     if saved is None:
         print("aerialmanip teleop: the session ended without saving", file=sys.stderr)
         return 1
-    print(f"aerialmanip teleop: {saved['reason']}; {saved['t']:.1f} s flown, lateness p50 {saved['lateness_p50_ms']:.2f} ms, "
+    print(f"aerialmanip teleop: {saved['reason']}; {saved['t']:.1f} s flown, real-time factor {saved['rtf']:.3f}, "
+          f"lateness p50 {saved['lateness_p50_ms']:.2f} ms, "
           f"p99 {saved['lateness_p99_ms']:.2f} ms, {saved['overruns']} overruns of {saved['chunks']} chunks")
     print(f"wrote {saved['record']}/result.npz, summary.json, commands.json")
     if args.plots:

@@ -338,10 +338,18 @@ class OperatorReferences:
         if dt <= 0.0:
             return
         self._t = float(t)
+        if self._at_rest():
+            return  # nothing asked, nothing moving: the references stay (the common case while hovering)
         velocity, yaw_rate, arm_rate = self._rates()
         self._advance_position(dt, velocity)
         self._advance_yaw(dt, yaw_rate)
         self._advance_arm(dt, arm_rate)
+
+    def _at_rest(self) -> bool:
+        targets = (self._ee_target, self._position_target, self._yaw_target, self._arm_target)
+        return (all(target is None for target in targets) and self._yaw_rate_cmd == 0.0 and self._yaw_rate == 0.0
+                and self._yaw_acc == 0.0 and not self._velocity_cmd.any() and not self._v.any() and not self._a.any()
+                and not self._arm_rate_cmd.any() and not self._dq_arm.any())
 
     def _rates(self):
         """The commanded (velocity_W, yaw_rate, arm_rate) now: the operator's, or those a target asks for."""
@@ -365,22 +373,28 @@ class OperatorReferences:
             return np.zeros(3)
         return error * (_approach_speed(distance, max_speed, max_acceleration) / distance)
 
-    def _advance_position(self, dt: float, velocity_cmd: np.ndarray) -> None:
-        limits = self.limits
-        velocity_cmd = np.clip(velocity_cmd, -self._max_speed, self._max_speed)
-        # Near the fence, no faster than the speed from which the reference can still stop.
-        room_up = np.sqrt(2.0 * limits.max_acceleration * np.maximum(self._fence_high - self._p, 0.0))
-        room_down = np.sqrt(2.0 * limits.max_acceleration * np.maximum(self._p - self._fence_low, 0.0))
-        velocity_cmd = np.clip(velocity_cmd, -room_down, room_up)
-        acceleration = (velocity_cmd - self._v) / dt
-        norm = float(np.linalg.norm(acceleration))
-        if norm > limits.max_acceleration:
-            acceleration *= limits.max_acceleration / norm
-        self._v = self._v + acceleration * dt
-        self._p = np.clip(self._p + self._v * dt, self._fence_low, self._fence_high)
-        at_fence = ((self._p <= self._fence_low) & (self._v < 0.0)) | ((self._p >= self._fence_high) & (self._v > 0.0))
-        self._v[at_fence] = 0.0
-        self._a = acceleration
+    def _advance_position(self, dt: float, velocity_cmd) -> None:
+        """Speed-clip, fence-brake and acceleration-limit the velocity command, then integrate
+        (per axis in Python floats: numpy's per-call cost dominates on 3-vectors)."""
+        a_max = self.limits.max_acceleration
+        p, v = self._p.tolist(), self._v.tolist()
+        low, high, v_max = self.limits.geofence_min_W, self.limits.geofence_max_W, self.limits.max_speed_W
+        acceleration = [0.0, 0.0, 0.0]
+        for i in range(3):
+            command = min(max(float(velocity_cmd[i]), -v_max[i]), v_max[i])
+            # Near the fence, no faster than the speed from which the reference can still stop.
+            command = min(command, math.sqrt(2.0 * a_max * max(high[i] - p[i], 0.0)))
+            command = max(command, -math.sqrt(2.0 * a_max * max(p[i] - low[i], 0.0)))
+            acceleration[i] = (command - v[i]) / dt
+        norm = math.sqrt(acceleration[0] ** 2 + acceleration[1] ** 2 + acceleration[2] ** 2)
+        if norm > a_max:
+            acceleration = [a * (a_max / norm) for a in acceleration]
+        for i in range(3):
+            v[i] += acceleration[i] * dt
+            p[i] = min(max(p[i] + v[i] * dt, low[i]), high[i])
+            if (p[i] <= low[i] and v[i] < 0.0) or (p[i] >= high[i] and v[i] > 0.0):
+                v[i] = 0.0
+        self._p, self._v, self._a = np.array(p), np.array(v), np.array(acceleration)
 
     def _advance_yaw(self, dt: float, yaw_rate_cmd: float) -> None:
         limits = self.limits

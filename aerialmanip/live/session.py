@@ -268,6 +268,10 @@ class Pacer:
     slowdowns: int = 0
     lateness: list = field(default_factory=list)
     _window: deque = field(default_factory=lambda: deque(maxlen=4096))
+    _sim_t: float = 0.0
+
+    def __post_init__(self):
+        self.first_wall = self.wall_start  # wall_start moves when the session slows down; this does not
 
     def wait(self, sim_t: float) -> None:
         """Return at the wall time when simulated time ``sim_t`` is due."""
@@ -287,6 +291,7 @@ class Pacer:
         now = time.perf_counter()
         self.lateness.append(now - deadline)
         self._window.append((now, sim_t))
+        self._sim_t = sim_t
 
     def rtf(self) -> float:
         """Simulated over wall time across the last RTF_WINDOW s."""
@@ -307,9 +312,10 @@ class Pacer:
 
     def totals(self) -> dict:
         """The whole run's pacing: chunks, real-time factor, lateness p50/p99/max (ms), overruns."""
-        wall = time.perf_counter() - self.wall_start
+        wall = time.perf_counter() - self.first_wall
         lateness = np.array(self.lateness) if self.lateness else np.zeros(1)
         return {"chunks": len(self.lateness), "wall_time_paced_s": wall,
+                "rtf": (self._sim_t - self.sim_start) / wall if wall > 0 else 1.0,
                 "lateness_p50_ms": float(np.percentile(lateness, 50) * 1e3),
                 "lateness_p99_ms": float(np.percentile(lateness, 99) * 1e3),
                 "lateness_max_ms": float(lateness.max() * 1e3), "overruns": self.overruns, "slowdowns": self.slowdowns}
