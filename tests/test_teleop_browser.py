@@ -1,0 +1,166 @@
+"""The console page in a real browser (Playwright driving the system's Chromium, no download):
+a key and a (faked) gamepad move the vehicle in the documented direction; WebXR
+emulated by iwer (a test asset) moves the end-effector target and then the tip.
+
+Chromium is found on PATH as ``chromium`` (Debian: ``apt-get install chromium``);
+without it (or without the playwright package) these tests are skipped with the
+reason, or fail when ``AERIALMANIP_REQUIRE_BROWSER=1`` (CI sets it).
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+LAUNCH_FLAGS = ["--no-sandbox", "--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--disable-gpu-sandbox",
+                "--disable-background-timer-throttling", "--disable-renderer-backgrounding"]
+IWER = Path(__file__).parent / "assets" / "iwer" / "iwer.min.js"
+WAIT_MS = 60_000  # generous: session time runs slower than the wall clock on a loaded machine
+
+
+def _unavailable(reason: str):
+    if os.environ.get("AERIALMANIP_REQUIRE_BROWSER") == "1":
+        pytest.fail(f"{reason}, and AERIALMANIP_REQUIRE_BROWSER=1 requires the browser tests to run")
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="module")
+def browser():
+    chromium = shutil.which("chromium")
+    if chromium is None:
+        _unavailable("headless Chromium not found on PATH (Debian: apt-get install chromium)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        _unavailable("playwright is not installed (pip install playwright; no browser download needed)")
+    with sync_playwright() as playwright:
+        browser = playwright.chromium.launch(executable_path=chromium, args=LAUNCH_FLAGS)
+        yield browser
+        browser.close()
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory):
+    import aerialmanip
+    from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.session import LiveSession
+
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", quiet=True)
+    server = ConsoleServer(session, aerialmanip.load(), port=0)
+    server.start()
+    session.start()
+    yield server
+    server.stop()
+    session.stop()
+
+
+def open_console(browser, console, init_script: str | None = None):
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    if init_script:
+        page.add_init_script(init_script)
+    page.goto(console.url)
+    page.wait_for_function("window.aerialmanipConsole && window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
+    page.mouse.click(500, 350)
+    page.keyboard.press("t")  # take over: a page of an earlier test may still be the operator
+    page.wait_for_function("window.aerialmanipConsole.state.operator === window.aerialmanipConsole.client", timeout=WAIT_MS)
+    return page, errors
+
+
+def state(page) -> dict:
+    return page.evaluate("window.aerialmanipConsole.state")
+
+
+def test_a_key_moves_the_vehicle_forward_and_the_hud_shows_it(browser, console):
+    page, errors = open_console(browser, console)
+    start = state(page)
+    assert page.locator("canvas").count() >= 1  # MeshCat's viewer draws
+    page.keyboard.down("w")  # W: forward along the heading (yaw 0: world +x)
+    page.wait_for_function(f"window.aerialmanipConsole.state.p_WB[0] > {start['p_WB'][0] + 0.2}", timeout=WAIT_MS)
+    moving = state(page)
+    page.keyboard.up("w")
+    assert moving["source"] == "keyboard" and moving["mode"] == "flying"
+    assert abs(moving["p_WB"][1] - start["p_WB"][1]) < 0.05 and abs(moving["p_WB"][2] - start["p_WB"][2]) < 0.05
+    assert page.locator("#mode").text_content() == "flying"
+    assert "m/s" in page.locator("#hud-v").text_content()
+    assert "W / S" in page.locator("#controls-table").text_content()
+    page.close()
+    assert errors == []
+
+
+FAKE_GAMEPAD = """
+window.__pad = {id: "fake standard gamepad", index: 0, connected: true, mapping: "standard", timestamp: 0,
+                axes: [0, 0, 0, 0], buttons: Array.from({length: 17}, () => ({pressed: false, touched: false, value: 0}))};
+navigator.getGamepads = () => [window.__pad, null, null, null];
+"""
+
+
+def test_a_gamepad_stick_moves_the_vehicle(browser, console):
+    page, errors = open_console(browser, console, FAKE_GAMEPAD)
+    start = state(page)
+    page.evaluate("window.__pad.axes[2] = -1.0")  # right stick left: fly left (heading +y)
+    page.wait_for_function(f"window.aerialmanipConsole.state.p_WB[1] > {start['p_WB'][1] + 0.2}", timeout=WAIT_MS)
+    moving = state(page)
+    page.evaluate("window.__pad.axes[2] = 0.0")
+    assert moving["source"] == "gamepad"
+    assert abs(moving["p_WB"][0] - start["p_WB"][0]) < 0.1
+    page.close()
+    assert errors == []
+
+
+EMULATED_HEADSET = """
+window.__xr = new IWER.XRDevice(IWER.metaQuest3);
+window.__xr.installRuntime({forceInstall: true});
+"""
+
+
+def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip(browser, console):
+    if not IWER.is_file():
+        pytest.fail(f"{IWER} is missing (the tests' copy of npm iwer@2.5.0)")
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.add_init_script(path=str(IWER))
+    page.add_init_script(EMULATED_HEADSET)
+    page.goto(console.url)
+    page.wait_for_function("window.aerialmanipConsole && window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
+    page.keyboard.press("t")
+    page.wait_for_function("window.aerialmanipConsole.state.operator === window.aerialmanipConsole.client", timeout=WAIT_MS)
+    button = page.locator("#enter-vr")
+    page.wait_for_function("!document.getElementById('enter-vr').disabled", timeout=WAIT_MS)
+    assert button.text_content() == "Enter VR"
+    button.click()
+    page.wait_for_function("window.aerialmanipConsole.xrFrame && window.aerialmanipConsole.xrFrame.sources.some("
+                           "s => s.handedness === 'right' && s.position)", timeout=WAIT_MS)
+    assert button.text_content() == "Exit VR"
+    # the right thumbstick pushed forward flies forward (heading +x)
+    start = state(page)
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, -1)")
+    page.wait_for_function(f"window.aerialmanipConsole.state.p_WB[0] > {start['p_WB'][0] + 0.15}", timeout=WAIT_MS)
+    assert state(page)["source"] == "xr"
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, 0)")
+    page.evaluate("window.__xr.controllers.right.updateButtonValue('squeeze', 1)")
+    page.wait_for_function("window.aerialmanipConsole.xr.gripping", timeout=WAIT_MS)
+    tip_before = page.evaluate("window.aerialmanipConsole.xr.tipOrigin")  # the tip where the grip closed
+    # 10 cm to the right in the headset's space: +x of three.js, which is +x of W in MeshCat's scene
+    page.evaluate("window.__xr.controllers.right.position.x += 0.1")
+    page.wait_for_function("window.aerialmanipConsole.state.ee_target_W !== null && "
+                           f"window.aerialmanipConsole.state.ee_target_W[0] > {tip_before[0] + 0.09}", timeout=WAIT_MS)
+    target = state(page)["ee_target_W"]
+    assert target == pytest.approx([tip_before[0] + 0.1, tip_before[1], tip_before[2]], abs=0.01)
+    page.wait_for_function(f"window.aerialmanipConsole.state.p_ee_W[0] > {tip_before[0] + 0.08}", timeout=WAIT_MS)
+    reached = state(page)
+    assert reached["source"] == "xr" and reached["mode"] == "flying"
+    assert abs(reached["p_ee_W"][2] - tip_before[2]) < 0.03
+    # releasing the grip, then the XR session ends (the headset's menu; iwer's overlay covers the page): a failsafe
+    page.evaluate("window.__xr.controllers.right.updateButtonValue('squeeze', 0)")
+    page.evaluate("window.aerialmanipConsole.xr.session.end()")
+    page.wait_for_function("window.aerialmanipConsole.state.mode === 'failsafe'", timeout=WAIT_MS)
+    page.close()
+    assert errors == []
