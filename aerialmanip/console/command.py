@@ -42,6 +42,9 @@ def add_teleop_parser(commands) -> argparse.ArgumentParser:
     teleop.add_argument("--record", metavar="DIR", help="where to save the session (default results/teleop-TIMESTAMP)")
     teleop.add_argument("--plots", action="store_true", help="also write the figures of 'simulate' (fig_*.png) when the session ends")
     teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
+    teleop.add_argument("--headless", action="store_true", help="no console server (fly through --mavlink)")
+    from ..live.mavlink import add_mavlink_arguments
+    add_mavlink_arguments(teleop)
     teleop.set_defaults(run=run_teleop)
     return teleop
 
@@ -62,7 +65,13 @@ def _front_ends(args, session, robot) -> list:
     """The front ends to run beside the session (each subscribes to it before it starts)."""
     from .server import ConsoleServer
 
-    return [ConsoleServer(session, robot, host=args.host, port=args.port)]
+    if args.headless and not args.mavlink:
+        raise ConfigError("--headless needs a way in: add --mavlink URL (or --mavlink px4)")
+    front_ends = [] if args.headless else [ConsoleServer(session, robot, host=args.host, port=args.port)]
+    if args.mavlink:
+        from ..live.mavlink import MavlinkFrontEnd
+        front_ends.append(MavlinkFrontEnd(session, args, robot=robot))
+    return front_ends
 
 
 def _terminate_as_interrupt(number, frame):
@@ -92,7 +101,7 @@ def run_teleop(args) -> int:
         for front_end in front_ends:
             print(f"aerialmanip teleop: {front_end.description}", flush=True)
         print("aerialmanip teleop: flying; Ctrl-C to stop and save", flush=True)
-        if args.open and front_ends:
+        if args.open and not args.headless:
             webbrowser.open(front_ends[0].url)
         while session.alive:
             time.sleep(0.2)

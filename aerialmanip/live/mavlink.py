@@ -835,7 +835,7 @@ class MavlinkFrontEnd:
     the session geofence's floor (the simulator has no ground contact).
     """
 
-    def __init__(self, session, args=None, *, urls: list[str] | None = None, key: bytes | None = None,
+    def __init__(self, session, args=None, *, robot=None, urls: list[str] | None = None, key: bytes | None = None,
                  origin: GeodeticOrigin | None = None, params: dict | None = None):
         from ..robot import load
         if args is not None:
@@ -843,7 +843,7 @@ class MavlinkFrontEnd:
             key = load_signing_key(args.mavlink_key) if getattr(args, "mavlink_key", None) else None
             origin = parse_origin(getattr(args, "mavlink_origin", None))
         urls = expand_urls(urls or ["px4"])
-        robot = load(session.scenario.robot)
+        robot = robot if robot is not None else load(session.scenario.robot)
         ground_z = float(session.options.limits.geofence_min_W[2])
         self.link = SessionLink(session)
         self.endpoint = MavlinkEndpoint(self.link, urls, robot.q_arm_lower, robot.q_arm_upper,
