@@ -283,3 +283,63 @@ def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_ve
         assert relative == pytest.approx(3.0, abs=0.2)
     finally:
         gcs.close()
+
+
+# -- both ways in: the browser console's websocket and MAVLink on one session -------------------
+def test_console_and_mavlink_see_one_vehicle_and_one_commands_at_a_time(tmp_path):
+    pytest.importorskip("websockets")
+    import aerialmanip
+    from websockets.sync.client import connect as ws_connect
+    from aerialmanip.console.server import ConsoleServer
+
+    port = free_udp_port()
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    console = ConsoleServer(session, aerialmanip.load(), port=0, scene=False)
+    front = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{port}"])
+    console.start()
+    front.start()
+    session.start()
+    machine = front.endpoint.machine
+    gcs = GroundStation(port)
+    try:
+        with ws_connect(f"ws://127.0.0.1:{console.port}/ws", open_timeout=10) as ws:
+            _console_then_mavlink_then_console(ws, gcs, machine)
+    finally:
+        gcs.close()
+        front.stop()
+        console.stop()
+        session.stop()
+
+
+def _console_then_mavlink_then_console(ws, gcs, machine):
+    def ws_next(kind, predicate=lambda m: True, limit=2000):
+        for _ in range(limit):
+            message = json.loads(ws.recv(timeout=5))
+            if message["type"] == kind and predicate(message):
+                return message
+        raise AssertionError(f"no {kind}")
+
+    client = ws_next("hello")["client"]
+    # The console flies east for a while: it is the operator.
+    for _ in range(30):
+        ws.send(json.dumps({"type": "command", "velocity_W": [1.0, 0.0, 0.0]}))
+        time.sleep(0.05)
+    assert ws_next("state", lambda m: m["operator"] == client, limit=500)
+    time.sleep(1.0)  # stale input: the session holds, the vehicle comes to rest
+    # Same vehicle on both: MAVLink's local NED position is the console's ENU one.
+    local = gcs.latest("LOCAL_POSITION_NED")  # its time_boot_ms is the session's clock
+    state = ws_next("state", lambda m: m["t"] >= local.time_boot_ms * 1e-3 - 0.01, limit=5000)
+    assert state["p_WB"][0] > 0.1  # it did fly east
+    np.testing.assert_allclose([local.y, local.x, -local.z], state["p_WB"], atol=0.05)
+    # A MAVLink command (takeoff) takes control; the console's input is then refused.
+    assert gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7).result == px4.ACCEPTED
+    assert ws_next("state", lambda m: m["operator"] == "mavlink", limit=200)
+    ws.send(json.dumps({"type": "command", "velocity_W": [0.5, 0.0, 0.0]}))
+    assert "mavlink has control" in ws_next("error")["message"]
+    # The console takes it back: MAVLink reports Hold and stops sending setpoints.
+    ws.send(json.dumps({"type": "takeover"}))
+    assert wait_until(lambda: machine.mode == px4.HOLD and "took control" in machine.events[-1].reason, timeout=3.0)
+    heartbeat = gcs.latest("HEARTBEAT", timeout=3.0)
+    assert heartbeat.custom_mode == px4.custom_mode(px4.HOLD)
+    time.sleep(0.5)
+    assert ws_next("state", lambda m: m["t"] > machine.view.t, limit=5000)["operator"] == client

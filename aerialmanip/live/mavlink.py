@@ -95,6 +95,14 @@ class SessionPort(Protocol):
     def takeover(self) -> None: ...
 
 
+def _require_libraries() -> None:
+    """pymavlink and pymap3d, or one clear line on how to get them."""
+    import importlib.util
+    missing = [name for name in ("pymavlink", "pymap3d") if importlib.util.find_spec(name) is None]
+    if missing:
+        raise ConfigError(f"--mavlink needs {' and '.join(missing)}: pip install 'aerialmanip[mavlink]'")
+
+
 def _mavutil():
     """pymavlink's mavutil in MAVLink 2 (imported here: the package never needs it)."""
     os.environ["MAVLINK20"] = "1"
@@ -838,6 +846,7 @@ class MavlinkFrontEnd:
     def __init__(self, session, args=None, *, robot=None, urls: list[str] | None = None, key: bytes | None = None,
                  origin: GeodeticOrigin | None = None, params: dict | None = None):
         from ..robot import load
+        _require_libraries()
         if args is not None:
             urls = args.mavlink
             key = load_signing_key(args.mavlink_key) if getattr(args, "mavlink_key", None) else None
