@@ -285,6 +285,31 @@ def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_ve
         gcs.close()
 
 
+def test_land_then_auto_disarm_after_com_disarm_land(gcs_vehicle):
+    plain, _, ports = gcs_vehicle
+    machine = plain.endpoint.machine
+    gcs = GroundStation(ports[0])
+    try:
+        gcs.conn.mav.param_set_send(1, 1, b"COM_DISARM_LAND", 0.5, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
+        assert gcs.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2).param_value == pytest.approx(0.5)
+        if machine.landed:  # the fuzz may have landed it: take off first
+            gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
+            gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, PX4_SITL_ORIGIN[2] + machine.ground_z + 1.0)
+            assert wait_until(lambda: machine.mode == px4.HOLD, timeout=10.0)
+        assert gcs.command(mavlink2.MAV_CMD_NAV_LAND).result == px4.ACCEPTED
+        assert wait_until(lambda: machine.landed, timeout=20.0)
+        landed = [e for e in machine.events if e.reason == "landed"][-1]
+        assert wait_until(lambda: not machine.armed, timeout=3.0)
+        disarmed = machine.events[-1]
+        assert "COM_DISARM_LAND" in disarmed.reason and disarmed.wall - landed.wall == pytest.approx(0.5, abs=0.1)
+        assert gcs.latest("EXTENDED_SYS_STATE").landed_state == px4.ON_GROUND
+        heartbeat = gcs.latest("HEARTBEAT", timeout=3.0)
+        assert not heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
+        assert gcs.latest("GLOBAL_POSITION_INT").relative_alt * 1e-3 == pytest.approx(0.0, abs=0.1)
+    finally:
+        gcs.close()
+
+
 # -- both ways in: the browser console's websocket and MAVLink on one session -------------------
 def test_console_and_mavlink_see_one_vehicle_and_one_commands_at_a_time(tmp_path):
     pytest.importorskip("websockets")
@@ -343,3 +368,49 @@ def _console_then_mavlink_then_console(ws, gcs, machine):
     assert heartbeat.custom_mode == px4.custom_mode(px4.HOLD)
     time.sleep(0.5)
     assert ws_next("state", lambda m: m["t"] > machine.view.t, limit=5000)["operator"] == client
+
+
+# -- the command line -------------------------------------------------------------------------------
+@pytest.mark.parametrize("argv, problem", [
+    (["teleop", "--headless"], "--headless needs a way in"),
+    (["teleop", "--headless", "--mavlink", "serial:/dev/ttyS0"], "--mavlink 'serial:/dev/ttyS0': expected px4 or udpin"),
+    (["teleop", "--headless", "--mavlink", "udpin:127.0.0.1:99999"], "bad host or port"),
+    (["teleop", "--headless", "--mavlink", "px4", "--mavlink-key", "/no/such/key"], "--mavlink-key /no/such/key"),
+    (["teleop", "--headless", "--mavlink", "px4", "--mavlink-origin", "95,0,0"], "geodetic origin"),
+])
+def test_bad_mavlink_input_is_one_line_and_exit_code_2(argv, problem, capsys, tmp_path):
+    from aerialmanip.cli import main
+    assert main(argv + ["--record", str(tmp_path / "rec")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("aerialmanip teleop: error: ") and problem in err and "\n" not in err
+
+
+def test_headless_teleop_flies_from_a_ground_station_and_saves_on_ctrl_c(tmp_path):
+    import signal
+    port, record = free_udp_port(), tmp_path / "rec"
+    key_file = tmp_path / "key"
+    key_file.write_text(KEY.hex())
+    process = subprocess.Popen([sys.executable, "-m", "aerialmanip.cli", "teleop", "--headless", "--mavlink",
+                                f"udpout:127.0.0.1:{port}", "--mavlink-key", str(key_file), "--record", str(record)],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        gcs = GroundStation(port, key=KEY)
+        try:
+            assert gcs.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
+            # position telemetry starts once the session flies (the endpoint is up before it)
+            assert gcs.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=30) is not None
+            ack = gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)
+            assert ack is not None and ack.result == px4.ACCEPTED
+        finally:
+            gcs.close()
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, err
+    assert "MAVLink: udpout:127.0.0.1:" in out and "signed" in out
+    assert (record / "result.npz").exists()
+    commands = json.loads((record / "commands.json").read_text())
+    entries = commands if isinstance(commands, list) else commands.get("commands", [])
+    assert any(c.get("client") == "mavlink" for c in entries)

@@ -176,8 +176,11 @@ class _Link:
     def __init__(self, url: str, key: bytes | None):
         mavutil = _mavutil()
         self.url = url
-        self.conn = mavutil.mavlink_connection(url, source_system=SYSTEM_ID, source_component=COMPONENT_ID,
-                                               dialect="common", autoreconnect=True)
+        try:
+            self.conn = mavutil.mavlink_connection(url, source_system=SYSTEM_ID, source_component=COMPONENT_ID,
+                                                   dialect="common", autoreconnect=True)
+        except OSError as exc:  # a busy port, an unknown host
+            raise ConfigError(f"--mavlink {url}: {exc.strerror or exc}") from None
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
         self.lock = threading.Lock()
