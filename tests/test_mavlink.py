@@ -194,6 +194,26 @@ def test_global_position_is_the_tangent_plane_of_the_origin(gcs_vehicle):
     assert glob.relative_alt * 1e-3 == pytest.approx(-local.z - plain.endpoint.machine.ground_z, abs=0.05)
 
 
+def test_reposition_goes_to_a_geodetic_point(gcs_vehicle):
+    import pymap3d
+    plain, _, ports = gcs_vehicle
+    machine = plain.endpoint.machine
+    goal_W = np.array([1.0, -2.0, 2.0])
+    lat, lon, alt = pymap3d.enu2geodetic(*goal_W, *PX4_SITL_ORIGIN)
+    gcs = GroundStation(ports[0])
+    try:
+        gcs.drain()
+        gcs.conn.mav.command_int_send(1, 1, mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan,
+                                      int(round(lat * 1e7)), int(round(lon * 1e7)), alt)
+        ack = gcs.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
+        assert ack.command == mavlink2.MAV_CMD_DO_REPOSITION and ack.result == px4.ACCEPTED
+        assert machine.mode == px4.HOLD and machine.events[-1].reason == "go to"
+        # flown there by the session (1e-7 deg of latitude is 1.1 cm)
+        assert wait_until(lambda: np.linalg.norm(machine.view.p_W - goal_W) < 0.1, timeout=15.0)
+    finally:
+        gcs.close()
+
+
 def test_signing_refuses_unsigned_and_wrongly_signed_commands(gcs_vehicle):
     _, signed, ports = gcs_vehicle
     for key in (None, bytes(32)):  # unsigned, then signed with the wrong key

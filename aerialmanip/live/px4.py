@@ -88,7 +88,7 @@ PARAMS = (
     Param("MPC_Z_VEL_MAX_UP", 1.0, 0.1, 5.0, doc="Position mode: climb speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_DN", 1.0, 0.1, 5.0, doc="Position mode: descent speed at full stick, m/s"),
     Param("MPC_MAN_Y_MAX", 60.0, 5.0, 400.0, doc="Position mode: yaw rate at full stick, deg/s"),
-    Param("MAV_SYS_ID", 1, 1, 250, is_int=True, doc="MAVLink system id (read at start)"),
+    Param("MAV_SYS_ID", 1, 1, 1, is_int=True, doc="MAVLink system id: this vehicle is always 1 (read only)"),
     Param("MAV_TYPE", 2, 2, 2, is_int=True, doc="vehicle type: quadrotor (read only)"),
     Param("SYS_AUTOSTART", 10015, 10015, 10015, is_int=True, doc="airframe id, PX4 SITL's quadrotor (read only)"),
 )
