@@ -131,8 +131,8 @@ def fly_position_mode(gcs, seconds: float = 2.0) -> dict:
 
     # time_boot_ms is simulated time: speeds hold however fast the simulation runs
     stick_s = (release.time_boot_ms - start.time_boot_ms) * 1e-3
-    out.update(forward_m=forward(start, end), stick_s=stick_s, stick_speed_m_s=forward(start, release) / stick_s,
-               climb_m=-(end.z - start.z))
+    speed = release.vx * math.cos(heading) + release.vy * math.sin(heading)
+    out.update(forward_m=forward(start, end), stick_s=stick_s, speed_at_release_m_s=speed, climb_m=-(end.z - start.z))
     return out
 
 

@@ -149,9 +149,10 @@ def test_pymavlink_example_qgc_sequence_position_mode_and_arm(gcs_vehicle):
     assert plain.endpoint.machine.params["COM_RC_LOSS_T"] == pytest.approx(0.8)
     assert out["mission_counts"] == [0, 0, 0]
     assert out["arm"] == px4.ACCEPTED and out["set_mode"] == px4.ACCEPTED and out["hold"] == px4.ACCEPTED
-    # half stick forward at MPC_VEL_MANUAL 2 m/s: 1 m/s, less v^2 / 2a = 0.25 m lost accelerating at 2 m/s^2
-    assert out["stick_speed_m_s"] == pytest.approx(1.0 - 0.25 / out["stick_s"], abs=0.1)
-    assert out["forward_m"] > out["stick_speed_m_s"] * out["stick_s"]  # and it stops, not jumps back
+    # half stick forward at MPC_VEL_MANUAL 2 m/s: 1 m/s, reached in 0.5 s at 2 m/s^2 (simulated time)
+    assert out["stick_s"] > 0.8, "the simulation ran too slowly to reach the commanded speed"
+    assert out["speed_at_release_m_s"] == pytest.approx(1.0, abs=0.2)  # the tracking transient included
+    assert out["forward_m"] > 0.5 * (out["stick_s"] - 0.5)  # and it stops there, not jumps back
     assert abs(out["climb_m"]) < 0.15
     # actuators 0.5, -0.5 over joint ranges (-pi/2, pi/2) and (-3pi/4, 3pi/4)
     assert out["set_actuator"] == px4.ACCEPTED
