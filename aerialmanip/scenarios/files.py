@@ -57,7 +57,12 @@ def load_scenario_file(path: str | Path) -> Scenario:
     """Read and check a scenario file (.toml, .yaml/.yml or .json)."""
     path = Path(path)
     text = _read(path)
-    data = _parse(path, text)
+    return scenario_from_dict(_parse(path, text), path, text)
+
+
+def scenario_from_dict(data, path: str | Path = "<scenario>", text: str = "") -> Scenario:
+    """A checked scenario from a file's table of fields (``path`` and ``text`` name it in errors)."""
+    path = Path(path)
     locate = _Locator(path, text)
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the file must hold a table of scenario fields")
@@ -68,6 +73,12 @@ def load_scenario_file(path: str | Path) -> Scenario:
         if message.startswith(str(path)):
             raise
         raise ConfigError(f"{path}: {message}") from None
+
+
+def read_table_file(path: str | Path) -> dict:
+    """The table of a .toml, .yaml/.yml or .json file (sweep specs share the formats and errors)."""
+    path = Path(path)
+    return _parse(path, _read(path))
 
 
 def _read(path: Path) -> str:
@@ -205,3 +216,20 @@ def _event(index: int, values, locate: _Locator):
         raise locate.fail("events", f"{field}: {error}") from None
     except (ConfigError, AerialManipError) as error:
         raise locate.fail("events", f"{field}: {error}") from None
+
+
+def scenario_file_dict(scenario: Scenario) -> dict:
+    """The table of fields of ``scenario`` as a scenario file holds it (absent profiles left out)."""
+    data = json.loads(json.dumps(scenario.to_dict()))  # JSON-plain: lists, not tuples
+    data["references"] = {key: value for key, value in data["references"].items() if value is not None}
+    return {key: value for key, value in data.items() if value is not None}
+
+
+def write_scenario_file(scenario: Scenario, path: str | Path) -> Path:
+    """Write ``scenario`` as a JSON scenario file that :func:`load_scenario_file` reads back
+    to the same numbers (floats are written with all their digits)."""
+    path = Path(path)
+    if path.suffix.lower() != ".json":
+        raise ConfigError(f"{path}: scenario files are written as .json")
+    path.write_text(json.dumps(scenario_file_dict(scenario), indent=2) + "\n")
+    return path

@@ -182,6 +182,7 @@ class Scenario:
     position_axes : which axes the thesis's thrust controller regulates (its §4.1: z).
     rotor_layout : for robots whose URDF declares no rotors, e.g.
     ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``.
+    gain_overrides : changes to the gain set, ``{"se3": {"k_x": [30, 30, 22.5]}}``.
     """
 
     name: str
@@ -200,6 +201,7 @@ class Scenario:
     position_axes: tuple[bool, bool, bool] = (False, False, True)
     rotor_layout: dict | None = None
     literal: bool = False
+    gain_overrides: dict | None = None
 
     def __post_init__(self):
         if not self.name:
@@ -217,6 +219,7 @@ class Scenario:
         return StackConfig(
             controller=self.controller, compensation=self.compensation, gains=self.gains, control_dt=self.sim.control_dt,
             actuator_limits=self.actuator_limits, position_axes=tuple(self.position_axes), rotor_layout=self.rotor_layout,
+            gain_overrides=self.gain_overrides,
         )
 
     def replace(self, **changes) -> "Scenario":
@@ -241,6 +244,7 @@ class Scenario:
             "transient": self.transient,
             "position_axes": list(self.position_axes),
             "rotor_layout": self.rotor_layout,
+            "gain_overrides": self.gain_overrides,
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],

@@ -190,27 +190,17 @@ class Simulator:
     def _apply_due_payloads(self, t: float) -> None:
         while self._payloads and self._payloads[0].time <= t + 1e-12:
             payload = self._payloads.pop(0)
-            frame_name = payload.frame or self.robot.ee_frame_name
-            if frame_name is None or not self.model.existFrame(frame_name):
-                raise ConfigError(f"payload frame '{frame_name}' is not a frame of robot '{self.robot.name}'")
-            frame = self.model.frames[self.model.getFrameId(frame_name)]
-            sphere = pin.Inertia.FromSphere(payload.mass, payload.radius)
-            self.model.inertias[frame.parentJoint] = self.model.inertias[frame.parentJoint] + frame.placement.act(sphere)
+            attach_payload(self.model, self.robot, payload)
             self._payload_mass += payload.mass
         self._next_payload_step = self._payload_step()
 
     def _external_wrench(self, t: float, q: np.ndarray):
         """The gusts active at t as Pinocchio external forces at configuration q (None: none active)."""
-        if not self._gusts:
+        wrench = gust_wrench_B(self._gusts, t, q)
+        if wrench is None:
             return None
-        active = [g for g in self._gusts if g.start <= t < g.end]
-        if not active:
-            return None
-        R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
-        force_B = R_WB.T @ np.sum([g.force_W for g in active], axis=0)
-        torque_B = np.sum([g.torque_B for g in active], axis=0)
         f_ext = [pin.Force.Zero() for _ in range(self.model.njoints)]
-        f_ext[1] = pin.Force(force_B, torque_B)
+        f_ext[1] = pin.Force(*wrench)
         return f_ext
 
     def _true_reaction(self, q, v, a):
@@ -267,6 +257,26 @@ class Simulator:
         }
         # JSON-plain (lists, not tuples), so that a saved and reloaded meta compares equal.
         return SimResult(self._log.channels(), json.loads(json.dumps(meta)))
+
+
+def attach_payload(model: pin.Model, robot, payload: Payload) -> None:
+    """Add ``payload`` (a solid sphere) to the inertia of the joint carrying its frame, in ``model``."""
+    frame_name = payload.frame or robot.ee_frame_name
+    if frame_name is None or not model.existFrame(frame_name):
+        raise ConfigError(f"payload frame '{frame_name}' is not a frame of robot '{robot.name}'")
+    frame = model.frames[model.getFrameId(frame_name)]
+    sphere = pin.Inertia.FromSphere(payload.mass, payload.radius)
+    model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(sphere)
+
+
+def gust_wrench_B(gusts, t: float, q: np.ndarray):
+    """The summed wrench of the gusts active at t on the base, at configuration q: (force_B (3,) N,
+    torque_B (3,) N m), body frame; None when none is active."""
+    active = [g for g in gusts if g.start <= t < g.end]
+    if not active:
+        return None
+    R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
+    return R_WB.T @ np.sum([g.force_W for g in active], axis=0), np.sum([g.torque_B for g in active], axis=0)
 
 
 def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:

@@ -73,3 +73,30 @@ def gain_set(name: str, robot) -> GainSet:
         )
     registry.check("gain set", registry.GAIN_SETS, name)
     raise AssertionError(f"gain set {name!r} is registered but not built here")
+
+
+GAIN_GROUPS = ("position", "angular_velocity", "joint", "force_observer", "torque_observer", "se3")
+
+
+def with_overrides(gains: GainSet, overrides: dict | None) -> GainSet:
+    """``gains`` with some fields changed: ``{"se3": {"k_x": [30, 30, 22.5]}, ...}``.
+
+    Each changed group is rebuilt by its dataclass, so its checks apply; an unknown
+    group or field is one ConfigError naming it.
+    """
+    if not overrides:
+        return gains
+    from ..errors import ConfigError
+
+    changes = {}
+    for group, fields in overrides.items():
+        if group not in GAIN_GROUPS or not isinstance(fields, dict):
+            raise ConfigError(f"gain_overrides: unknown gain group '{group}': choose one of {', '.join(GAIN_GROUPS)}")
+        current = getattr(gains, group)
+        known = {f.name for f in dataclasses.fields(current)}
+        for name in fields:
+            if name not in known:
+                raise ConfigError(f"gain_overrides.{group}: unknown gain '{name}': choose one of {', '.join(sorted(known))}")
+        values = {name: tuple(value) if isinstance(value, list) else value for name, value in fields.items()}
+        changes[group] = dataclasses.replace(current, **values)
+    return dataclasses.replace(gains, **changes)

@@ -33,7 +33,7 @@ from ..errors import ConfigError
 from ..observers import ForceObserver, TorqueObserver
 from . import registry
 from .contract import ReferenceSample, StackOutput, VehicleState
-from .gains import gain_set
+from .gains import gain_set, with_overrides
 
 
 @dataclass(frozen=True)
@@ -44,7 +44,8 @@ class StackConfig:
     control period, s.  actuator_limits: rotor thrusts in [0, f_max] and joint efforts
     clipped.  position_axes: the axes the thesis's thrust controller regulates.
     rotor_layout: a rotor table for robots whose URDF declares none (see
-    :func:`rotors_from_layout`).
+    :func:`rotors_from_layout`).  gain_overrides: ``{group: {field: value}}`` changes
+    to the gain set (see :func:`.gains.with_overrides`).
     """
 
     controller: str = "thesis"
@@ -54,6 +55,7 @@ class StackConfig:
     actuator_limits: bool = True
     position_axes: tuple = (False, False, True)
     rotor_layout: dict | None = None
+    gain_overrides: dict | None = None
 
     def __post_init__(self):
         registry.check("controller", registry.CONTROLLERS, self.controller)
@@ -115,7 +117,7 @@ class _ObserverStack:
         if config.compensation == "model" and oracle is None:
             raise ConfigError("compensation 'model' needs the simulator's oracle of the true arm reaction")
         self.config = config
-        self.gains = gain_set(config.gains, robot)
+        self.gains = with_overrides(gain_set(config.gains, robot), config.gain_overrides)
         self.compensation, self.oracle = config.compensation, oracle
         integrator = self.gains.observer_integrator
         self.force_observer = ForceObserver.for_robot(robot, self.gains.force_observer, integrator=integrator)
