@@ -72,8 +72,10 @@ def run_vehicles(vehicles: list[Vehicle], threads: int = 1, engine: str = "batch
     raise AerialManipError(f"unknown sweep engine '{engine}': choose one of {', '.join(ENGINES)}")
 
 
-def rows_equal(a: list[dict], b: list[dict], rtol: float) -> str | None:
-    """None when the rows agree (numbers to ``rtol`` relative, the rest exactly), else the first difference."""
+def rows_equal(a: list[dict], b: list[dict], rtol: float, atol: float = 0.0) -> str | None:
+    """None when the rows agree (numbers to ``rtol`` relative or ``atol`` absolute, the rest
+    exactly), else the first difference.  ``atol`` is for metrics that are zero up to
+    rounding (an uncontrolled axis's 1e-17 m), where a relative difference means nothing."""
     if len(a) != len(b):
         return f"{len(a)} rows against {len(b)}"
     for row_a, row_b in zip(a, b):
@@ -82,7 +84,7 @@ def rows_equal(a: list[dict], b: list[dict], rtol: float) -> str | None:
         for key, x in row_a.items():
             y = row_b[key]
             if isinstance(x, float) and isinstance(y, float):
-                if not (x == y or (math.isnan(x) and math.isnan(y)) or abs(x - y) <= rtol * max(abs(x), abs(y))):
+                if not (x == y or (math.isnan(x) and math.isnan(y)) or abs(x - y) <= max(rtol * max(abs(x), abs(y)), atol)):
                     return f"vehicle {row_a['vehicle']}: {key} {x!r} against {y!r}"
             elif x != y:
                 return f"vehicle {row_a['vehicle']}: {key} {x!r} against {y!r}"

@@ -38,16 +38,20 @@ class Vehicle:
     scenario: dict
     urdf: str | None = None
 
-    def build(self, urdf_dir: str | os.PathLike | None = None) -> tuple[Scenario, object]:
+    def build(self, urdf_dir: str | os.PathLike | None = None, robots: dict | None = None) -> tuple[Scenario, object]:
         """(Scenario, robot): a changed URDF is written (by content hash) into ``urdf_dir``
-        (default: a temporary folder) and loaded."""
+        (default: a temporary folder) and loaded.  ``robots``: a cache of loaded robots by
+        source, shared by the vehicles of one run (the simulator copies the model it changes)."""
         from ..robot import load
 
         data = copy.deepcopy(self.scenario)
         if self.urdf is not None:
             data["robot"] = str(write_urdf(self.urdf, urdf_dir))
         scenario = scenario_from_dict(data, f"<vehicle {self.index}>")
-        return scenario, load(scenario.robot)
+        robots = {} if robots is None else robots
+        if scenario.robot not in robots:
+            robots[scenario.robot] = load(scenario.robot)
+        return scenario, robots[scenario.robot]
 
 
 def write_urdf(text: str, folder: str | os.PathLike | None = None) -> Path:
