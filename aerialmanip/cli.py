@@ -86,6 +86,9 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument("--html", metavar="FILE", help="write a self-contained HTML animation instead of serving")
     play.add_argument("--port", type=int, metavar="N", help="web port of the live viewer (default: the first free from 7000)")
     play.set_defaults(run=_run_play)
+
+    from .sweep.command import add_parser as add_sweep_parser
+    add_sweep_parser(commands)
     return parser
 
 

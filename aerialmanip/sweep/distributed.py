@@ -1,0 +1,102 @@
+"""Sweeps on a Dask cluster (``distributed``, imported only here and only when asked).
+
+The vehicles are cut into chunks; each chunk is one task, ``run_chunk(vehicles,
+engine, threads) -> rows``, run by a worker with the same engine as in-process.  What
+travels to a worker is the chunk's :class:`~aerialmanip.sweep.vehicle.Vehicle` list
+(plain numbers and strings: each vehicle's scenario table, a changed URDF's text)
+and the name of this function; back come the rows.  Workers need aerialmanip
+installed (the same version); nothing else is shared: no files, no model objects.
+
+A worker that dies mid-chunk loses nothing: the scheduler gives its chunk to
+another worker (Dask's own rescheduling, plus ``retries`` for a chunk that raised).
+Rows are gathered by vehicle index, so the result does not depend on which worker
+ran which chunk or in which order chunks finish.
+"""
+
+from __future__ import annotations
+
+import math
+
+from ..errors import ConfigError
+
+DEFAULT_CHUNKS_PER_WORKER = 4
+
+
+def run_chunk(vehicles, engine: str = "batch", threads: int = 1) -> list[dict]:
+    """Rows of one chunk of vehicles (runs on a worker)."""
+    from .engines import run_vehicles
+
+    return run_vehicles(list(vehicles), threads=threads, engine=engine)
+
+
+def chunked(vehicles: list, chunk_size: int) -> list[list]:
+    """Consecutive chunks of at most ``chunk_size`` vehicles."""
+    return [vehicles[i:i + chunk_size] for i in range(0, len(vehicles), chunk_size)]
+
+
+def parse_scheduler(address: str) -> tuple[str, int | str]:
+    """('local', W) for 'local:W', ('address', ADDRESS) for tcp://HOST:PORT and friends."""
+    if address.startswith("local:"):
+        count = address.split(":", 1)[1]
+        if not count.isdigit() or int(count) < 1:
+            raise ConfigError(f"--scheduler {address}: write local:W with W a positive number of workers")
+        return "local", int(count)
+    if "://" not in address:
+        raise ConfigError(f"--scheduler {address}: give tcp://HOST:PORT of a running 'dask scheduler', or local:W")
+    return "address", address
+
+
+def connect(address: str):
+    """(client, cluster or None): a Client of the scheduler at ``address``, or of a
+    LocalCluster of W worker processes bound to 127.0.0.1 for 'local:W'."""
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        raise ConfigError("--scheduler needs Dask's distributed: pip install 'aerialmanip[cluster]'") from None
+    kind, value = parse_scheduler(address)
+    if kind == "local":
+        cluster = LocalCluster(n_workers=value, threads_per_worker=1, processes=True, host="127.0.0.1",
+                               scheduler_port=0, dashboard_address=None, silence_logs=40)
+        return Client(cluster), cluster
+    try:
+        return Client(value, timeout=30), None
+    except OSError as error:
+        raise ConfigError(f"--scheduler {value}: cannot reach the Dask scheduler: {error}") from None
+
+
+def run_on_client(client, vehicles: list, engine: str = "batch", threads: int = 1, chunk_size: int | None = None,
+                  order=None, progress=None) -> list[dict]:
+    """Rows of ``vehicles`` (in their order), computed on ``client``'s cluster in chunks.
+
+    chunk_size : vehicles per task (default: about 4 chunks per worker).  order : the
+    order in which chunks are submitted (a permutation of their indices; default
+    as they come).  progress(done, total) is called as vehicles finish.
+    """
+    from distributed import as_completed
+
+    if chunk_size is None:
+        workers = max(1, len(client.scheduler_info().get("workers", {})))
+        chunk_size = max(1, math.ceil(len(vehicles) / (DEFAULT_CHUNKS_PER_WORKER * workers)))
+    chunks = chunked(vehicles, chunk_size)
+    order = range(len(chunks)) if order is None else order
+    futures = [client.submit(run_chunk, chunks[i], engine, threads, pure=False, retries=2) for i in order]
+    by_index, done = {}, 0
+    for future in as_completed(futures):
+        rows = future.result()
+        by_index.update((row["vehicle"], row) for row in rows)
+        done += len(rows)
+        if progress is not None:
+            progress(done, len(vehicles))
+    return [by_index[vehicle.index] for vehicle in vehicles]
+
+
+def run_on_cluster(address: str, vehicles: list, engine: str = "batch", threads: int = 1, chunk_size: int | None = None,
+                   progress=None) -> list[dict]:
+    """Rows of ``vehicles`` on the cluster at ``address`` ('local:W' starts and stops its own)."""
+    client, cluster = connect(address)
+    try:
+        return run_on_client(client, vehicles, engine, threads, chunk_size, progress=progress)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
