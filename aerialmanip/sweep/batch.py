@@ -35,6 +35,10 @@ from ..sim.summary import summarize
 from ..stack.contract import VehicleState
 from .engines import failed_row, row_from_summary
 
+MIN_COLUMNS_PER_THREAD = 16
+"""A group of lanes uses a second thread from this many lanes per thread on: below it the
+threads' start-up costs more than they save (2 threads are slower than 1 at N = 1)."""
+
 
 def cap_threads(threads: int) -> int:
     """Threads for pin's OpenMP pool and numba's together (at least 1); returns the cap."""
@@ -189,7 +193,8 @@ class BatchRun:
         for key, columns in groups.items():
             pool = self._pool(key, lanes[columns[0]].sim.model)
             columns = np.array(columns)
-            a = pin.abaInParallel(self.threads, pool, np.asfortranarray(Q[:, columns]), np.asfortranarray(V[:, columns]),
+            threads = min(self.threads, max(1, len(columns) // MIN_COLUMNS_PER_THREAD))
+            a = pin.abaInParallel(threads, pool, np.asfortranarray(Q[:, columns]), np.asfortranarray(V[:, columns]),
                                   np.asfortranarray(TAU[:, columns]))
             A[:, columns] = np.reshape(a, (V.shape[0], len(columns)), order="F")
         return A

@@ -65,12 +65,13 @@ def connect(address: str):
 
 
 def run_on_client(client, vehicles: list, engine: str = "batch", threads: int = 1, chunk_size: int | None = None,
-                  order=None, progress=None) -> list[dict]:
+                  order=None, progress=None, timeout: float | None = None) -> list[dict]:
     """Rows of ``vehicles`` (in their order), computed on ``client``'s cluster in chunks.
 
     chunk_size : vehicles per task (default: about 4 chunks per worker).  order : the
     order in which chunks are submitted (a permutation of their indices; default
-    as they come).  progress(done, total) is called as vehicles finish.
+    as they come).  progress(done, total) is called as vehicles finish.  timeout : s
+    to wait for all chunks (None: no limit).
     """
     from distributed import as_completed
 
@@ -81,7 +82,7 @@ def run_on_client(client, vehicles: list, engine: str = "batch", threads: int = 
     order = range(len(chunks)) if order is None else order
     futures = [client.submit(run_chunk, chunks[i], engine, threads, pure=False, retries=2) for i in order]
     by_index, done = {}, 0
-    for future in as_completed(futures):
+    for future in as_completed(futures, timeout=timeout):
         rows = future.result()
         by_index.update((row["vehicle"], row) for row in rows)
         done += len(rows)

@@ -1,0 +1,175 @@
+"""Sweeps: specs, the batch engine against a Simulator per vehicle, export, divergence, the CLI."""
+
+from __future__ import annotations
+
+import csv
+import json
+
+import pytest
+
+from aerialmanip.cli import main
+from aerialmanip.errors import ConfigError
+from aerialmanip.sweep import load_spec, make_vehicles, run_vehicles
+from aerialmanip.sweep.engines import row_from_summary, rows_equal
+from aerialmanip.sweep.spec import Parameter, SweepSpec
+
+# Every kind of parameter a spec varies, on arm-sweep (SE(3) + observers), short runs.
+MIXED = """
+name = "mixed"
+scenario = "arm-sweep"
+vehicles = 4
+seed = 3
+duration = 0.4
+
+[base]
+events = [{type = "payload", time = 0.2, mass = 0.1}, {type = "gust", start = 0.1, end = 0.3, force_W = [0.0, 0.0, 0.0]}]
+
+[[parameters]]
+path = "events[0].mass"
+distribution = "uniform"
+low = 0.05
+high = 0.3
+
+[[parameters]]
+path = "events[0].time"
+values = [0.15, 0.25]
+
+[[parameters]]
+path = "events[1].force_W[0]"
+distribution = "normal"
+mean = 0.0
+std = 3.0
+
+[[parameters]]
+path = "gains.se3.k_x[0]"
+distribution = "uniform"
+low = 15.0
+high = 30.0
+
+[[parameters]]
+path = "initial.p_WB[1]"
+values = [-0.05, 0.05]
+"""
+
+RTOL, ATOL = 1e-9, 1e-12  # atol: metrics that are zero up to rounding (1e-17 m on an unexcited axis)
+
+
+@pytest.fixture
+def mixed(tmp_path):
+    path = tmp_path / "mixed.toml"
+    path.write_text(MIXED)
+    return load_spec(str(path))
+
+
+def test_random_draws_are_seeded_per_vehicle_and_grids_cycle(mixed):
+    first = mixed.values(2)
+    assert mixed.replace(vehicles=100).values(2) == first  # vehicle k does not depend on N
+    assert mixed.replace(seed=4).values(2)["events[0].mass"] != first["events[0].mass"]
+    grid = [(mixed.values(k)["events[0].time"], mixed.values(k)["initial.p_WB[1]"]) for k in range(4)]
+    assert grid == [(0.15, -0.05), (0.15, 0.05), (0.25, -0.05), (0.25, 0.05)]
+    vehicles = make_vehicles(mixed)
+    assert vehicles[1].scenario["events"][0]["mass"] == mixed.values(1)["events[0].mass"]
+    assert vehicles[1].scenario["gain_overrides"]["se3"]["k_x"][0] == mixed.values(1)["gains.se3.k_x[0]"]
+    assert vehicles[1].scenario["gain_overrides"]["se3"]["k_x"][1] == pytest.approx(22.5)  # the others as in the set
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_batch_engine_reproduces_a_simulator_per_vehicle(mixed, integrator):
+    spec = mixed.replace(base=dict(mixed.base, sim={"integrator": integrator}))
+    vehicles = make_vehicles(spec)
+    serial = run_vehicles(vehicles, engine="serial")
+    batch = run_vehicles(vehicles, engine="batch")
+    assert [row["status"] for row in serial] == ["completed"] * 4
+    assert rows_equal(serial, batch, RTOL, ATOL) is None
+    # the vehicles differ: the parameters reach the plant and the stack
+    assert len({row["position_rmse_m"] for row in batch}) == 4
+    assert all(row["events[0].mass"] == vehicle.values["events[0].mass"] for row, vehicle in zip(batch, vehicles))
+
+
+def test_two_threads_give_the_same_rows(mixed, monkeypatch):
+    from aerialmanip.sweep import batch
+
+    monkeypatch.setattr(batch, "MIN_COLUMNS_PER_THREAD", 1)  # two lanes per group: both threads work
+    spec = mixed.replace(vehicles=2, duration=0.1, base={}, parameters=mixed.parameters[3:])
+    vehicles = make_vehicles(spec)
+    assert rows_equal(run_vehicles(vehicles, engine="serial"), run_vehicles(vehicles, threads=2), RTOL, ATOL) is None
+
+
+def test_a_diverging_vehicle_is_marked_and_the_others_go_on():
+    spec = SweepSpec(name="spin", scenario="arm-sweep", duration=0.1,
+                     parameters=(Parameter("initial.w_B[0]", values=(0.0, 2000.0, 1.0)),))
+    vehicles = make_vehicles(spec)
+    for engine in ("serial", "batch"):
+        rows = run_vehicles(vehicles, engine=engine)
+        assert [row["status"] for row in rows] == ["completed", "diverged", "completed"], engine
+        assert "angular rate" in rows[1]["message"] and "exceeds" in rows[1]["message"]
+    assert rows_equal(run_vehicles(vehicles, engine="serial"), rows, RTOL, ATOL) is None
+
+
+def _csv_rows(path):
+    with open(path) as handle:
+        return {int(row["vehicle"]): row for row in csv.DictReader(handle)}
+
+
+def test_exported_vehicles_rerun_alone_equal_the_sweep(tmp_path, capsys):
+    spec_file = tmp_path / "robot.toml"
+    spec_file.write_text(MIXED.replace('name = "mixed"', 'name = "robot"') + """
+[[parameters]]
+path = "robot.link_2.mass"
+distribution = "uniform"
+low = 0.08
+high = 0.15
+""")
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec_file), "--out", str(out), "--no-plots", "--quiet"]) == 0
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["vehicles"] == 4 and record["status_counts"] == {"completed": 4}
+    assert record["vehicle_steps"] == 4 * 800 and record["vehicle_steps_per_second"] > 0
+    swept = _csv_rows(out / "sweep.csv")
+    for k in (0, 3):  # a sample of the vehicles
+        assert main(["sweep", str(spec_file), "--out", str(out), "--export", str(k)]) == 0
+        alone = tmp_path / f"alone{k}"
+        assert main(["simulate", str(out / f"vehicle_{k}.json"), "--out", str(alone), "--no-plots", "--quiet"]) == 0
+        summary = json.loads((alone / "summary.json").read_text())
+        exported = json.loads((out / f"vehicle_{k}.json").read_text())
+        assert exported["robot"].endswith(".urdf")  # the changed robot travels as its own URDF
+        row = row_from_summary(make_vehicles(load_spec(str(spec_file)), indices=[k])[0], summary)
+        for key, value in row.items():
+            if isinstance(value, float):
+                assert abs(float(swept[k][key]) - value) <= max(RTOL * abs(value), ATOL), (k, key)
+            else:
+                assert swept[k][key] == str(value), (k, key)
+    capsys.readouterr()
+
+
+def test_sweep_writes_figures_of_each_varied_parameter(tmp_path, mixed):
+    from aerialmanip.sweep.command import run_sweep
+
+    spec = mixed.replace(vehicles=3, duration=0.3, parameters=mixed.parameters[:1])
+    record = run_sweep(spec, tmp_path)
+    names = sorted(p.split("/")[-1] for p in record["files"])
+    assert names == ["sweep.csv", "sweep.json", "sweep_histograms.png", "sweep_vs_events_0_mass.png"]
+
+
+@pytest.mark.parametrize("text, problem", [
+    ('name = "x"\nscenario = "arm-sweep"\n[[parameters]]\npath = "events[3].mass"\nvalues = [1.0]\n', "not in the scenario"),
+    ('name = "x"\nscenario = "arm-sweep"\n[[parameters]]\npath = "duration"\ndistribution = "cauchy"\nlow = 1\nhigh = 2\n', "unknown distribution"),
+    ('name = "x"\nscenario = "arm-sweep"\n[[parameters]]\npath = "duration"\nvalues = [-1.0]\n', "duration must be positive"),
+    ('name = "x"\nscenario = "arm-sweep"\n[[parameters]]\npath = "gains.se3.k_q"\nvalues = [1.0]\n', "no gain 'se3.k_q'"),
+    ('name = "x"\nscenario = "arm-sweep"\nspeed = 3\n', "unknown field 'speed'"),
+])
+def test_bad_specs_are_one_line_with_exit_code_2(tmp_path, capsys, text, problem):
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    assert main(["sweep", str(path), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("aerialmanip sweep: error: ") and problem in err and "\n" not in err
+
+
+def test_builtin_sweeps_have_their_documented_shape():
+    payload, gust = load_spec("payload-sweep"), load_spec("gust-sweep")
+    assert payload.count() == 256 and gust.count() == 256
+    masses = [payload.values(k)["events[0].mass"] for k in range(256)]
+    assert 0.0 <= min(masses) < 0.02 and 0.28 < max(masses) < 0.3
+    with pytest.raises(ConfigError, match="unknown sweep"):
+        load_spec("no-such-sweep")
