@@ -1,0 +1,83 @@
+"""Sweeps on a Dask LocalCluster (2 worker processes on 127.0.0.1): the same rows as
+in-process in any chunk order, and nothing lost when a worker is killed mid-sweep."""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from aerialmanip.sweep import make_vehicles, run_vehicles
+from aerialmanip.sweep.engines import rows_equal
+from aerialmanip.sweep.spec import Parameter, SweepSpec
+
+distributed = pytest.importorskip("distributed")
+
+TIMEOUT = 120  # s, for every wait on the cluster
+
+
+@pytest.fixture(scope="module")
+def client():
+    cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
+                                       scheduler_port=0, dashboard_address=None, silence_logs=50)
+    client = distributed.Client(cluster, timeout=TIMEOUT)
+    client.wait_for_workers(2, timeout=TIMEOUT)
+    yield client
+    client.close()
+    cluster.close()
+
+
+@pytest.fixture(scope="module")
+def vehicles():
+    spec = SweepSpec(name="dask", scenario="arm-sweep", duration=0.15, vehicles=6, seed=5,
+                     base={"events": [{"type": "gust", "start": 0.05, "end": 0.1, "force_W": [0.0, 0.0, 0.0]}]},
+                     parameters=(Parameter("events[0].force_W[0]", distribution="uniform", low=-4.0, high=4.0),
+                                 Parameter("initial.p_WB[2]", distribution="normal", mean=1.5, std=0.05)))
+    return make_vehicles(spec)
+
+
+def test_cluster_rows_equal_in_process_rows_in_any_chunk_order(client, vehicles):
+    from aerialmanip.sweep.distributed import run_on_client
+
+    in_process = run_vehicles(vehicles)
+    forward = run_on_client(client, vehicles, chunk_size=2, timeout=TIMEOUT)
+    backward = run_on_client(client, vehicles, chunk_size=2, order=[2, 1, 0], timeout=TIMEOUT)
+    assert [row["vehicle"] for row in forward] == list(range(6))
+    assert rows_equal(in_process, forward, 1e-12) is None
+    assert rows_equal(in_process, backward, 1e-12) is None
+    assert len({row["position_rmse_m"] for row in forward}) == 6
+
+
+def test_a_worker_killed_mid_sweep_loses_nothing(client, vehicles):
+    from aerialmanip.sweep.distributed import chunked, run_chunk
+
+    pids = client.run(os.getpid)
+    futures = [client.submit(run_chunk, chunk, pure=False, retries=2) for chunk in chunked(vehicles, 1)]
+    deadline = time.monotonic() + TIMEOUT
+    busy = {}
+    while not busy and time.monotonic() < deadline:
+        busy = {worker: tasks for worker, tasks in client.processing().items() if tasks}
+        time.sleep(0.05)
+    victim = next(iter(busy))
+    assert not all(f.done() for f in futures)  # the sweep is under way
+    os.kill(pids[victim], signal.SIGKILL)
+    rows = [row for future in distributed.as_completed(futures, timeout=TIMEOUT) for row in future.result()]
+    rows.sort(key=lambda row: row["vehicle"])
+    assert pids[victim] not in client.run(os.getpid).values()  # that worker process is gone
+    assert rows_equal(run_vehicles(vehicles), rows, 1e-12) is None
+
+
+def test_the_command_line_starts_a_local_cluster(tmp_path, capsys):
+    import json
+
+    from aerialmanip.cli import main
+
+    out = tmp_path / "out"
+    args = ["sweep", "gust-sweep", "--vehicles", "3", "--duration", "0.05", "--out", str(out), "--no-plots", "--quiet"]
+    assert main(args + ["--scheduler", "local:2", "--chunk-size", "1"]) == 0
+    record = json.loads((out / "sweep.json").read_text())
+    assert record["scheduler"] == "local:2" and record["status_counts"] == {"completed": 3}
+    assert main(["sweep", "gust-sweep", "--out", str(tmp_path / "bad"), "--scheduler", "localhost"]) == 2
+    assert "give tcp://HOST:PORT" in capsys.readouterr().err
