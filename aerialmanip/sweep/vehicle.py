@@ -9,7 +9,9 @@ scenario file, so a vehicle and its exported file are the same scenario.
 from __future__ import annotations
 
 import copy
+import functools
 import hashlib
+import json
 import os
 import re
 import tempfile
@@ -155,9 +157,6 @@ def _set_path(data: dict, path: str, value: float, sweep: str) -> None:
 
 def _set_gain(data: dict, base: Scenario, path: str, value: float) -> None:
     """``gains.<group>.<field>[i]``: one number of the scenario's gain set, as gain_overrides."""
-    from ..robot import load
-    from ..stack.gains import gain_set, with_overrides
-
     steps = _steps(path)
     if len(steps) not in (3, 4) or not isinstance(steps[1], str) or not isinstance(steps[2], str):
         raise ConfigError(f"parameter path '{path}': gains are 'gains.<group>.<field>' or 'gains.<group>.<field>[i]'")
@@ -165,7 +164,7 @@ def _set_gain(data: dict, base: Scenario, path: str, value: float) -> None:
     overrides = data.setdefault("gain_overrides", {})
     current = overrides.get(group, {}).get(name)
     if current is None:
-        gains = with_overrides(gain_set(base.gains, load(base.robot)), base.gain_overrides).to_dict()
+        gains = _gain_table(base.gains, base.robot, json.dumps(base.gain_overrides))
         if group not in gains or not isinstance(gains[group], dict) or name not in gains[group]:
             raise ConfigError(f"parameter path '{path}': the gain set has no gain '{group}.{name}'")
         current = copy.deepcopy(gains[group][name])
@@ -176,6 +175,15 @@ def _set_gain(data: dict, base: Scenario, path: str, value: float) -> None:
     else:
         current = [value] * len(current) if isinstance(current, list) else value
     overrides.setdefault(group, {})[name] = current
+
+
+@functools.lru_cache(maxsize=8)
+def _gain_table(gains: str, robot: str | None, overrides_json: str) -> dict:
+    """The scenario's gain set as a table (loaded once per sweep, not once per vehicle)."""
+    from ..robot import load
+    from ..stack.gains import gain_set, with_overrides
+
+    return with_overrides(gain_set(gains, load(robot)), json.loads(overrides_json)).to_dict()
 
 
 def _urdf_text(source) -> str:
