@@ -108,14 +108,19 @@ class BatchRun:
     def run(self, progress=None) -> None:
         k, total = 0, max(lane.sim.total_steps for lane in self.lanes)
         report_every = max(1, total // 100)
-        while True:
-            lanes = [lane for lane in self.lanes if lane.active and self._continues(lane, k)]
-            if not lanes:
-                break
-            self._step(lanes, k)
-            k += 1
-            if progress is not None and k % report_every == 0:
-                progress(k, total)
+        try:
+            while True:
+                lanes = [lane for lane in self.lanes if lane.active and self._continues(lane, k)]
+                if not lanes:
+                    break
+                self._step(lanes, k)
+                k += 1
+                if progress is not None and k % report_every == 0:
+                    progress(k, total)
+        except KeyboardInterrupt:  # Ctrl-C: every vehicle keeps what it flew, the rows are written
+            for lane in self.lanes:
+                if lane.active:
+                    lane.sim._finish(ExitStatus.INTERRUPTED, f"interrupted at t = {lane.sim.t:.4g} s")
 
     def _continues(self, lane: _Lane, k: int) -> bool:
         sim = lane.sim

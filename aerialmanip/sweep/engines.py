@@ -49,10 +49,13 @@ def run_serial(vehicles: list[Vehicle], threads: int = 1, progress=None) -> list
     from ..sim.simulator import Simulator
     from ..sim.summary import summarize
 
-    rows = []
+    rows, robots = [], {}
     for done, vehicle in enumerate(vehicles, start=1):
+        if rows and rows[-1]["status"] == "interrupted":  # Ctrl-C: the rest are not flown, what was is kept
+            rows.append(dict(failed_row(vehicle, "not flown: the sweep was interrupted"), status="interrupted"))
+            continue
         try:
-            scenario, robot = vehicle.build()
+            scenario, robot = vehicle.build(robots=robots)
             rows.append(row_from_summary(vehicle, summarize(Simulator(scenario, robot=robot).run())))
         except AerialManipError as error:
             rows.append(failed_row(vehicle, str(error)))
