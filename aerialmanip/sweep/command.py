@@ -65,7 +65,6 @@ def run_command(args) -> int:
 def export_vehicles(spec: SweepSpec, indices: list[int], out: Path) -> list[Path]:
     """Write each vehicle's scenario file (and its URDF if the sweep changes the robot) into ``out``."""
     from ..scenarios.files import write_scenario_file
-    from .vehicle import write_urdf
 
     count = spec.count()
     for k in indices:
@@ -74,9 +73,7 @@ def export_vehicles(spec: SweepSpec, indices: list[int], out: Path) -> list[Path
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for vehicle in make_vehicles(spec, count, indices=indices):
-        scenario, _ = vehicle.build(urdf_dir=out.resolve())
-        if vehicle.urdf is not None:
-            scenario = scenario.replace(robot=str(write_urdf(vehicle.urdf, out.resolve())))
+        scenario, _ = vehicle.build(urdf_dir=out.resolve())  # a changed robot: its URDF beside the file, by absolute path
         paths.append(write_scenario_file(scenario.replace(name=f"{spec.name}-vehicle-{vehicle.index}"), out / f"vehicle_{vehicle.index}.json"))
     return paths
 
