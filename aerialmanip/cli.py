@@ -89,6 +89,8 @@ def _parser() -> argparse.ArgumentParser:
 
     from .console.command import add_teleop_parser  # the live session's command lives in its own module
     add_teleop_parser(commands)
+    from .sweep.command import add_parser as add_sweep_parser
+    add_sweep_parser(commands)
     return parser
 
 

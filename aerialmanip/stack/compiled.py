@@ -29,7 +29,7 @@ from ..jit import kernel
 from ..observers import force_observer_params, force_observer_step, torque_observer_params, torque_observer_step
 from . import layout as L
 from .contract import ReferenceSample, StackOutput, VehicleState
-from .gains import gain_set
+from .gains import gain_set, with_overrides
 
 
 # -- rotations on floats (the kernel cannot call Pinocchio; tests hold these to pin's) --------------
@@ -296,7 +296,7 @@ class CompiledStack:
         if robot.n_arm and robot.nq - 7 != robot.n_arm:
             raise ConfigError(f"robot '{robot.name}' has arm joints with nq != nv: only revolute/prismatic joints are supported")
         self.config, self.robot, self.oracle = config, robot, oracle
-        self.gains = gain_set(config.gains, robot)
+        self.gains = with_overrides(gain_set(config.gains, robot), config.gain_overrides)
         self.n_arm, self.nv = robot.n_arm, robot.nv
         actuator = make_actuator(config, robot)
         self.n_rotors = actuator.n

@@ -38,7 +38,8 @@ class StackConfig:
     control period, s.  actuator_limits: rotor thrusts in [0, f_max] and joint efforts
     clipped.  position_axes: the axes the thesis's thrust controller regulates.
     rotor_layout: a rotor table for robots whose URDF declares none (see
-    :func:`rotors_from_layout`).
+    :func:`rotors_from_layout`).  gain_overrides: ``{group: {field: value}}`` changes
+    to the gain set (see :func:`.gains.with_overrides`).
     """
 
     controller: str = "thesis"
@@ -48,6 +49,7 @@ class StackConfig:
     actuator_limits: bool = True
     position_axes: tuple = (False, False, True)
     rotor_layout: dict | None = None
+    gain_overrides: dict | None = None
 
     def __post_init__(self):
         registry.check("controller", registry.CONTROLLERS, self.controller)
