@@ -235,15 +235,18 @@ class Simulator:
                     else:
                         q_next, v_next, a = integrate(q, v, tau, f_ext, dt)
                     self._last_a = a  # the 'model' oracle's acceleration at the next tick
-                    if k % log_every == 0:
+                    logged = k % log_every == 0
+                    if logged:
                         self._row = rows[k // control_every - first_tick]
                         self._record(k * dt, a)
+                        before = q.copy(), v.copy()
                     if euler:
                         euler_advance(W, 0, a, 0, dt)
                     else:
                         q[:], v[:] = q_next, v_next
                     k += 1
-                    if k % log_every == 1 % log_every and self._diverged(q, v, k * dt):
+                    if logged and self._diverged(q, v, k * dt):
+                        k = self._undo_diverged_step(k, before)
                         return
         finally:
             self.step_index = k
@@ -273,10 +276,11 @@ class Simulator:
                     to_log = log_every
                     self._row = rows[k // control_every - first_tick]
                     self._record(k * dt, a)
+                    before = q.copy(), v.copy()
                     euler_advance(W, 0, a, 0, dt)
                     k += 1
                     if self._diverged(q, v, k * dt):
-                        return k
+                        return self._undo_diverged_step(k, before)
                 else:
                     euler_advance(W, 0, a, 0, dt)
                     k += 1
@@ -287,6 +291,12 @@ class Simulator:
             if a is not None:
                 self._last_a = a
         return k
+
+    def _undo_diverged_step(self, k: int, before) -> int:
+        """A run stops at the last finite state: the step that diverged is not kept (as the
+        generic loop, which never commits it).  Returns the step index to stop at."""
+        self.q[:], self.v[:] = before
+        return k - 1
 
     def _reference_rows(self, start_step: int, end_step: int):
         """Packed reference rows for the control ticks from the one at or before
