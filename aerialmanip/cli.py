@@ -70,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     _add_stack_options(simulate)
     simulate.add_argument("--robot", metavar="SOURCE", help="fly another robot: a URDF file or an example-robot-data name (e.g. borinot)")
     simulate.add_argument("--integrator", choices=("rk4", "euler"), help="integrator (default: the scenario's)")
+    simulate.add_argument("--sensing", choices=("truth", "sensors", "mocap", "gnss"),
+                          help="what the stack reads: the plant's state (truth, default), or sensors + estimator (docs/sensing.md)")
     simulate.add_argument("--no-plots", action="store_true", help="skip the figures")
     simulate.add_argument("--html", action="store_true", help="also write DIR/flight.html, a self-contained 3D playback")
     simulate.add_argument("--quiet", action="store_true", help="no progress line")
@@ -114,7 +116,7 @@ def _run_simulate(args) -> int:
 
     scenario = scenario_from_arguments(
         args.scenario, literal=args.literal, dt=args.dt, duration=args.duration, gains=args.gains, integrator=args.integrator,
-        controller=args.controller, compensation=args.compensation, robot=args.robot,
+        controller=args.controller, compensation=args.compensation, robot=args.robot, sensing=args.sensing,
     )
     out = Path(args.out) if args.out else Path("results") / (scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)

@@ -45,7 +45,8 @@ def load_scenario(source: str | os.PathLike, literal: bool = False) -> Scenario:
 
 
 def scenario_from_arguments(
-    source, literal=False, dt=None, duration=None, gains=None, integrator=None, controller=None, compensation=None, robot=None
+    source, literal=False, dt=None, duration=None, gains=None, integrator=None, controller=None, compensation=None, robot=None,
+    sensing=None,
 ) -> Scenario:
     """A scenario with the command line's overrides applied (each checked, one-line errors)."""
     scenario = load_scenario(source, literal=literal)
@@ -56,6 +57,10 @@ def scenario_from_arguments(
         changes["duration"] = duration
     if gains is not None:
         changes["gains"] = registry.check("gain set", registry.GAIN_SETS, gains)
+    if sensing is not None:
+        from .sensing.params import sensing_choice
+
+        changes["sensing"] = sensing_choice(scenario.sensing, sensing)
     sim = scenario.sim
     if dt is not None:
         sim = with_physics_step(sim, dt)

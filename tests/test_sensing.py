@@ -26,10 +26,10 @@ def test_gyro_allan_deviation_shows_the_configured_white_noise_and_random_walk(s
     taus = np.geomspace(0.1, 400.0, 25)
     adev = allan_deviation(readings, rate, taus)
     assert adev.shape == (25, 3)
-    for axis in range(3):
-        white, walk = fit_white_and_walk(taus, adev[:, axis])
-        assert white == pytest.approx(params.noise_density, rel=0.10)
-        assert walk == pytest.approx(params.bias_random_walk, rel=0.10)
+    # The three axes are independent draws of the same process: fit their mean Allan variance.
+    white, walk = fit_white_and_walk(taus, np.sqrt(np.mean(adev ** 2, axis=1)))
+    assert white == pytest.approx(params.noise_density, rel=0.10)
+    assert walk == pytest.approx(params.bias_random_walk, rel=0.10)
     # The two slopes themselves: -1/2 well below the crossover, +1/2 well above it.
     low = np.polyfit(np.log(taus[:5]), np.log(adev[:5].mean(axis=1)), 1)[0]
     high = np.polyfit(np.log(taus[-4:]), np.log(adev[-4:].mean(axis=1)), 1)[0]

@@ -139,6 +139,8 @@ def _scenario(data: dict, locate: _Locator) -> Scenario:
     fields["references"] = _references(data["references"], locate)
     if "sim" in data:
         fields["sim"] = _table(SimConfig, "sim", data["sim"], locate)
+    if "sensing" in data:
+        fields["sensing"] = _sensing(data["sensing"], locate)
     if "initial" in data:
         fields["initial"] = _table(InitialState, "initial", data["initial"], locate)
     fields["events"] = tuple(_event(i, event, locate) for i, event in enumerate(data.get("events", [])))
@@ -151,6 +153,16 @@ def _scenario(data: dict, locate: _Locator) -> Scenario:
         raise locate.fail(field, str(error)) if field else error from None
     except TypeError as error:
         raise ConfigError(f"{locate.path}: {error}") from None
+
+
+def _sensing(values, locate: _Locator):
+    from ..sensing import sensing_from_dict
+
+    try:
+        return sensing_from_dict(values)
+    except ConfigError as error:
+        field = str(error).split(":", 1)[0] if str(error).startswith("sensing") else "sensing"
+        raise locate.fail(field.split(" ")[0], str(error)) from None
 
 
 def _field_named_in(message: str, data: dict) -> str | None:

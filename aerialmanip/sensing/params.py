@@ -298,3 +298,19 @@ def _table(cls, current, values, where: str):
         return dataclasses.replace(base, **values)
     except (ConfigError, TypeError, ValueError) as error:
         raise ConfigError(f"{where}: {error}") from None
+
+
+CHOICES = ("truth", "sensors", *PRESETS)
+"""The command line's ``--sensing`` values."""
+
+
+def sensing_choice(current: SensingConfig, choice: str) -> SensingConfig:
+    """``--sensing``: 'truth', 'sensors' (the scenario's sensor tables, mode 'sensors'), or a
+    preset ('mocap', 'gnss') with the scenario's seed."""
+    if choice == "truth":
+        return dataclasses.replace(current, mode="truth")
+    if choice == "sensors":
+        return dataclasses.replace(current, mode="sensors")
+    if choice in PRESETS:
+        return preset(choice, seed=current.seed)
+    raise ConfigError(f"--sensing must be one of {', '.join(CHOICES)}, got {show(choice)}")

@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
+from ..sensing.params import SensingConfig
 from ..stack import registry
 from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
@@ -182,6 +183,8 @@ class Scenario:
     position_axes : which axes the thesis's thrust controller regulates (its §4.1: z).
     rotor_layout : for robots whose URDF declares no rotors, e.g.
     ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``.
+    sensing : what the stack reads: the plant's state ('truth', the default) or sensors
+    through an estimator (:class:`~aerialmanip.sensing.SensingConfig`, docs/sensing.md).
     """
 
     name: str
@@ -200,6 +203,7 @@ class Scenario:
     position_axes: tuple[bool, bool, bool] = (False, False, True)
     rotor_layout: dict | None = None
     literal: bool = False
+    sensing: SensingConfig = field(default_factory=SensingConfig)
 
     def __post_init__(self):
         if not self.name:
@@ -211,6 +215,8 @@ class Scenario:
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
+        if not isinstance(self.sensing, SensingConfig):
+            raise ConfigError(f"sensing must be a SensingConfig, got {self.sensing!r}")
 
     def stack_config(self) -> StackConfig:
         """The fields the control stack is built from."""
@@ -241,6 +247,7 @@ class Scenario:
             "transient": self.transient,
             "position_axes": list(self.position_axes),
             "rotor_layout": self.rotor_layout,
+            "sensing": self.sensing.to_dict(),
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],

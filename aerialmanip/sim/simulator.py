@@ -88,7 +88,8 @@ class Simulator:
         self.total_steps = int(round(scenario.duration / self.config.dt))
         self.q, self.v = self._initial_state()
         self.tau = np.zeros(self.model.nv)
-        self.stack.reset(0.0, VehicleState(self.q, self.v))
+        self.sensing = _make_sensing(scenario, self.robot)  # None: the stack reads the truth
+        self.stack.reset(0.0, self._stack_state(0.0, self.q, self.v))
         self.status: ExitStatus | None = None
         self.message = ""
         self.wall_time = 0.0
@@ -161,7 +162,7 @@ class Simulator:
                     self.q, self.v = q, v
                     self._control(t)
                 elif k % joint_every == 0:
-                    self.tau = stack.step_arm(t, VehicleState(q, v), self._reference).tau
+                    self.tau = stack.step_arm(t, self._stack_state(t, q, v), self._reference).tau
                 if k >= self._next_payload_step:
                     self._apply_due_payloads(t)
                 q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t, q), dt)
@@ -175,10 +176,19 @@ class Simulator:
         finally:
             self.q, self.v, self.step_index = q, v, k
 
+    # -- SENSING HOOK: the one place the stack's state is formed --------------------------------
+    def _stack_state(self, t: float, q: np.ndarray, v: np.ndarray) -> VehicleState:
+        """What the stack reads at t: the plant's (q, v) with sensing 'truth'; with sensors,
+        the estimator's and encoders' state, sampled from the plant's q, v and the
+        acceleration of the step that ended at t (the accelerometer reads the past)."""
+        if self.sensing is None:
+            return VehicleState(q, v)
+        return VehicleState(*self.sensing.measure(t, q, v, self._last_a))
+
     # -- pieces of a step ----------------------------------------------------------------------
     def _control(self, t: float) -> None:
         reference = self.references.sample(t)
-        self.tau = self.stack.step(t, VehicleState(self.q, self.v), reference).tau
+        self.tau = self.stack.step(t, self._stack_state(t, self.q, self.v), reference).tau
         self._reference = reference
 
     def _payload_step(self) -> float:
@@ -264,9 +274,22 @@ class Simulator:
             "message": self.message,
             "steps": self.step_index,
             "wall_time": self.wall_time,
+            "sensing": self.scenario.sensing.mode,
         }
+        channels = self._log.channels()
+        if self.sensing is not None:
+            channels.update(self.sensing.channels())
         # JSON-plain (lists, not tuples), so that a saved and reloaded meta compares equal.
-        return SimResult(self._log.channels(), json.loads(json.dumps(meta)))
+        return SimResult(channels, json.loads(json.dumps(meta)))
+
+
+def _make_sensing(scenario: Scenario, robot):
+    """The sensors and estimator of a scenario with sensing 'sensors' (None for 'truth')."""
+    if not scenario.sensing.sensors:
+        return None
+    from ..sensing.sensing import Sensing
+
+    return Sensing(scenario.sensing, robot.n_arm, tick=scenario.sim.joint_control_dt)
 
 
 def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:
