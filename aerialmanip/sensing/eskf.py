@@ -59,7 +59,7 @@ class ErrorStateKalmanFilter:
         gyro, accel = imu.gyro, imu.accel
         # Continuous noise densities squared: the discrete covariances are these times dt.
         self._q_density = np.concatenate([
-            np.full(3, accel.noise_density ** 2), np.full(3, gyro.noise_density ** 2),
+            np.full(3, (accel.noise_density * estimator.accel_noise_inflation) ** 2), np.full(3, gyro.noise_density ** 2),
             np.full(3, gyro.bias_random_walk ** 2), np.full(3, accel.bias_random_walk ** 2),
         ])
         sigma0 = np.maximum(initial_sigma(imu, estimator), 1e-12)  # a zero turn-on bias still needs P > 0

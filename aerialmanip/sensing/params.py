@@ -172,15 +172,19 @@ class EstimatorParams:
     The bias uncertainties are the IMU's turn-on biases.  The filter starts at the truth
     plus an error drawn from this covariance (as after an alignment phase).
     history : s of IMU samples kept to re-propagate after a late fix (>= the latency).
+    accel_noise_inflation : the filter's accelerometer white-noise density is the
+    sensor's times this (1: the exact model; > 1 covers what the point-sampled
+    accelerometer misses between samples in closed loop, docs/sensing.md).
     """
 
     position: float = 0.02
     velocity: float = 0.05
     attitude: float = 1.0 * DEG
     history: float = 0.25
+    accel_noise_inflation: float = 1.0
 
     def __post_init__(self):
-        _check_fields(self, positive=("position", "velocity", "attitude", "history"))
+        _check_fields(self, positive=("position", "velocity", "attitude", "history", "accel_noise_inflation"))
 
 
 def mocap_fix() -> PositionFixParams:

@@ -59,17 +59,20 @@ class Sensing:
         """The (q (nq,), v (nv,)) the stack reads at t (s), from the plant's q, v and a (nv,)."""
         if self.filter is None:
             self._start(t, q, v)
-        if self._due("imu", t, self.imu.period):
+        imu_sampled = self._due("imu", t, self.imu.period)
+        if imu_sampled:
             self._sample_imu(t, q, v, a)
         if self._due("fix", t, self.fix.period):
-            self._pending.append((t + self.config.fix.latency, "fix", t, self.fix.sample(q, v)))
+            self._queue_fix(t, self.fix.sample(q, v))
         if self.heading is not None and self._due("heading", t, self.heading.period):
-            self._pending.append((t, "heading", t, self.heading.sample(q)))
+            yaw, yaw_true = self.heading.sample(q)
+            self._pending.append((t, "heading", t, yaw))
+            self._append("heading", t=t, yaw=yaw, yaw_true=yaw_true)
         self._deliver(t)
         if self._due("encoders", t, self.encoders.period):
             q_enc, dq_enc = self.encoders.sample(t, q[7:])
             self._append("enc", t=t, q_arm=q_enc, dq_arm=dq_enc, q_arm_true=q[7:], dq_arm_true=v[6:])
-        if self._imu_samples and self._log["imu_t"][-1] == t:
+        if imu_sampled:  # one estimate per IMU sample, after the fixes that arrived with it
             self._log_estimate(t, q, v)
         return self._stack_state()
 
@@ -97,24 +100,27 @@ class Sensing:
         self._append("imu", t=t, gyro_B=gyro_B, accel_B=accel_B, w_true_B=w_true_B, f_true_B=f_true_B,
                      gyro_bias_B=self.imu.gyro.bias, accel_bias_B=self.imu.accel.bias)
 
+    def _queue_fix(self, t: float, fix: dict) -> None:
+        """Log a fix when it is measured; the filter gets it when it arrives."""
+        arrival = t + self.config.fix.latency
+        self._pending.append((arrival, "fix", t, fix))
+        quat = frames.quat_xyzw_from_rotation(fix["R_WB"]) if fix["R_WB"] is not None else np.full(4, np.nan)
+        self._append("fix", t=t, arrival_t=arrival, p_W=fix["p_W"], p_true_W=fix["p_true_W"], quat_WB=quat,
+                     v_W=fix["v_W"] if fix["v_W"] is not None else np.full(3, np.nan), v_true_W=fix["v_true_W"])
+
     def _deliver(self, t: float) -> None:
-        """Hand the filter every fix that has arrived by t (in order of measurement)."""
-        fix_params, heading = self.config.fix, self.config.heading
-        while self._pending and self._pending[0][0] <= t + 1e-9:
-            arrival, kind, t_measured, data = self._pending.popleft()
+        """Hand the filter every measurement that has arrived by t, oldest measurement first."""
+        fix_params = self.config.fix
+        arrived = [item for item in self._pending if item[0] <= t + 1e-9]
+        if not arrived:
+            return
+        self._pending = collections.deque(item for item in self._pending if item[0] > t + 1e-9)
+        for _, kind, t_measured, data in sorted(arrived, key=lambda item: item[2]):
             if kind == "heading":
-                yaw, yaw_true = data
-                self.filter.update_heading(t_measured, yaw, heading.noise)
-                self._append("heading", t=t_measured, yaw=yaw, yaw_true=yaw_true)
-                continue
-            self.filter.update_fix(t_measured, data["p_W"], R_WB=data["R_WB"], v_W=data["v_W"], position_std=fix_params.position_noise,
-                                   attitude_std=fix_params.attitude_noise, velocity_std=fix_params.velocity_noise)
-            nan3 = np.full(3, np.nan)
-            quat = frames.quat_xyzw_from_rotation(data["R_WB"]) if data["R_WB"] is not None else np.full(4, np.nan)
-            self._append("fix", t=t_measured, arrival_t=arrival, p_W=data["p_W"], p_true_W=data["p_true_W"], quat_WB=quat,
-                         v_W=data["v_W"] if data["v_W"] is not None else nan3, v_true_W=data["v_true_W"])
-        # Headings arrive at once, fixes after their latency: keep the queue in arrival order.
-        self._pending = collections.deque(sorted(self._pending, key=lambda item: item[0])) if len(self._pending) > 1 else self._pending
+                self.filter.update_heading(t_measured, data, self.config.heading.noise)
+            else:
+                self.filter.update_fix(t_measured, data["p_W"], R_WB=data["R_WB"], v_W=data["v_W"], position_std=fix_params.position_noise,
+                                       attitude_std=fix_params.attitude_noise, velocity_std=fix_params.velocity_noise)
 
     def _stack_state(self) -> tuple[np.ndarray, np.ndarray]:
         x = self.filter.x
