@@ -165,6 +165,8 @@ SUMMARY_ROWS = (
     ("max_tilt_deg", "max tilt", "{:.4g} deg"),
     ("force_observer_rmse_m_s2", "force observer RMSE after transient", "{:.4g} m/s^2"),
     ("torque_observer_rmse_rad_s2", "torque observer RMSE after transient", "{:.4g} rad/s^2"),
+    ("estimator_position_rmse_m", "estimator position RMSE (sensors)", "{:.4g} m"),
+    ("estimator_attitude_rmse_deg", "estimator attitude RMSE (sensors)", "{:.4g} deg"),
     ("peak_thrust_N", "peak thrust", "{:.4g} N"),
     ("peak_rotor_thrust_N", "peak rotor thrust", "{:.4g} N"),
     ("rotor_saturation_fraction", "time with a rotor saturated", "{:.1%}"),

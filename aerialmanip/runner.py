@@ -98,6 +98,9 @@ def run_scenario(
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     summary = summarize(result)
+    from .sensing.report import estimator_summary  # {} when the stack read the truth
+
+    summary.update(estimator_summary(result.channels, scenario.transient))
     files = [result.save(out / "result.npz"), _write_json(out / "summary.json", summary)]
     if plots:
         from .plots import save_all

@@ -170,8 +170,3 @@ def channel_shapes(n_arm: int) -> dict[str, tuple]:
         "est_yaw_true": scalar, "est_P_t": scalar, "est_P_matrix": (15, 15),
     }
 
-
-def sensing_position_rmse(channels: dict) -> float:
-    """RMS of the estimator's position error, m (3D), over the run."""
-    error = channels["est_error"][:, :3]
-    return float(math.sqrt(np.mean(np.sum(error ** 2, axis=1)))) if len(error) else math.nan

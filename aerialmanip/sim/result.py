@@ -27,8 +27,48 @@ attitude_error_deg (N,)      angle between R_WB and the controller's attitude re
                              (SE(3): R_d; thesis: the start turned by w_ref_B), deg
 =================  ========  ==========================================================
 
+With sensing ``sensors`` (docs/sensing.md) each sensor has its own clock and its own
+time key; M IMU samples, K fixes, H headings, E encoder samples, L covariances:
+
+=====================  ===========  ======================================================
+key                    shape        meaning
+=====================  ===========  ======================================================
+imu_t                  (M,)         IMU sample times, s
+imu_gyro_B             (M, 3)       gyroscope reading, rad/s, B
+imu_accel_B            (M, 3)       accelerometer reading (specific force), m/s^2, B
+imu_w_true_B           (M, 3)       true angular velocity, rad/s, B
+imu_f_true_B           (M, 3)       true specific force at the base origin, m/s^2, B
+imu_gyro_bias_B        (M, 3)       true gyro bias (turn-on + random walk), rad/s
+imu_accel_bias_B       (M, 3)       true accelerometer bias, m/s^2
+fix_t, fix_arrival_t   (K,)         instant a fix measures, and when the filter gets it, s
+fix_p_W, fix_p_true_W  (K, 3)       fixed position and the truth, m, W
+fix_quat_WB            (K, 4)       fixed attitude (x, y, z, w); NaN without attitude
+fix_v_W, fix_v_true_W  (K, 3)       fixed velocity (NaN without) and the truth, m/s, W
+heading_t              (H,)         heading sample times, s (none with mocap)
+heading_yaw(_true)     (H,)         measured and true heading (ZYX yaw), rad
+enc_t                  (E,)         encoder sample times, s
+enc_q_arm(_true)       (E, n)       quantized joint angles and the truth, rad
+enc_dq_arm(_true)      (E, n)       filtered-difference joint rates and the truth, rad/s
+est_t                  (M,)         estimate times (one per IMU sample), s
+est_p_W, est_v_W       (M, 3)       estimated position (m) and velocity (m/s), W
+est_quat_WB            (M, 4)       estimated attitude (x, y, z, w)
+est_gyro_bias_B        (M, 3)       estimated gyro bias, rad/s
+est_accel_bias_B       (M, 3)       estimated accelerometer bias, m/s^2
+est_sigma              (M, 15)      sqrt of the covariance diagonal, error-state order
+                                    (dp m, dv m/s, dtheta rad, db_g rad/s, db_a m/s^2)
+est_error              (M, 15)      true error state (truth minus estimate; attitude
+                                    log(R_hat^T R), right/body side)
+est_nees               (M,)         est_error^T P^-1 est_error
+est_yaw, est_yaw_true  (M,)         estimated and true heading, rad
+est_P_t, est_P_matrix  (L,), (L,15,15)  the full covariance, every 10th IMU sample
+est_late_fixes         ()           fixes older than the filter's history (applied late)
+=====================  ===========  ======================================================
+
+What the stack read: ``q = [est_p_W, est_quat_WB, enc_q_arm]`` and
+``v = [R_hat^T est_v_W, imu_gyro_B - est_gyro_bias_B, enc_dq_arm]`` (latest samples).
+
 ``meta`` holds the scenario, its parameters, dt, gains, the robot, the package
-version, the exit status and its message.
+version, the exit status and its message, and ``sensing`` (truth or sensors).
 """
 
 from __future__ import annotations
