@@ -154,3 +154,16 @@ def test_sensing_tables_from_a_scenario_file_are_checked():
         sensing_from_dict({"imu": {"gyro": {"noise_density": -1}}})
     with pytest.raises(ConfigError, match="unknown sensing preset 'gps'"):
         sensing_from_dict("gps")
+
+
+def test_a_late_fix_keeps_the_corrections_made_while_it_was_in_flight():
+    imu, estimator = ImuParams(), EstimatorParams(attitude=math.radians(5.0))
+    x0 = NominalState(np.zeros(3), np.zeros(3), pin.rpy.rpyToMatrix(0.0, 0.0, math.radians(3.0)), np.zeros(3), np.zeros(3))
+    kf = ErrorStateKalmanFilter(imu, estimator, x0, 0.0)
+    for k in range(1, 51):
+        kf.propagate(k * 1e-3, np.zeros(3), np.array([0.0, 0.0, frames.GRAVITY]))
+    kf.update_heading(0.05, 0.0, std=math.radians(0.1))  # the true heading is 0
+    yaw = lambda: math.degrees(math.atan2(kf.x.R_WB[1, 0], kf.x.R_WB[0, 0]))  # noqa: E731
+    assert abs(yaw()) < 0.05
+    kf.update_fix(0.03, np.zeros(3), position_std=(1e-3,) * 3)  # measured before the heading, arrives after
+    assert abs(yaw()) < 0.05

@@ -65,7 +65,7 @@ class ErrorStateKalmanFilter:
         sigma0 = np.maximum(initial_sigma(imu, estimator), 1e-12)  # a zero turn-on bias still needs P > 0
         self.x, self.P, self.t = x0.copy(), np.diag(sigma0 ** 2), float(t0)
         self._history = collections.deque(maxlen=int(math.ceil(estimator.history * imu.rate)) + 2)
-        self._history.append((self.t, self.x.copy(), self.P.copy(), None))
+        self._history.append(_Entry(self.t, self.x.copy(), self.P.copy(), None))
         self.late_fixes = 0  # fixes older than the history, applied at the current time
 
     # -- propagation ----------------------------------------------------------------------------
@@ -76,7 +76,7 @@ class ErrorStateKalmanFilter:
             return
         self._propagate(self.x, dt, w_m_B, f_m_B)
         self.t = t
-        self._history.append((t, self.x.copy(), self.P.copy(), (dt, w_m_B.copy(), f_m_B.copy())))
+        self._history.append(_Entry(t, self.x.copy(), self.P.copy(), (dt, w_m_B.copy(), f_m_B.copy())))
 
     def _propagate(self, x: NominalState, dt: float, w_m_B, f_m_B) -> None:
         w_B, f_B = w_m_B - x.b_g, f_m_B - x.b_a
@@ -147,27 +147,43 @@ class ErrorStateKalmanFilter:
         self.P = 0.5 * (self.P + self.P.T)
 
     def _at(self, t_measured: float, correct) -> None:
-        """Apply ``correct`` at the stored state of t_measured, then re-propagate to now."""
+        """Apply ``correct`` at the stored state of t_measured, then re-propagate to now,
+        re-applying on the way the corrections made since (a heading that arrived while
+        this fix was in flight is not lost)."""
         history = self._history
-        index = next((i for i in range(len(history) - 1, -1, -1) if history[i][0] <= t_measured + 1e-9), None)
-        if index is None:
+        index = next((i for i in range(len(history) - 1, -1, -1) if history[i].t <= t_measured + 1e-9), None)
+        if index is None:  # older than the history: the best left is to apply it now
             self.late_fixes += 1
-            correct()
-            history[-1] = (self.t, self.x.copy(), self.P.copy(), history[-1][3])
-            return
-        t_i, x_i, P_i, sample_i = history[index]
-        self.x, self.P = x_i.copy(), P_i.copy()
+            index = len(history) - 1
+        entry = history[index]
+        self.x, self.P = entry.x.copy(), entry.P.copy()
         correct()
-        history[index] = (t_i, self.x.copy(), self.P.copy(), sample_i)
+        entry.corrections.append(correct)
+        entry.store(self.x, self.P)
         for j in range(index + 1, len(history)):
-            t_j, _, _, (dt, w_m, f_m) = history[j]
-            self._propagate(self.x, dt, w_m, f_m)
-            history[j] = (t_j, self.x.copy(), self.P.copy(), (dt, w_m, f_m))
+            entry = history[j]
+            self._propagate(self.x, *entry.sample)
+            for later in entry.corrections:
+                later()
+            entry.store(self.x, self.P)
 
     # -- output -----------------------------------------------------------------------------------
     def body_rate(self, w_m_B: np.ndarray) -> np.ndarray:
         """The angular velocity estimate, rad/s, B: the gyro minus its estimated bias."""
         return w_m_B - self.x.b_g
+
+
+class _Entry:
+    """One instant of the history: the state and covariance after its IMU sample and its
+    corrections, the sample (dt, w_m, f_m) and the corrections (re-applied on re-propagation)."""
+
+    __slots__ = ("t", "x", "P", "sample", "corrections")
+
+    def __init__(self, t, x, P, sample):
+        self.t, self.x, self.P, self.sample, self.corrections = t, x, P, sample, []
+
+    def store(self, x: NominalState, P: np.ndarray) -> None:
+        self.x, self.P = x.copy(), P.copy()
 
 
 def initial_sigma(imu: ImuParams, estimator: EstimatorParams) -> np.ndarray:
