@@ -167,3 +167,18 @@ def test_a_late_fix_keeps_the_corrections_made_while_it_was_in_flight():
     assert abs(yaw()) < 0.05
     kf.update_fix(0.03, np.zeros(3), position_std=(1e-3,) * 3)  # measured before the heading, arrives after
     assert abs(yaw()) < 0.05
+
+
+def test_sensing_imports_only_the_layers_below_it():
+    import ast
+    from pathlib import Path
+
+    allowed = {"frames", "params", "errors", "model", "dynamics"}
+    package = Path(__file__).resolve().parent.parent / "aerialmanip" / "sensing"
+    for path in package.glob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and node.level == 2:
+                names = {node.module.split(".")[0]} if node.module else {alias.name for alias in node.names}
+                assert names <= allowed, f"{path.name} imports {names - allowed}"
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                assert not node.module.startswith("aerialmanip"), f"{path.name}: absolute import {node.module}"

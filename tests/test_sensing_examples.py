@@ -31,7 +31,8 @@ def test_noise_sweep_writes_its_table_and_figure(tmp_path):
     assert sweep.main(["--duration", "0.3", "--densities", "0", "1e-3", "--doc", str(doc), "--image", str(image)]) == 0
     text = doc.read_text()
     assert "images/sweep.png" in text and image.stat().st_size > 10_000
-    assert len([line for line in text.splitlines() if line.startswith("| 0") or line.startswith("| 1e-03") or line.startswith("| 0.001")]) == 2
+    rows = [line.split("|")[1].strip() for line in text.splitlines() if "| completed |" in line]
+    assert rows == ["0", "0.001"]
 
 
 def test_the_noise_prediction_is_the_band_pass_noise_gain():
