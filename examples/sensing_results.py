@@ -102,7 +102,8 @@ against the reference, 3D, whole run. F_hat / T_hat RMSE: the observers' estimat
 against the arm's true reaction (RNEA on the plant), after the scenario's transient.
 True-torque jitter: RMS of the true T minus its 105 ms moving average (the part of the
 disturbance no observer here can follow). Estimator columns: the error-state Kalman
-filter against the plant, after the transient (NEES: 15 is consistent).
+filter against the plant, after the transient (NEES: 15 is consistent). Why the
+observers degrade, and what recovers them: docs/sensing.md.
 
 {table(rows)}
 """

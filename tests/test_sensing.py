@@ -148,6 +148,8 @@ def test_sensing_tables_from_a_scenario_file_are_checked():
     assert config.sensors and config.seed == 4 and config.fix.kind == "gnss"
     assert config.imu.gyro.noise_density == 1e-3 and config.fix.latency == 0.05
     assert sensing_from_dict("truth").mode == "truth"
+    assert sensing_from_dict({"preset": "gnss", "heading": False}).heading is None
+    assert sensing_from_dict({"preset": "mocap", "heading": {"noise": 0.01}}).heading.noise == 0.01
     with pytest.raises(ConfigError, match="sensing.imu.gyro.noise_densty: unknown field"):
         sensing_from_dict({"imu": {"gyro": {"noise_densty": 1e-3}}})
     with pytest.raises(ConfigError, match="noise_density must be non-negative"):

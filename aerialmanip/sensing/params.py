@@ -263,7 +263,7 @@ def sensing_from_dict(data, where: str = "sensing") -> SensingConfig:
         [sensing.fix]
         latency = 0.05
 
-    A plain string is a preset name ('truth', 'mocap', 'gnss').
+    ``heading = false`` removes the heading source.  A plain string is a preset name ('truth', 'mocap', 'gnss').
     """
     if isinstance(data, str):
         return SensingConfig() if data == "truth" else preset(data)
@@ -282,8 +282,8 @@ def sensing_from_dict(data, where: str = "sensing") -> SensingConfig:
 
 
 def _table(cls, current, values, where: str):
-    if values is None and cls is HeadingParams:
-        return None
+    if cls is HeadingParams and values in (None, False, "none"):
+        return None  # heading = false: no heading source
     if not isinstance(values, dict):
         raise ConfigError(f"{where}: expected a table, got {show(values)}")
     names = {f.name for f in dataclasses.fields(cls)}
