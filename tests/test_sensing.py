@@ -10,10 +10,11 @@ import pytest
 
 from aerialmanip import frames
 from aerialmanip.errors import ConfigError
-from aerialmanip.sensing import EncoderParams, EstimatorParams, ImuParams, InertialChannelParams, mocap_fix, sensing_from_dict
+from aerialmanip.sensing import (EncoderParams, EstimatorParams, HeadingParams, ImuParams, InertialChannelParams, gnss_fix, mocap_fix,
+                                 sensing_from_dict)
 from aerialmanip.sensing.allan import allan_deviation, fit_white_and_walk
 from aerialmanip.sensing.eskf import ErrorStateKalmanFilter, NominalState, chi2_interval, initial_sigma
-from aerialmanip.sensing.sensors import Encoders, InertialChannel, specific_force_B
+from aerialmanip.sensing.sensors import Encoders, InertialChannel, specific_force_B, yaw_of
 
 
 @pytest.mark.parametrize("seed", [0, 1])
@@ -81,13 +82,17 @@ def test_hovering_still_reads_plus_g_along_body_z(robot):
     np.testing.assert_allclose(specific_force_B(q, np.zeros(robot.nv), np.zeros(robot.nv)), [0, 0, frames.GRAVITY])
 
 
-def _filter_flight(seed: int, duration: float = 3.0):
-    """A flight with known truth: the filter's NEES (n,) per IMU sample and its errors."""
-    imu, estimator, fix = ImuParams(), EstimatorParams(), mocap_fix()
-    gyro_rng, accel_rng, fix_rng, init_rng = np.random.default_rng(seed).spawn(4)
+def _filter_flight(seed: int, duration: float = 3.0, fix=None, heading=None):
+    """A flight with known truth: the filter's NEES (n,) per IMU sample and its errors (n, 15).
+
+    fix : PositionFixParams (default mocap).  heading : HeadingParams or None.
+    """
+    imu, estimator, fix = ImuParams(), EstimatorParams(), fix or mocap_fix()
+    gyro_rng, accel_rng, fix_rng, init_rng, heading_rng = np.random.default_rng(seed).spawn(5)
     gyro, accel = InertialChannel(imu.gyro, imu.rate, gyro_rng), InertialChannel(imu.accel, imu.rate, accel_rng)
     dt, steps = 1.0 / imu.rate, int(duration * imu.rate)
     latency_steps, fix_every = round(fix.latency * imu.rate), round(imu.rate / fix.rate)
+    heading_every = round(imu.rate / heading.rate) if heading else 0
     p, v, R = np.zeros(3), np.zeros(3), np.eye(3)
     error0 = initial_sigma(imu, estimator)[:9] * init_rng.standard_normal(9)
     x0 = NominalState(p + error0[:3], v + error0[3:6], R @ pin.exp3(error0[6:9]), np.zeros(3), np.zeros(3))
@@ -101,11 +106,16 @@ def _filter_flight(seed: int, duration: float = 3.0):
         p, v, R = p + v * dt + 0.5 * a_W * dt * dt, v + a_W * dt, R @ pin.exp3(w_B * dt)
         kf.propagate(t, gyro.measure(w_B), accel.measure(f_B))
         if k % fix_every == 0:
-            noise = fix_rng.standard_normal(6)
-            pending.append((k + latency_steps, t, p + np.array(fix.position_noise) * noise[:3], R @ pin.exp3(fix.attitude_noise * noise[3:])))
+            noise = fix_rng.standard_normal(9)
+            R_fix = R @ pin.exp3(fix.attitude_noise * noise[3:6]) if fix.attitude_noise else None
+            v_fix = v + np.array(fix.velocity_noise) * noise[6:] if fix.velocity_noise else None
+            pending.append((k + latency_steps, t, p + np.array(fix.position_noise) * noise[:3], R_fix, v_fix))
         while pending and pending[0][0] <= k:
-            _, t_measured, p_fix, R_fix = pending.pop(0)
-            kf.update_fix(t_measured, p_fix, R_WB=R_fix, position_std=fix.position_noise, attitude_std=fix.attitude_noise)
+            _, t_measured, p_fix, R_fix, v_fix = pending.pop(0)
+            kf.update_fix(t_measured, p_fix, R_WB=R_fix, v_W=v_fix, position_std=fix.position_noise,
+                          attitude_std=fix.attitude_noise, velocity_std=fix.velocity_noise)
+        if heading_every and k % heading_every == 0:
+            kf.update_heading(t, yaw_of(R) + heading.noise * heading_rng.standard_normal(), heading.noise)
         error = kf.x.error_to(p, v, R, gyro.bias, accel.bias)
         errors.append(error)
         nees.append(error @ np.linalg.solve(kf.P, error))
@@ -125,6 +135,18 @@ def test_the_filter_is_consistent_its_nees_within_the_chi_square_bounds():
     position_rms = math.sqrt(np.mean(np.sum(errors[:, 500:, :3] ** 2, axis=2)))
     attitude_rms_deg = math.degrees(math.sqrt(np.mean(np.sum(errors[:, 500:, 6:9] ** 2, axis=2))))
     assert position_rms < 2e-3 and attitude_rms_deg < 0.1
+
+
+def test_the_filter_is_consistent_with_gnss_velocity_and_a_heading_source():
+    # 10 Hz position + velocity 110 ms late, a 50 Hz heading: the updates mocap does not use.
+    runs = 6
+    nees, errors = zip(*(_filter_flight(seed, duration=2.5, fix=gnss_fix(), heading=HeadingParams()) for seed in range(runs)))
+    average = np.mean(nees, axis=0)[1000:]  # after 1 s
+    low, high = (bound / runs for bound in chi2_interval(15 * runs))
+    assert np.mean((average >= low) & (average <= high)) >= 0.80
+    assert np.mean(average) == pytest.approx(15.0, rel=0.2)
+    heading_rms_deg = math.degrees(math.sqrt(np.mean(np.array(errors)[:, 1000:, 8] ** 2)))
+    assert heading_rms_deg < 1.0  # below the 1-degree source: the gyro smooths it
 
 
 def test_a_late_fix_corrects_the_past_not_the_present():
