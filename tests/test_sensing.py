@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -10,8 +11,8 @@ import pytest
 
 from aerialmanip import frames
 from aerialmanip.errors import ConfigError
-from aerialmanip.sensing import (EncoderParams, EstimatorParams, HeadingParams, ImuParams, InertialChannelParams, gnss_fix, mocap_fix,
-                                 sensing_from_dict)
+from aerialmanip.sensing import (EncoderParams, EstimatorParams, HeadingParams, ImuParams, InertialChannelParams, SensingConfig, gnss_fix,
+                                 mocap_fix, preset, sensing_from_dict)
 from aerialmanip.sensing.allan import allan_deviation, fit_white_and_walk
 from aerialmanip.sensing.eskf import ErrorStateKalmanFilter, NominalState, chi2_interval, initial_sigma
 from aerialmanip.sensing.sensors import Encoders, InertialChannel, specific_force_B, yaw_of
@@ -172,6 +173,8 @@ def test_sensing_tables_from_a_scenario_file_are_checked():
     assert sensing_from_dict("truth").mode == "truth"
     assert sensing_from_dict({"preset": "gnss", "heading": False}).heading is None
     assert sensing_from_dict({"preset": "mocap", "heading": {"noise": 0.01}}).heading.noise == 0.01
+    for original in (preset("mocap"), preset("gnss", seed=3), SensingConfig()):  # a result's meta reloads as a table
+        assert sensing_from_dict(json.loads(json.dumps(original.to_dict()))) == original
     with pytest.raises(ConfigError, match="sensing.imu.gyro.noise_densty: unknown field"):
         sensing_from_dict({"imu": {"gyro": {"noise_densty": 1e-3}}})
     with pytest.raises(ConfigError, match="noise_density must be non-negative"):
