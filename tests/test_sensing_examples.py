@@ -16,8 +16,9 @@ def _example(name: str):
 
 
 def test_sensing_results_writes_one_row_per_sensing(tmp_path):
-    doc = tmp_path / "sensing-results.md"
-    assert _example("sensing_results").main(["--duration", "0.3", "--scenarios", "arm-sweep", "--doc", str(doc)]) == 0
+    doc, image = tmp_path / "sensing-results.md", tmp_path / "images" / "estimates.png"
+    assert _example("sensing_results").main(["--duration", "0.3", "--scenarios", "arm-sweep", "--doc", str(doc), "--image", str(image)]) == 0
+    assert image.stat().st_size > 10_000 and "images/estimates.png" in doc.read_text()
     rows = [line for line in doc.read_text().splitlines() if line.startswith("| arm-sweep |")]
     assert [row.split("|")[2].strip() for row in rows] == ["truth", "mocap-class", "GNSS-class", "mocap-class, 14-bit encoders",
                                                             "mocap-class, 20-bit encoders"]

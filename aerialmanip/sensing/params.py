@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass, field
 
 from ..errors import ConfigError
-from ..params import positive_number, show
+from ..params import positive_number, show, vector3
 
 DEG = math.pi / 180.0
 G0 = 9.80665
@@ -124,8 +124,6 @@ class PositionFixParams:
 
 
 def _positive3(name: str, value) -> tuple[float, float, float]:
-    from ..params import vector3
-
     return vector3("PositionFixParams", name, value)
 
 
