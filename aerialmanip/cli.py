@@ -70,6 +70,8 @@ def _parser() -> argparse.ArgumentParser:
     _add_stack_options(simulate)
     simulate.add_argument("--robot", metavar="SOURCE", help="fly another robot: a URDF file or an example-robot-data name (e.g. borinot)")
     simulate.add_argument("--integrator", choices=("rk4", "euler"), help="integrator (default: the scenario's)")
+    simulate.add_argument("--sensing", choices=("truth", "sensors", "mocap", "gnss"),
+                          help="what the stack reads: the plant's state (truth, default), or sensors + estimator (docs/sensing.md)")
     simulate.add_argument("--no-plots", action="store_true", help="skip the figures")
     simulate.add_argument("--html", action="store_true", help="also write DIR/flight.html, a self-contained 3D playback")
     simulate.add_argument("--quiet", action="store_true", help="no progress line")
@@ -119,7 +121,7 @@ def _run_simulate(args) -> int:
 
     scenario = scenario_from_arguments(
         args.scenario, literal=args.literal, dt=args.dt, duration=args.duration, gains=args.gains, integrator=args.integrator,
-        controller=args.controller, compensation=args.compensation, robot=args.robot,
+        controller=args.controller, compensation=args.compensation, robot=args.robot, sensing=args.sensing,
     )
     out = Path(args.out) if args.out else Path("results") / (scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)
@@ -168,6 +170,8 @@ SUMMARY_ROWS = (
     ("max_tilt_deg", "max tilt", "{:.4g} deg"),
     ("force_observer_rmse_m_s2", "force observer RMSE after transient", "{:.4g} m/s^2"),
     ("torque_observer_rmse_rad_s2", "torque observer RMSE after transient", "{:.4g} rad/s^2"),
+    ("estimator_position_rmse_m", "estimator position RMSE (sensors)", "{:.4g} m"),
+    ("estimator_attitude_rmse_deg", "estimator attitude RMSE (sensors)", "{:.4g} deg"),
     ("peak_thrust_N", "peak thrust", "{:.4g} N"),
     ("peak_rotor_thrust_N", "peak rotor thrust", "{:.4g} N"),
     ("rotor_saturation_fraction", "time with a rotor saturated", "{:.1%}"),

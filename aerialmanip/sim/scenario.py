@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
+from ..sensing.params import SensingConfig
 from ..stack import registry
 from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
@@ -183,6 +184,8 @@ class Scenario:
     rotor_layout : for robots whose URDF declares no rotors, e.g.
     ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``.
     gain_overrides : changes to the gain set, ``{"se3": {"k_x": [30, 30, 22.5]}}``.
+    sensing : what the stack reads: the plant's state ('truth', the default) or sensors
+    through an estimator (:class:`~aerialmanip.sensing.SensingConfig`, docs/sensing.md).
     """
 
     name: str
@@ -202,6 +205,7 @@ class Scenario:
     rotor_layout: dict | None = None
     literal: bool = False
     gain_overrides: dict | None = None
+    sensing: SensingConfig = field(default_factory=SensingConfig)
 
     def __post_init__(self):
         if not self.name:
@@ -213,6 +217,8 @@ class Scenario:
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
+        if not isinstance(self.sensing, SensingConfig):
+            raise ConfigError(f"sensing must be a SensingConfig, got {self.sensing!r}")
 
     def stack_config(self) -> StackConfig:
         """The fields the control stack is built from."""
@@ -245,6 +251,7 @@ class Scenario:
             "position_axes": list(self.position_axes),
             "rotor_layout": self.rotor_layout,
             "gain_overrides": self.gain_overrides,
+            "sensing": self.sensing.to_dict(),
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],
