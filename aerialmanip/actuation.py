@@ -7,8 +7,9 @@
     the plant (and the observers) must receive.
 :class:`ArmTorqueLimiter` / :func:`limit_arm_torque`
     Clip joint torques at the URDF's effort limits, with a saturation flag.
-:func:`layout_x`
-    A quadrotor-X rotor set (PX4 numbering) for robots whose URDF declares no rotors.
+:func:`layout_x`, :func:`layout_plus`, :func:`layout_hexarotor`
+    Quadrotor X and + (PX4 numbering) and hexarotor X rotor sets, for robots whose
+    URDF declares no rotors (or to fly another layout).
 
 Frames: body B (FLU), wrenches at the base origin, in B; thrust along each rotor's
 ``axis_B``; a ccw rotor (``spin = +1``) drags the body cw: reaction torque
@@ -242,18 +243,49 @@ def layout_x(
     Order: 0 front-right ccw, 1 back-left ccw, 2 front-left cw, 3 back-right cw
     (x forward, y left).  ``frame_id`` is -1: the rotors are not URDF frames.
     """
+    d = arm_length / math.sqrt(2.0)
+    placements = (((d, -d), 1), ((-d, d), 1), ((d, d), -1), ((-d, -d), -1))
+    return _layout("layout_x", placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix)
+
+
+def layout_plus(arm_length: float, height: float = 0.0, thrust_coefficient: float = 2.0e-5, moment_coefficient: float = 0.016,
+                max_rotor_speed: float = 822.0, prefix: str = "rotor_") -> tuple[Rotor, ...]:
+    """Four rotors in a quadrotor +, PX4 numbering (arguments as :func:`layout_x`).
+
+    Order: 0 right ccw, 1 left ccw, 2 front cw, 3 back cw (x forward, y left).
+    """
+    L = arm_length
+    placements = (((0.0, -L), 1), ((0.0, L), 1), ((L, 0.0), -1), ((-L, 0.0), -1))
+    return _layout("layout_plus", placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix)
+
+
+def layout_hexarotor(arm_length: float, height: float = 0.0, thrust_coefficient: float = 2.0e-5, moment_coefficient: float = 0.016,
+                     max_rotor_speed: float = 822.0, prefix: str = "rotor_") -> tuple[Rotor, ...]:
+    """Six rotors in a hexarotor X (arms at 30 deg + k 60 deg from forward; arguments as :func:`layout_x`).
+
+    Order: counter-clockwise seen from above starting at the front-right arm
+    (azimuth -30 deg), spins alternating ccw, cw, ... (not PX4's motor numbering).
+    """
+    placements = tuple(
+        ((arm_length * math.cos(math.radians(-30.0 + 60.0 * k)), arm_length * math.sin(math.radians(-30.0 + 60.0 * k))),
+         1 if k % 2 == 0 else -1)
+        for k in range(6)
+    )
+    return _layout("layout_hexarotor", placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix)
+
+
+def _layout(owner, placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix):
+    """Rotors at ``placements`` ((x, y), spin) in the plane ``height`` above the base, thrust along +z."""
     for name, value in (
         ("arm_length", arm_length),
         ("thrust_coefficient", thrust_coefficient),
         ("moment_coefficient", moment_coefficient),
         ("max_rotor_speed", max_rotor_speed),
     ):
-        if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-            raise ConfigError(f"layout_x: {name} must be positive and finite, got {value!r}")
+        if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
+            raise ConfigError(f"{owner}: {name} must be positive and finite, got {value!r}")
     if not (isinstance(height, (int, float)) and math.isfinite(height)):
-        raise ConfigError(f"layout_x: height must be finite (m), got {height!r}")
-    d = arm_length / math.sqrt(2.0)
-    placements = (((d, -d), 1), ((-d, d), 1), ((d, d), -1), ((-d, -d), -1))
+        raise ConfigError(f"{owner}: height must be finite (m), got {height!r}")
     rotors = []
     for index, ((x, y), spin) in enumerate(placements):
         p_B = np.array([x, y, float(height)])

@@ -60,6 +60,37 @@ def _septic_blend(tau: float) -> tuple[float, float, float, float, float]:
     return s, ds, dds, ddds, dddds
 
 
+def _cosine_blend(tau: float) -> tuple[float, float, float, float, float]:
+    """s(tau) = (1 - cos(pi tau)) / 2 and its derivatives in tau (the half-cosine step).
+
+    Zero velocity at both ends, but the acceleration jumps to pi^2 / 2 there: a
+    jerk impulse.  Fine for the arm's joints (their PD needs up to acceleration);
+    under SE(3) a position step of this shape makes the attitude reference jump.
+    """
+    c, s_ = math.cos(math.pi * tau), math.sin(math.pi * tau)
+    p = math.pi
+    return 0.5 * (1.0 - c), 0.5 * p * s_, 0.5 * p**2 * c, -0.5 * p**3 * s_, -0.5 * p**4 * c
+
+
+def _minimum_jerk_blend(tau: float) -> tuple[float, float, float, float, float]:
+    """s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5 (Flash & Hogan's minimum jerk) and its derivatives.
+
+    Zero velocity and acceleration at both ends; the jerk jumps to 60 there.
+    """
+    t2 = tau * tau
+    return (
+        t2 * tau * (10.0 - 15.0 * tau + 6.0 * t2),
+        t2 * (30.0 - 60.0 * tau + 30.0 * t2),
+        tau * (60.0 - 180.0 * tau + 120.0 * t2),
+        60.0 - 360.0 * tau + 360.0 * t2,
+        -360.0 + 720.0 * tau,
+    )
+
+
+BLENDS = {"septic": _septic_blend, "cosine": _cosine_blend, "minimum_jerk": _minimum_jerk_blend}
+"""The shapes of a smooth waypoint transition, s(tau) on [0, 1] (docs/scenarios.md gives their peaks)."""
+
+
 @dataclass(frozen=True)
 class Transition:
     """A move from the current value to ``target`` between ``start`` and ``end`` (s).
@@ -82,14 +113,18 @@ class Transition:
 class Waypoints(Profile):
     """Start at ``initial``, then each transition moves to its target, in time order.
 
-    Smooth transitions (``end > start``) follow the septic blend; steps jump.
+    Smooth transitions (``end > start``) follow ``blend`` (a name in :data:`BLENDS`,
+    default the septic); steps jump.
     """
 
     initial: tuple[float, ...]
     transitions: tuple[Transition, ...] = ()
+    blend: str = "septic"
     dim: int = field(init=False)
 
     def __post_init__(self):
+        if not isinstance(self.blend, str) or self.blend not in BLENDS:
+            raise ConfigError(f"unknown blend {self.blend!r}: choose one of {', '.join(BLENDS)}")
         object.__setattr__(self, "initial", tuple(float(x) for x in self.initial))
         object.__setattr__(self, "dim", len(self.initial))
         previous_end = -math.inf
@@ -108,7 +143,7 @@ class Waypoints(Profile):
                 return hold
             if t < end:  # inside a smooth transition
                 duration = end - start
-                blend = _septic_blend((t - start) / duration)
+                blend = self._shape((t - start) / duration)
                 scale = np.array(blend) * self._time_scales[index]  # d^k s / dt^k = s^(k)(tau) / duration^k
                 out = np.multiply.outer(scale, delta)
                 out[0] += origin
@@ -128,13 +163,17 @@ class Waypoints(Profile):
         )
         object.__setattr__(self, "_time_scales", scales)
         object.__setattr__(self, "_holds", tuple(_held(value) for value in values))
+        object.__setattr__(self, "_shape", BLENDS[self.blend])
 
     def to_dict(self) -> dict:
-        return {
+        out = {
             "type": "waypoints",
             "initial": list(self.initial),
             "transitions": [[tr.start, tr.end, list(tr.target)] for tr in self.transitions],
         }
+        if self.blend != "septic":
+            out["blend"] = self.blend
+        return out
 
 
 @dataclass(frozen=True)
@@ -280,15 +319,25 @@ def _sin_chain(theta: np.ndarray, k: float) -> np.ndarray:
     )
 
 
-def profile_from_dict(data: dict, where: str = "profile") -> Profile:
-    """Build a profile from its ``to_dict`` form (scenario files use this)."""
+PROFILE_TYPES = ("waypoints", "sinusoids", "constant", "figure_eight", "tabulated")
+
+
+def profile_from_dict(data: dict, where: str = "profile", base_dir=None) -> Profile:
+    """Build a profile from its ``to_dict`` form (scenario files use this).
+
+    base_dir : where a tabulated profile's relative ``file`` is (the scenario file's folder).
+    """
     if not isinstance(data, dict) or "type" not in data:
-        raise ConfigError(f"{where}: expected a table with a 'type' (waypoints, sinusoids, constant, figure_eight)")
+        raise ConfigError(f"{where}: expected a table with a 'type' ({', '.join(PROFILE_TYPES)})")
     kind = data["type"]
+    if kind == "tabulated":
+        from .timelines import tabulated_from_dict
+
+        return tabulated_from_dict(data, where, base_dir)
     try:
         if kind == "waypoints":
             transitions = tuple(Transition(float(a), float(b), tuple(float(x) for x in target)) for a, b, target in data.get("transitions", []))
-            return Waypoints(tuple(data["initial"]), transitions)
+            return Waypoints(tuple(data["initial"]), transitions, blend=data.get("blend", "septic"))
         if kind == "sinusoids":
             dim = len(data["amplitude"])
             return Sinusoids(
@@ -309,4 +358,4 @@ def profile_from_dict(data: dict, where: str = "profile") -> Profile:
         raise ConfigError(f"{where}: {kind} profile needs the field {missing}") from None
     except (TypeError, ValueError) as error:
         raise ConfigError(f"{where}: invalid {kind} profile: {error}") from None
-    raise ConfigError(f"{where}: unknown profile type '{kind}' (waypoints, sinusoids, constant, figure_eight)")
+    raise ConfigError(f"{where}: unknown profile type '{kind}' ({', '.join(PROFILE_TYPES)})")

@@ -37,11 +37,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 import re
 from pathlib import Path
 
 from ..errors import AerialManipError, ConfigError
 from ..sim.scenario import Gust, InitialState, Payload, References, Scenario, SimConfig
+from ..timelines import JointTimelines
 from ..trajectories import profile_from_dict
 
 TOP_LEVEL_FIELDS = {f.name for f in dataclasses.fields(Scenario)}
@@ -54,13 +56,18 @@ EVENT_TYPES = {"payload": Payload, "gust": Gust}
 
 
 def load_scenario_file(path: str | Path) -> Scenario:
-    """Read and check a scenario file (.toml, .yaml/.yml or .json)."""
+    """Read and check a scenario file (.toml, .yaml/.yml or .json).
+
+    Relative paths in it (``robot``, tabulated profiles' ``file``) are relative to the
+    file's folder.
+    """
     path = Path(path)
     text = _read(path)
     data = _parse(path, text)
     locate = _Locator(path, text)
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the file must hold a table of scenario fields")
+    data = _relative_to_file(data, path.parent)
     try:
         return _scenario(data, locate)
     except ConfigError as error:
@@ -68,6 +75,25 @@ def load_scenario_file(path: str | Path) -> Scenario:
         if message.startswith(str(path)):
             raise
         raise ConfigError(f"{path}: {message}") from None
+
+
+def _relative_to_file(data: dict, folder: Path) -> dict:
+    """``robot`` as a path relative to the scenario file's folder, when it is a relative path."""
+    robot = data.get("robot")
+    if isinstance(robot, str) and (robot.endswith(".urdf") or "/" in robot or os.sep in robot):
+        candidate = Path(robot).expanduser()
+        if not candidate.is_absolute():
+            data = dict(data, robot=os.fspath(folder / candidate))
+    return data
+
+
+def read_table_file(path: str | Path) -> dict:
+    """A TOML, YAML or JSON file holding one table (``--gains FILE`` uses this)."""
+    path = Path(path)
+    data = _parse(path, _read(path))
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: the file must hold a table")
+    return data
 
 
 def _read(path: Path) -> str:
@@ -113,6 +139,7 @@ class _Locator:
 
     def __init__(self, path: Path, text: str):
         self.path, self.lines = path, text.splitlines()
+        self.folder = path.parent
 
     def line_of(self, field: str) -> int | None:
         key = field.split(".")[-1].split("[")[0]
@@ -184,13 +211,29 @@ def _references(values, locate: _Locator) -> References:
     profiles = {}
     for key, table in values.items():
         try:
-            profiles[key] = profile_from_dict(table, where=f"references.{key}")
+            if key == "arm" and isinstance(table, dict) and "type" not in table:
+                profiles[key] = _joint_timelines(table, locate.folder)
+            else:
+                profiles[key] = profile_from_dict(table, where=f"references.{key}", base_dir=locate.folder)
         except ConfigError as error:
             raise locate.fail(f"references.{key}", str(error).split(": ", 1)[-1]) from None
     try:
         return References(**profiles)
     except ConfigError as error:
         raise locate.fail("references", str(error)) from None
+
+
+def _joint_timelines(table: dict, folder: Path) -> JointTimelines:
+    """``[references.arm.<joint name or index>]`` tables: one 1-component profile per joint."""
+    if not table:
+        raise ConfigError("references.arm: give a profile (with a 'type') or one table per joint name or index")
+    joints = []
+    for key, profile in table.items():
+        try:
+            joints.append((key, profile_from_dict(profile, where="joint", base_dir=folder)))
+        except ConfigError as error:
+            raise ConfigError(f"references.arm: joint '{key}': {str(error).split(': ', 1)[-1]}") from None
+    return JointTimelines(tuple(joints))
 
 
 def _event(index: int, values, locate: _Locator):

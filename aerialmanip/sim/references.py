@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
+from ..errors import ConfigError
 from ..stack.contract import ReferenceSample
 from .scenario import References
 
@@ -12,10 +15,19 @@ class ScenarioReferences:
     """A scenario's reference profiles, sampled at any time (s).
 
     references : :class:`~aerialmanip.sim.scenario.References`; n_arm : the robot's
-    number of arm joints (a missing arm profile holds zero).
+    number of arm joints (a missing arm profile holds zero).  joint_names : the arm
+    joints' URDF names, which per-joint timelines
+    (:class:`~aerialmanip.timelines.JointTimelines`) may use as keys.
     """
 
-    def __init__(self, references: References, n_arm: int):
+    def __init__(self, references: References, n_arm: int, joint_names=None):
+        from ..timelines import JointTimelines
+
+        if isinstance(references.arm, JointTimelines):
+            names = list(joint_names) if joint_names is not None else [str(i) for i in range(n_arm)]
+            references = dataclasses.replace(references, arm=references.arm.bind(names))
+        if references.arm is not None and references.arm.dim != n_arm:
+            raise ConfigError(f"the arm reference has {references.arm.dim} components, the robot has {n_arm} arm joints")
         self.references = references
         self.n_arm = n_arm
 

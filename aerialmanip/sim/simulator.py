@@ -79,7 +79,8 @@ class Simulator:
         if stack is None:
             stack = make_stack(scenario.stack_config(), self.robot, oracle=self._true_disturbance)
         self.stack = stack
-        self.references = references if references is not None else ScenarioReferences(scenario.references, self.robot.n_arm)
+        self.references = references if references is not None else ScenarioReferences(
+            scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
         self._gusts = [e for e in scenario.events if isinstance(e, Gust)]
         self._payload_mass = 0.0

@@ -27,7 +27,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import frames
-from ..actuation import ArmTorqueLimiter, RotorAllocator, layout_x
+from ..actuation import ArmTorqueLimiter, RotorAllocator, layout_hexarotor, layout_plus, layout_x
 from ..control import AngularVelocityController, JointPDController, SE3Controller, ThrustController
 from ..errors import ConfigError
 from ..observers import ForceObserver, TorqueObserver
@@ -77,28 +77,55 @@ class IdealActuator:
 
 def make_actuator(config: StackConfig, robot):
     """The rotor allocator of the robot (or of the config's rotor_layout), or an ideal actuator."""
-    rotors = robot.rotors
-    if not rotors and config.rotor_layout:
-        rotors = rotors_from_layout(config.rotor_layout)
+    return _actuator_for(plant_rotors(config.rotor_layout, robot), config.actuator_limits)
+
+
+def _actuator_for(rotors, actuator_limits: bool):
     if not rotors:
         return IdealActuator()
-    return RotorAllocator(rotors, unlimited=not config.actuator_limits)
+    return RotorAllocator(rotors, unlimited=not actuator_limits)
+
+
+def plant_rotors(layout: dict | None, robot) -> tuple:
+    """The rotors a vehicle flies with: the URDF's rotor blocks, unless the URDF declares
+    none or ``layout`` says ``replace_urdf = true``; then the layout's (() for none)."""
+    rotors = tuple(robot.rotors)
+    if not layout:
+        return rotors
+    if layout.get("type", "x") == "urdf":
+        if not rotors:
+            raise ConfigError(f"rotor_layout type 'urdf': robot '{robot.name}' declares no rotor blocks")
+        return rotors
+    if rotors and not layout.get("replace_urdf", False):
+        return rotors
+    return rotors_from_layout(layout)
+
+
+LAYOUTS = {"x": layout_x, "+": layout_plus, "hexarotor": layout_hexarotor}
+"""rotor_layout types besides 'urdf' (the URDF's own rotor blocks)."""
 
 
 def rotors_from_layout(layout: dict):
-    """Rotors from a scenario's ``rotor_layout`` table (``type = "x"`` and :func:`layout_x` arguments).
-
-    ``max_thrust`` (N) may replace ``max_rotor_speed``.
-    """
-    options = dict(layout)
+    """Rotors from a scenario's ``rotor_layout`` table: ``type`` (x, +, hexarotor) and the
+    :func:`~aerialmanip.actuation.layout_x` arguments; ``max_thrust`` (N) may replace
+    ``max_rotor_speed``; ``replace_urdf`` is read by :func:`plant_rotors`."""
+    if not isinstance(layout, dict):
+        raise ConfigError(f"rotor_layout must be a table, got {layout!r}")
+    options = {key: value for key, value in layout.items() if key != "replace_urdf"}
     kind = options.pop("type", "x")
-    if kind != "x":
-        raise ConfigError(f"rotor_layout type '{kind}' is not supported (only 'x')")
+    if not isinstance(kind, str) or kind not in LAYOUTS:
+        raise ConfigError(f"rotor_layout type {kind!r} is not supported: choose one of {', '.join(LAYOUTS)}, urdf")
     if "max_thrust" in options:
-        coefficient = float(options.get("thrust_coefficient", 2.0e-5))
-        options["max_rotor_speed"] = math.sqrt(float(options.pop("max_thrust")) / coefficient)
+        try:
+            coefficient = float(options.get("thrust_coefficient", 2.0e-5))
+            max_thrust = float(options.pop("max_thrust"))
+        except (TypeError, ValueError):
+            raise ConfigError("rotor_layout: max_thrust and thrust_coefficient must be numbers") from None
+        if not (math.isfinite(max_thrust) and max_thrust > 0 and math.isfinite(coefficient) and coefficient > 0):
+            raise ConfigError(f"rotor_layout: max_thrust must be positive and finite (N), got {max_thrust!r}")
+        options["max_rotor_speed"] = math.sqrt(max_thrust / coefficient)
     try:
-        return layout_x(**options)
+        return LAYOUTS[kind](**options)
     except TypeError as error:
         raise ConfigError(f"rotor_layout: {error}") from None
 
