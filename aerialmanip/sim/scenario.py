@@ -16,6 +16,7 @@ from ..errors import ConfigError
 from ..stack import registry
 from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
+from .observer_start import check_observer_initial
 
 CONTROLLERS = registry.names(registry.CONTROLLERS)
 COMPENSATIONS = registry.names(registry.COMPENSATIONS)
@@ -181,7 +182,10 @@ class Scenario:
     clipped.  transient : s, excluded from the observer-error summary.
     position_axes : which axes the thesis's thrust controller regulates (its §4.1: z).
     rotor_layout : for robots whose URDF declares no rotors, e.g.
-    ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``.
+    ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``
+    (types x, +, hexarotor, urdf; ``replace_urdf = true`` flies it instead of the URDF's).
+    observer_initial : where the observers start ('auto', 'hover', 'zero' or
+    ``{F_hat_W, T_hat_B}``; :mod:`aerialmanip.sim.observer_start`).
     """
 
     name: str
@@ -200,6 +204,7 @@ class Scenario:
     position_axes: tuple[bool, bool, bool] = (False, False, True)
     rotor_layout: dict | None = None
     literal: bool = False
+    observer_initial: str | dict = "auto"
 
     def __post_init__(self):
         if not self.name:
@@ -208,6 +213,7 @@ class Scenario:
         object.__setattr__(self, "transient", _finite(self.transient, "transient")[0])
         registry.check("controller", registry.CONTROLLERS, self.controller)
         registry.check("compensation", registry.COMPENSATIONS, self.compensation)
+        object.__setattr__(self, "observer_initial", check_observer_initial(self.observer_initial))
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
@@ -241,6 +247,7 @@ class Scenario:
             "transient": self.transient,
             "position_axes": list(self.position_axes),
             "rotor_layout": self.rotor_layout,
+            "observer_initial": self.observer_initial,
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],

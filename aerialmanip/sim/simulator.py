@@ -34,6 +34,7 @@ from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
 from .integrators import make_integrator
+from .observer_start import initial_estimates
 from .result import ExitStatus, SimResult
 from .references import ScenarioReferences
 from .scenario import Gust, Payload, Scenario
@@ -89,7 +90,9 @@ class Simulator:
         self.total_steps = int(round(scenario.duration / self.config.dt))
         self.q, self.v = self._initial_state()
         self.tau = np.zeros(self.model.nv)
-        self.stack.reset(0.0, VehicleState(self.q, self.v))
+        # Observers start at the arm's static reaction when the run starts in hover (observer_start's rule).
+        self.stack.reset(0.0, VehicleState(self.q, self.v),
+                         *initial_estimates(scenario, self.robot, self.q, self.v, self.references))
         self.status: ExitStatus | None = None
         self.message = ""
         self.wall_time = 0.0

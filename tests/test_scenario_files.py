@@ -1,0 +1,153 @@
+"""Issue 11: scenario files say what users need (per-joint timelines, joint names,
+relative paths, rotor layouts).  Each run is one or two simulated seconds."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from aerialmanip.actuation import RotorAllocator
+from aerialmanip.cli import main
+from aerialmanip.errors import ConfigError
+from aerialmanip.model import shipped_urdf
+from aerialmanip.runner import load_scenario
+from aerialmanip.sim.references import ScenarioReferences
+from aerialmanip.sim.simulator import Simulator
+from aerialmanip.stack.stacks import plant_rotors, rotors_from_layout
+
+JOINTS = """
+name = "joints"
+duration = 1.5
+controller = "se3"
+robot = "{robot}"
+
+[initial]
+p_WB = [0.0, 0.0, 1.0]
+
+[references.position]
+type = "constant"
+values = [0.0, 0.0, 1.0]
+
+[references.arm.arm_joint_2]
+type = "waypoints"
+initial = [0.0]
+transitions = [[0.2, 1.0, [0.5]]]
+blend = "{blend}"
+
+[references.arm.0]
+type = "tabulated"
+file = "tables/shoulder.csv"
+"""
+
+
+@pytest.fixture
+def vehicle_folder(tmp_path):
+    """A folder holding a copy of the vehicle's URDF, a table and a scenario naming both relatively."""
+    (tmp_path / "tables").mkdir()
+    (tmp_path / "tables" / "shoulder.csv").write_text("t, q\n0.0, 0.0\n0.5, 0.1\n1.0, 0.3\n1.4, 0.3\n")
+    shutil.copy(shipped_urdf(), tmp_path / "vehicle.urdf")
+    return tmp_path
+
+
+def _write(folder, blend="cosine", robot="vehicle.urdf"):
+    path = folder / "joints.toml"
+    path.write_text(JOINTS.format(robot=robot, blend=blend))
+    return path
+
+
+def test_each_joint_follows_its_own_timeline_named_by_urdf_name_or_index(vehicle_folder, robot):
+    scenario = load_scenario(_write(vehicle_folder))
+    references = ScenarioReferences(scenario.references, robot.n_arm, joint_names=robot.arm_joint_names)
+    # joint 0 from the table, joint 1 ('arm_joint_2') from the cosine move
+    assert references.sample(0.6).q_arm == pytest.approx([0.1 * 1.2, 0.25])  # table: 0.1 + 0.2 x 0.1 / 0.5 near-linear; cosine at mid-move: half of 0.5
+    assert references.sample(1.4).q_arm == pytest.approx([0.3, 0.5])
+
+
+def test_robot_and_table_paths_are_relative_to_the_scenario_file(vehicle_folder, monkeypatch, tmp_path_factory):
+    monkeypatch.chdir(tmp_path_factory.mktemp("elsewhere"))
+    scenario = load_scenario(_write(vehicle_folder))
+    assert scenario.robot == str(vehicle_folder / "vehicle.urdf")
+    assert scenario.references.arm.to_dict()["0"]["source"] == str(vehicle_folder / "tables" / "shoulder.csv")
+
+
+def test_a_per_joint_scenario_file_flies_end_to_end(vehicle_folder, monkeypatch, capsys):
+    monkeypatch.chdir(vehicle_folder.parent)
+    out = vehicle_folder / "out"
+    path = _write(vehicle_folder, blend="minimum_jerk")
+    assert main(["simulate", str(path.relative_to(vehicle_folder.parent)), "--out", str(out), "--no-plots", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["status"] == "completed"
+    # Measured: 0.06 / 0.04 deg; a joint that ignored its timeline would be off by up to 0.3-0.5 rad.
+    assert max(summary["joint_max_error_deg"]) < 1.0
+
+
+def test_an_unknown_joint_name_is_refused_before_the_run(vehicle_folder, capsys):
+    path = vehicle_folder / "joints.toml"
+    path.write_text(JOINTS.format(robot="vehicle.urdf", blend="cosine").replace("arm_joint_2]", "wrist]"))
+    assert main(["simulate", str(path), "--out", str(vehicle_folder / "out"), "--no-plots", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "joint 'wrist' is not an arm joint" in err[0] and "arm_joint_1, arm_joint_2" in err[0]
+    assert not (vehicle_folder / "out").exists()
+
+
+def test_a_joint_index_out_of_range_is_refused(robot):
+    from aerialmanip.timelines import JointTimelines
+    from aerialmanip.trajectories import Constant
+
+    with pytest.raises(ConfigError, match="joint index 2 is out of range"):
+        JointTimelines(((2, Constant((0.1,))),)).bind(robot.arm_joint_names)
+
+
+@pytest.mark.parametrize("kind, count", [("x", 4), ("+", 4), ("hexarotor", 6)])
+def test_rotor_layouts_hover_with_equal_shares_and_produce_yaw(kind, count):
+    rotors = rotors_from_layout({"type": kind, "arm_length": 0.25, "max_thrust": 15.0})
+    allocator = RotorAllocator(rotors)
+    hover, _, _, saturated = allocator.allocate(30.0, np.zeros(3))
+    assert len(rotors) == count and not saturated
+    np.testing.assert_allclose(hover, 30.0 / count, rtol=1e-12)
+    # A positive (ccw) yaw torque loads the cw rotors (spin -1), whose drag turns the body ccw.
+    thrusts, _, torque, _ = allocator.allocate(30.0, np.array([0.0, 0.0, 0.1]))
+    spins = np.array([r.spin for r in rotors])
+    assert np.all(thrusts[spins < 0] > thrusts[spins > 0])
+    assert torque[2] == pytest.approx(0.1)
+
+
+def test_the_plus_layout_puts_rotors_on_the_body_axes():
+    positions = np.array([r.p_B for r in rotors_from_layout({"type": "+", "arm_length": 0.3})])
+    np.testing.assert_allclose(positions[:, :2], [[0, -0.3], [0, 0.3], [0.3, 0], [-0.3, 0]], atol=1e-15)
+
+
+def test_a_layout_replaces_the_urdf_rotors_only_when_asked(robot):
+    layout = {"type": "hexarotor", "arm_length": 0.25}
+    assert plant_rotors(layout, robot) == tuple(robot.rotors)
+    assert len(plant_rotors(dict(layout, replace_urdf=True), robot)) == 6
+    assert plant_rotors({"type": "urdf"}, robot) == tuple(robot.rotors)
+
+
+def test_a_hexarotor_layout_flies_the_vehicle(robot):
+    scenario = load_scenario("arm-sweep").replace(
+        duration=1.0, rotor_layout={"type": "hexarotor", "arm_length": 0.25, "max_thrust": 10.0, "replace_urdf": True})
+    simulator = Simulator(scenario, robot=robot)
+    result = simulator.run()
+    assert simulator.stack.n_rotors == 6 and result.rotor_thrusts.shape[1] == 6
+    # Measured 2 mm; a wrong allocation would tip the vehicle over within the second.
+    assert np.max(np.linalg.norm(result.q[:, :3] - result.p_ref_W, axis=1)) < 0.02
+
+
+@pytest.mark.parametrize("layout, message", [
+    ({"type": "octo", "arm_length": 0.25}, "rotor_layout type 'octo' is not supported"),
+    ({"type": "x", "arm_length": -1.0}, "arm_length must be positive"),
+    ({"type": "x", "arm_length": 0.25, "max_thrust": "lots"}, "must be numbers"),
+    ({"type": "x", "arm_length": 0.25, "blades": 3}, "unexpected keyword argument 'blades'"),
+])
+def test_a_bad_rotor_layout_is_refused(layout, message):
+    with pytest.raises(ConfigError, match=message):
+        rotors_from_layout(layout)
+
+
+def test_urdf_layout_needs_rotor_blocks(borinot):
+    with pytest.raises(ConfigError, match="declares no rotor blocks"):
+        plant_rotors({"type": "urdf"}, borinot)
