@@ -169,6 +169,7 @@ SUMMARY_ROWS = (
     ("arm_saturation_fraction", "time with a joint at its effort limit", "{:.1%}"),
     ("wall_time_s", "wall time", "{:.2f} s"),
     ("steps_per_second", "physics steps per second", "{:,.0f}"),
+    ("real_time_factor", "real-time factor (simulated / wall)", "{:.3g}"),
 )
 
 

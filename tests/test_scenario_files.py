@@ -62,7 +62,8 @@ def test_each_joint_follows_its_own_timeline_named_by_urdf_name_or_index(vehicle
     scenario = load_scenario(_write(vehicle_folder))
     references = ScenarioReferences(scenario.references, robot.n_arm, joint_names=robot.arm_joint_names)
     # joint 0 from the table, joint 1 ('arm_joint_2') from the cosine move
-    assert references.sample(0.6).q_arm == pytest.approx([0.1 * 1.2, 0.25])  # table: 0.1 + 0.2 x 0.1 / 0.5 near-linear; cosine at mid-move: half of 0.5
+    # the table passes through its samples; the cosine at tau = 0.375 is 0.5 (1 - cos(0.375 pi)) / 2
+    assert references.sample(0.5).q_arm == pytest.approx([0.1, 0.25 * (1 - np.cos(0.375 * np.pi))], abs=1e-12)
     assert references.sample(1.4).q_arm == pytest.approx([0.3, 0.5])
 
 
@@ -133,8 +134,11 @@ def test_a_hexarotor_layout_flies_the_vehicle(robot):
     simulator = Simulator(scenario, robot=robot)
     result = simulator.run()
     assert simulator.stack.n_rotors == 6 and result.rotor_thrusts.shape[1] == 6
-    # Measured 2 mm; a wrong allocation would tip the vehicle over within the second.
-    assert np.max(np.linalg.norm(result.q[:, :3] - result.p_ref_W, axis=1)) < 0.02
+    # Unsaturated, six rotors achieve the same wrench as four: the flight is the quad's
+    # (measured 2.05e-5 m largest error in both); a wrong allocation tips the vehicle.
+    quad = Simulator(scenario.replace(rotor_layout=None), robot=robot).run()
+    np.testing.assert_allclose(result.q, quad.q, atol=1e-9)
+    assert np.max(np.linalg.norm(result.q[:, :3] - result.p_ref_W, axis=1)) < 1e-4
 
 
 @pytest.mark.parametrize("layout, message", [

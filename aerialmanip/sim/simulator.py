@@ -268,9 +268,16 @@ class Simulator:
             "message": self.message,
             "steps": self.step_index,
             "wall_time": self.wall_time,
+            "ticks": _tick_counts(self.stack.output()),
         }
         # JSON-plain (lists, not tuples), so that a saved and reloaded meta compares equal.
         return SimResult(self._log.channels(), json.loads(json.dumps(meta)))
+
+
+def _tick_counts(output) -> dict:
+    """The stack's cumulative tick counters (StackOutput), for the summary's saturation fractions."""
+    names = ("control_ticks", "rotor_saturated_ticks", "joint_ticks", "arm_saturated_ticks")
+    return {name: int(getattr(output, name, 0)) for name in names}
 
 
 def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:

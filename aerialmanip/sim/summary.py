@@ -33,7 +33,7 @@ def summarize(result: SimResult) -> dict:
     summary.update(_attitude(result, after))
     summary.update(_observer_errors(result, after))
     summary.update(_actuators(result))
-    summary.update(_speed(meta))
+    summary.update(_speed(meta, summary["duration_s"]))
     return summary
 
 
@@ -97,20 +97,36 @@ def _observer_errors(result: SimResult, after: np.ndarray) -> dict:
 
 
 def _actuators(result: SimResult) -> dict:
+    """Peaks, and the fraction of ticks saturated: counted at every control (joint-loop)
+    tick by the stack when the result's meta has its counters, else sampled at log ticks."""
     rotor_peak = float(np.max(result.rotor_thrusts)) if result.rotor_thrusts.size else 0.0
+    ticks = result.meta.get("ticks") or {}
+    rotor_fraction, arm_fraction = float(np.mean(result.rotor_saturated)), float(np.mean(result.arm_saturated))
+    if ticks.get("control_ticks"):
+        rotor_fraction = ticks["rotor_saturated_ticks"] / ticks["control_ticks"]
+    if ticks.get("joint_ticks"):
+        arm_fraction = ticks["arm_saturated_ticks"] / ticks["joint_ticks"]
     return {
         "peak_thrust_N": float(np.max(result.thrust)),
         "peak_rotor_thrust_N": rotor_peak,
-        "rotor_saturation_fraction": float(np.mean(result.rotor_saturated)),
-        "arm_saturation_fraction": float(np.mean(result.arm_saturated)),
+        "rotor_saturation_fraction": rotor_fraction,
+        "arm_saturation_fraction": arm_fraction,
+        "rotor_saturated_ticks": ticks.get("rotor_saturated_ticks"),
+        "control_ticks": ticks.get("control_ticks"),
+        "arm_saturated_ticks": ticks.get("arm_saturated_ticks"),
+        "joint_ticks": ticks.get("joint_ticks"),
         "peak_joint_torque_N_m": [float(np.max(np.abs(result.tau_arm[:, j]))) for j in range(result.tau_arm.shape[1])],
     }
 
 
-def _speed(meta: dict) -> dict:
+def _speed(meta: dict, simulated_s: float) -> dict:
+    """Wall time, physics steps per second and the real-time factor (simulated s / wall s;
+    above 1 is faster than real time)."""
     wall, steps = float(meta.get("wall_time", 0.0)), int(meta.get("steps", 0))
+    simulated = steps * float(meta.get("dt", 0.0)) or simulated_s
     return {
         "wall_time_s": wall,
         "steps": steps,
         "steps_per_second": steps / wall if wall > 0 else None,
+        "real_time_factor": simulated / wall if wall > 0 else None,
     }

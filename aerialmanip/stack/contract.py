@@ -88,6 +88,10 @@ class StackOutput:
     attitude_error_deg: angle between R_WB and the controller's attitude reference.
     rotor_saturated / arm_saturated: the allocation clipped a rotor / a joint torque
     hit its effort limit at this tick.
+    control_ticks, rotor_saturated_ticks: control ticks since reset, and how many of
+    them clipped a rotor.  joint_ticks, arm_saturated_ticks: joint-loop ticks since
+    reset (control ticks included), and how many hit an effort limit.  Counted at
+    every tick, so a saturation between log samples is not missed.
     """
 
     tau: np.ndarray
@@ -103,6 +107,10 @@ class StackOutput:
     attitude_error_deg: float
     rotor_saturated: bool
     arm_saturated: bool
+    control_ticks: int = 0
+    rotor_saturated_ticks: int = 0
+    joint_ticks: int = 0
+    arm_saturated_ticks: int = 0
 
     def copy(self) -> "StackOutput":
         """A snapshot whose arrays a later tick cannot change."""

@@ -179,6 +179,7 @@ class _ObserverStack:
         self._w_ref_B = np.zeros(3)
         self._attitude_error_deg = 0.0
         self._rotor_saturated = self._arm_saturated = False
+        self._ticks = [0, 0, 0, 0]  # control, rotor-saturated, joint-loop, arm-saturated ticks since reset
         self._F_hat_W, self._v_hat_W = self.force_observer.F_hat_W, self.force_observer.v_hat_W
         self._T_hat_B, self._w_hat_B = self.torque_observer.T_hat_B, self.torque_observer.w_hat_B
         return self.output()
@@ -189,7 +190,8 @@ class _ObserverStack:
             rotor_thrusts=self._rotor_thrusts, F_hat_W=self._F_hat_W, v_hat_W=self._v_hat_W,
             T_hat_B=self._T_hat_B, w_hat_B=self._w_hat_B, w_ref_B=self._w_ref_B,
             attitude_error_deg=self._attitude_error_deg, rotor_saturated=self._rotor_saturated,
-            arm_saturated=self._arm_saturated,
+            arm_saturated=self._arm_saturated, control_ticks=self._ticks[0], rotor_saturated_ticks=self._ticks[1],
+            joint_ticks=self._ticks[2], arm_saturated_ticks=self._ticks[3],
         )
 
     def step(self, t: float, state: VehicleState, reference: ReferenceSample) -> StackOutput:
@@ -214,6 +216,8 @@ class _ObserverStack:
         F_used, T_used = self._compensation(q, v)
         thrust_request, torque_request = self._body_wrench(t, q, v, R_WB, v_W, reference, F_used, T_used)
         self._rotor_thrusts, f_B, self._torque_B, self._rotor_saturated = self.actuator.allocate(thrust_request, torque_request)
+        self._ticks[0] += 1
+        self._ticks[1] += bool(self._rotor_saturated)
         self._thrust = float(f_B[2])
         self._R_applied = R_WB
         self._tau[:3] = f_B
@@ -232,6 +236,8 @@ class _ObserverStack:
             u = self.joint_controller.update(q, v[6:], reference.q_arm, reference.dq_arm)
             if self.arm_limiter is not None:
                 u, self._arm_saturated = self.arm_limiter.apply(u)
+            self._ticks[2] += 1
+            self._ticks[3] += bool(self._arm_saturated)
             self._tau_arm = u
             self._tau[6:] = u
 
