@@ -93,7 +93,7 @@ def _add_stack_options(parser: argparse.ArgumentParser) -> None:
     """--gains, --controller, --compensation: the choices of the stack registry."""
     from .stack import registry
 
-    parser.add_argument("--gains", metavar="NAME", help=f"gain set: {registry.help_text(registry.GAIN_SETS)}")
+    parser.add_argument("--gains", metavar="NAME|FILE", help=f"gain set: {registry.help_text(registry.GAIN_SETS)}; or a .toml/.yaml/.json gains table (a set plus overrides, docs/scenarios.md)")
     parser.add_argument("--controller", choices=registry.names(registry.CONTROLLERS), help=registry.help_text(registry.CONTROLLERS))
     parser.add_argument("--compensation", choices=registry.names(registry.COMPENSATIONS),
                         help="what the controllers get for the arm's reaction: " + registry.help_text(registry.COMPENSATIONS))

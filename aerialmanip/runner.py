@@ -55,13 +55,29 @@ def scenario_from_arguments(
     if duration is not None:
         changes["duration"] = duration
     if gains is not None:
-        changes["gains"] = registry.check("gain set", registry.GAIN_SETS, gains)
+        changes["gains"] = gains_from_argument(gains)
     sim = scenario.sim
     if dt is not None:
         sim = with_physics_step(sim, dt)
     if integrator is not None:
         sim = dataclasses.replace(sim, integrator=integrator)
     return scenario.replace(sim=sim, **changes)
+
+
+def gains_from_argument(gains: str):
+    """``--gains``: a gain-set name, or a TOML/YAML/JSON file holding a gains table
+    (at its top level or under ``[gains]``; see :mod:`aerialmanip.stack.gains`)."""
+    if not (gains.endswith(SCENARIO_FILE_SUFFIXES) or os.sep in gains):
+        return registry.check("gain set", registry.GAIN_SETS, gains)
+    from .scenarios.files import read_table_file
+    from .stack.gains import check_gains
+
+    data = read_table_file(gains)
+    table = data["gains"] if isinstance(data.get("gains"), dict) and len(data) == 1 else data
+    try:
+        return check_gains(table)
+    except ConfigError as error:
+        raise ConfigError(f"{gains}: {error}") from None
 
 
 def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:

@@ -16,6 +16,7 @@ from ..errors import ConfigError
 from ..stack import registry
 from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
+from ..stack.gains import check_gains
 from .observer_start import check_observer_initial
 
 CONTROLLERS = registry.names(registry.CONTROLLERS)
@@ -178,7 +179,7 @@ class Scenario:
     robot : load() source (None: the shipped vehicle).  controller : 'thesis' or
     'se3'.  compensation : 'none', 'observer' or 'model' (the model's exact arm
     reaction, an oracle for comparison).  gains : a gain-set name ('default' or
-    'table-4.1').  actuator_limits : rotor thrusts in [0, f_max] and joint efforts
+    'table-4.1'), or a table of a set and overrides (:mod:`aerialmanip.stack.gains`).  actuator_limits : rotor thrusts in [0, f_max] and joint efforts
     clipped.  transient : s, excluded from the observer-error summary.
     position_axes : which axes the thesis's thrust controller regulates (its §4.1: z).
     rotor_layout : for robots whose URDF declares no rotors, e.g.
@@ -197,7 +198,7 @@ class Scenario:
     events: tuple = ()
     controller: str = "thesis"
     compensation: str = "observer"
-    gains: str = "default"
+    gains: str | dict = "default"
     actuator_limits: bool = True
     sim: SimConfig = field(default_factory=SimConfig)
     transient: float = 2.0
@@ -214,6 +215,7 @@ class Scenario:
         registry.check("controller", registry.CONTROLLERS, self.controller)
         registry.check("compensation", registry.COMPENSATIONS, self.compensation)
         object.__setattr__(self, "observer_initial", check_observer_initial(self.observer_initial))
+        object.__setattr__(self, "gains", check_gains(self.gains))
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")

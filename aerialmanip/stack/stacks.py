@@ -33,14 +33,15 @@ from ..errors import ConfigError
 from ..observers import ForceObserver, TorqueObserver
 from . import registry
 from .contract import ReferenceSample, StackOutput, VehicleState
-from .gains import gain_set
+from .gains import check_gains, gain_set
 
 
 @dataclass(frozen=True)
 class StackConfig:
     """How to build a stack (the scenario's control fields).
 
-    controller, compensation, gains: names from :mod:`.registry`.  control_dt: the
+    controller, compensation, gains: names from :mod:`.registry` (gains may also be a
+    table overriding a set, :func:`.gains.check_gains`).  control_dt: the
     control period, s.  actuator_limits: rotor thrusts in [0, f_max] and joint efforts
     clipped.  position_axes: the axes the thesis's thrust controller regulates.
     rotor_layout: a rotor table for robots whose URDF declares none (see
@@ -49,7 +50,7 @@ class StackConfig:
 
     controller: str = "thesis"
     compensation: str = "observer"
-    gains: str = "default"
+    gains: str | dict = "default"
     control_dt: float = 1e-3
     actuator_limits: bool = True
     position_axes: tuple = (False, False, True)
@@ -58,7 +59,7 @@ class StackConfig:
     def __post_init__(self):
         registry.check("controller", registry.CONTROLLERS, self.controller)
         registry.check("compensation", registry.COMPENSATIONS, self.compensation)
-        registry.check("gain set", registry.GAIN_SETS, self.gains)
+        object.__setattr__(self, "gains", check_gains(self.gains))
         if not (isinstance(self.control_dt, (int, float)) and math.isfinite(self.control_dt) and self.control_dt > 0):
             raise ConfigError(f"control_dt must be a positive number of seconds, got {self.control_dt!r}")
 
