@@ -18,6 +18,7 @@ from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
 from ..stack.gains import check_gains
 from .observer_start import check_observer_initial
+from .plant_effects import check_plant
 
 CONTROLLERS = registry.names(registry.CONTROLLERS)
 COMPENSATIONS = registry.names(registry.COMPENSATIONS)
@@ -187,6 +188,7 @@ class Scenario:
     (types x, +, hexarotor, urdf; ``replace_urdf = true`` flies it instead of the URDF's).
     observer_initial : where the observers start ('auto', 'hover', 'zero' or
     ``{F_hat_W, T_hat_B}``; :mod:`aerialmanip.sim.observer_start`).
+    plant : optional motor lag and body drag (:mod:`aerialmanip.sim.plant_effects`).
     """
 
     name: str
@@ -206,6 +208,7 @@ class Scenario:
     rotor_layout: dict | None = None
     literal: bool = False
     observer_initial: str | dict = "auto"
+    plant: dict | None = None
 
     def __post_init__(self):
         if not self.name:
@@ -216,6 +219,7 @@ class Scenario:
         registry.check("compensation", registry.COMPENSATIONS, self.compensation)
         object.__setattr__(self, "observer_initial", check_observer_initial(self.observer_initial))
         object.__setattr__(self, "gains", check_gains(self.gains))
+        object.__setattr__(self, "plant", check_plant(self.plant))
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
@@ -250,6 +254,7 @@ class Scenario:
             "position_axes": list(self.position_axes),
             "rotor_layout": self.rotor_layout,
             "observer_initial": self.observer_initial,
+            "plant": self.plant,
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],

@@ -33,8 +33,10 @@ from .. import __version__, frames
 from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
+from ..stack.stacks import plant_rotors
 from .integrators import make_integrator
 from .observer_start import initial_estimates
+from .plant_effects import PlantEffects
 from .result import ExitStatus, SimResult
 from .references import ScenarioReferences
 from .scenario import Gust, Payload, Scenario
@@ -80,6 +82,9 @@ class Simulator:
         if stack is None:
             stack = make_stack(scenario.stack_config(), self.robot, oracle=self._true_disturbance)
         self.stack = stack
+        # Plant effects (issue 11): motor lag and body drag between the stack's output and the plant; None: ideal.
+        self.plant_effects = PlantEffects.for_scenario(scenario, self.robot, plant_rotors(scenario.rotor_layout, self.robot))
+        self._rotor_command = np.zeros(self.stack.n_rotors)
         self.references = references if references is not None else ScenarioReferences(
             scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
@@ -168,7 +173,10 @@ class Simulator:
                     self.tau = stack.step_arm(t, VehicleState(q, v), self._reference).tau
                 if k >= self._next_payload_step:
                     self._apply_due_payloads(t)
-                q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t, q), dt)
+                tau = self.tau
+                if self.plant_effects is not None:  # PLANT EFFECTS HOOK (issue 11): lag and drag, see plant_effects
+                    tau = self.plant_effects.apply(tau, self._rotor_command, v, dt)
+                q_next, v_next, a = integrate(q, v, tau, self._external_wrench(t, q), dt)
                 self._last_a = a
                 if k % log_every == 0:
                     self.q, self.v = q, v
@@ -182,7 +190,8 @@ class Simulator:
     # -- pieces of a step ----------------------------------------------------------------------
     def _control(self, t: float) -> None:
         reference = self.references.sample(t)
-        self.tau = self.stack.step(t, VehicleState(self.q, self.v), reference).tau
+        output = self.stack.step(t, VehicleState(self.q, self.v), reference)
+        self.tau, self._rotor_command = output.tau, output.rotor_thrusts
         self._reference = reference
 
     def _payload_step(self) -> float:

@@ -1,0 +1,194 @@
+"""Plant effects between the control stack and the rigid-body plant: motor lag and body drag.
+
+Both are optional and off by default.  The control stack keeps assuming ideal rotors
+and still air, so its observers see lag and drag as part of the disturbance.
+
+Motor dynamics (as RotorPy and PX4's SITL model them)
+    Each rotor's speed w_i (rad/s) follows its command with a first-order lag,
+    ``dw_i/dt = (w_cmd_i - w_i) / tau_i``, with the time constant ``tau_up`` while
+    speeding up and ``tau_down`` while slowing down (RotorS's timeConstantUp/Down).
+    The command is the speed giving the stack's rotor thrust,
+    ``w_cmd = sqrt(f_cmd / k_f)`` clipped to [0, w_max].  The rotor then produces
+    thrust ``k_f w^2`` along its axis and yaw torque ``-spin k_tau w^2`` with
+    ``k_tau = moment_coefficient k_f``; ``k_f``, ``k_tau`` and ``w_max`` are the
+    rotor's (URDF rotor block: motorConstant, momentConstant, maxRotVelocity).  Over
+    one physics step the command is constant, so the speed is advanced exactly,
+    ``w <- w_cmd + (w - w_cmd) exp(-dt / tau)``, and the thrust is held over the step.
+    The rotors start at the speed of the first command (a run starts in flight).
+Linear body drag
+    ``f_drag_B = -D v_B`` at the base origin, D = diag(drag_B) in N s/m (body axes),
+    relative to still air.
+
+Declared in a scenario's ``plant`` table::
+
+    [plant]
+    motor_time_constant = 0.03        # s: every rotor, or a list with one per rotor
+    motor_time_constant_down = 0.05   # s, optional (default: motor_time_constant)
+    drag_B = [0.3, 0.3, 0.5]          # N s/m, optional
+
+or, for the time constants, in the URDF's rotor blocks (``<timeConstantUp>``,
+``<timeConstantDown>`` inside each RotorS motor-model ``<plugin>``); the scenario's
+values take precedence.  Without either, the plant receives the stack's wrench as it is.
+"""
+
+from __future__ import annotations
+
+import math
+import xml.etree.ElementTree as ET
+
+import numpy as np
+
+from ..actuation import rotor_wrench_matrix
+from ..errors import ConfigError
+
+PLANT_FIELDS = ("motor_time_constant", "motor_time_constant_down", "drag_B")
+
+
+def check_plant(value) -> dict | None:
+    """A scenario's ``plant`` table, checked (module doc); None when absent."""
+    if value is None:
+        return None
+    if not isinstance(value, dict):
+        raise ConfigError(f"plant must be a table with {', '.join(PLANT_FIELDS)}, got {value!r}")
+    unknown = sorted(set(map(str, value)) - set(PLANT_FIELDS))
+    if unknown:
+        raise ConfigError(f"plant.{unknown[0]}: unknown field; expected one of {', '.join(PLANT_FIELDS)}")
+    checked = {}
+    for name in ("motor_time_constant", "motor_time_constant_down"):
+        if name in value:
+            checked[name] = _positive_numbers(f"plant.{name}", value[name])
+    if "drag_B" in value:
+        drag = _numbers("plant.drag_B", value["drag_B"])
+        if len(drag) == 1:
+            drag = drag * 3
+        if len(drag) != 3 or min(drag) < 0.0:
+            raise ConfigError(f"plant.drag_B must be 3 non-negative numbers (N s/m), got {value['drag_B']!r}")
+        checked["drag_B"] = list(drag)
+    return checked
+
+
+def _numbers(where: str, value) -> tuple[float, ...]:
+    items = value if isinstance(value, (list, tuple)) else [value]
+    if not items or any(isinstance(x, (bool, str)) or not isinstance(x, (int, float)) for x in items):
+        raise ConfigError(f"{where} must be a number or a list of numbers, got {value!r}")
+    numbers = tuple(float(x) for x in items)
+    if not all(math.isfinite(x) for x in numbers):
+        raise ConfigError(f"{where} must be finite, got {value!r}")
+    return numbers
+
+
+def _positive_numbers(where: str, value) -> list[float]:
+    numbers = _numbers(where, value)
+    if min(numbers) <= 0.0:
+        raise ConfigError(f"{where} must be positive (s), got {value!r}")
+    return list(numbers)
+
+
+def urdf_time_constants(urdf_path, rotors) -> tuple[list | None, list | None]:
+    """``(up, down)`` time constants (s) per rotor from the URDF's RotorS motor-model
+    blocks, or None where the blocks declare none.
+
+    Read here, not by :mod:`aerialmanip.validation` (nor yourdfpy, which ignores
+    ``<gazebo>``), because only the plant uses them; the file has passed validation.
+    """
+    try:
+        root = ET.parse(urdf_path).getroot()
+    except (OSError, ET.ParseError):
+        return None, None
+    by_link = {}
+    for plugin in root.iter("plugin"):
+        if plugin.find("motorConstant") is None:
+            continue
+        link = (plugin.findtext("linkName") or "").strip()
+        by_link[link] = tuple(_urdf_time(plugin, tag, urdf_path) for tag in ("timeConstantUp", "timeConstantDown"))
+    ups = [by_link.get(rotor.name, (None, None))[0] for rotor in rotors]
+    downs = [by_link.get(rotor.name, (None, None))[1] for rotor in rotors]
+    up = ups if ups and all(x is not None for x in ups) else None
+    down = downs if downs and all(x is not None for x in downs) else None
+    return up, down
+
+
+def _urdf_time(plugin, tag: str, urdf_path):
+    text = plugin.findtext(tag)
+    if text is None:
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise ConfigError(f"{urdf_path}: rotor plugin '{plugin.get('name', '?')}': <{tag}> {text.strip()!r} is not a positive time (s)")
+    return value
+
+
+class PlantEffects:
+    """Motor lag and body drag applied to the stack's generalized force (module doc).
+
+    rotors : the vehicle's rotors (the stack allocates to the same ones).
+    time_up, time_down : (n,) s, or None for ideal rotors.  drag_B : (3,) N s/m or None.
+    """
+
+    def __init__(self, rotors, time_up=None, time_down=None, drag_B=None):
+        self.rotors = tuple(rotors)
+        self.motors = time_up is not None
+        n = len(self.rotors)
+        if self.motors:
+            if n == 0:
+                raise ConfigError("plant: motor dynamics need rotors (the URDF's rotor blocks or a rotor_layout)")
+            self.time_up = _per_rotor(time_up, n, "motor_time_constant")
+            self.time_down = _per_rotor(time_down if time_down is not None else time_up, n, "motor_time_constant_down")
+            self.k_f = np.array([r.thrust_coefficient for r in self.rotors])
+            self.w_max = np.array([r.max_rotor_speed for r in self.rotors])
+            self.wrench_matrix = rotor_wrench_matrix(self.rotors)  # per unit thrust, moment = coefficient x thrust
+            self.w = None  # rotor speeds, rad/s: set by the first command
+        self.drag_B = None if drag_B is None or not np.any(drag_B) else np.asarray(drag_B, dtype=float)
+        self._tau = None
+
+    @classmethod
+    def for_scenario(cls, scenario, robot, rotors) -> "PlantEffects | None":
+        """The scenario's (and the URDF's) effects, or None when there are none."""
+        plant = scenario.plant or {}
+        up, down = plant.get("motor_time_constant"), plant.get("motor_time_constant_down")
+        if up is None and rotors and robot.rotors and tuple(rotors) == tuple(robot.rotors):
+            up_urdf, down_urdf = urdf_time_constants(robot.urdf_path, rotors)
+            up, down = up_urdf, down if down is not None else down_urdf
+        drag = plant.get("drag_B")
+        if up is None and drag is None:
+            return None
+        return cls(rotors, up, down, drag)
+
+    @property
+    def rotor_speeds(self) -> np.ndarray | None:
+        """The rotors' current speeds, rad/s (None before the first command or without motors)."""
+        return None if not self.motors or self.w is None else self.w.copy()
+
+    def apply(self, tau: np.ndarray, rotor_thrusts: np.ndarray, v: np.ndarray, dt: float) -> np.ndarray:
+        """The generalized force (nv,) the plant receives over the next step of ``dt`` s.
+
+        tau : the stack's (nv,); rotor_thrusts : its rotor thrusts (n,) N; v : the
+        plant's velocity (nv,), base twist in B.
+        """
+        if self._tau is None:
+            self._tau = np.array(tau, dtype=float)
+        out = self._tau
+        out[:] = tau
+        if self.motors:
+            f_cmd = np.clip(np.asarray(rotor_thrusts, dtype=float), 0.0, None)
+            w_cmd = np.minimum(np.sqrt(f_cmd / self.k_f), self.w_max)
+            if self.w is None:
+                self.w = w_cmd.copy()
+            tau_i = np.where(w_cmd > self.w, self.time_up, self.time_down)
+            self.w = w_cmd + (self.w - w_cmd) * np.exp(-dt / tau_i)
+            out[:6] = self.wrench_matrix @ (self.k_f * self.w**2)
+        if self.drag_B is not None:
+            out[:3] -= self.drag_B * v[:3]
+        return out
+
+
+def _per_rotor(values, n: int, name: str) -> np.ndarray:
+    array = np.asarray(values, dtype=float).reshape(-1)
+    if array.size == 1:
+        array = np.full(n, array[0])
+    if array.size != n:
+        raise ConfigError(f"plant.{name} has {array.size} entries, the vehicle has {n} rotors")
+    return array
