@@ -5,6 +5,10 @@
 Configurations: the thesis controller (eqs 3.5-3.6, observers compensated); SE(3)
 without compensation; SE(3) with the observers' estimates; SE(3) with the model's
 exact arm reaction (an oracle, for comparison: no real vehicle has it).
+
+A second table flies SE(3) + observers with the plant effects of
+:mod:`aerialmanip.sim.plant_effects` (motor lag, body drag) that the stack does not
+model: what they cost.
 """
 
 from __future__ import annotations
@@ -26,6 +30,47 @@ CONFIGURATIONS = (
     ("se3", "observer", "SE(3) + observers"),
     ("se3", "model", "SE(3) + model feed-forward (oracle)"),
 )
+
+PLANT_SCENARIOS = ("arm-sweep", "figure8-grasp")
+PLANT_VARIANTS = (
+    ("ideal rotors, no drag", None),
+    ("motors 12.5 / 25 ms (PX4 SITL's iris)", {"motor_time_constant": 0.0125, "motor_time_constant_down": 0.025}),
+    ("motors 50 ms", {"motor_time_constant": 0.05}),
+    ("drag 0.3 / 0.3 / 0.5 N s/m", {"drag_B": [0.3, 0.3, 0.5]}),
+    ("motors 12.5 / 25 ms + drag", {"motor_time_constant": 0.0125, "motor_time_constant_down": 0.025, "drag_B": [0.3, 0.3, 0.5]}),
+)
+
+
+def run_plant_effects(duration: float | None = None, names=PLANT_SCENARIOS) -> dict:
+    """{scenario: {variant: summary}} for SE(3) + observers with each plant variant."""
+    runs: dict = {}
+    for name in names:
+        runs[name] = {}
+        for label, plant in PLANT_VARIANTS:
+            scenario = scenarios.get(name).replace(controller="se3", compensation="observer", plant=plant)
+            if duration is not None:
+                scenario = scenario.replace(duration=min(duration, scenario.duration))
+            summary = summarize(Simulator(scenario).run())
+            runs[name][label] = summary
+            print(f"{name:14s} {label:38s} position RMSE {summary['position_rmse_m'] * 100:7.3f} cm", flush=True)
+    return runs
+
+
+def plant_table(runs: dict) -> str:
+    header = (
+        "| scenario, SE(3) + observers | plant | position RMSE (cm) | max position error (cm) | attitude error RMSE (deg) "
+        "| force observer RMSE (m/s^2) | torque observer RMSE (rad/s^2) | peak rotor thrust (N) | time saturated (%) |"
+    )
+    lines = [header, "|" + "---|" * 9]
+    for name, by_label in runs.items():
+        for label, s in by_label.items():
+            lines.append(
+                f"| {name}, SE(3) + observers | {label} | {_cell(s, 'position_rmse_m', 100)} "
+                f"| {_cell(s, 'position_max_error_m', 100)} | {_cell(s, 'attitude_error_rmse_deg')} "
+                f"| {_cell(s, 'force_observer_rmse_m_s2')} | {_cell(s, 'torque_observer_rmse_rad_s2')} "
+                f"| {_cell(s, 'peak_rotor_thrust_N')} | {_cell(s, 'rotor_saturation_fraction', 100, '{:.1f}')} |"
+            )
+    return "\n".join(lines)
 
 
 def run_all(duration: float | None = None, names=SCENARIOS) -> dict:
@@ -70,7 +115,7 @@ def table(runs: dict) -> str:
     return "\n".join(lines)
 
 
-def write_report(runs: dict, doc: Path, images: Path, wall: float) -> list[Path]:
+def write_report(runs: dict, doc: Path, images: Path, wall: float, plant_runs: dict | None = None) -> list[Path]:
     from aerialmanip.plots import fig_position_error_comparison
 
     images.mkdir(parents=True, exist_ok=True)
@@ -102,10 +147,23 @@ def write_report(runs: dict, doc: Path, images: Path, wall: float) -> list[Path]
         "start turned by w_ref). Under SE(3), thesis-4.2's angular-velocity reference is not used: SE(3) holds "
         "the position instead of rotating. The model feed-forward is an oracle (the arm's true reaction from RNEA), "
         "shown to bound what compensation can achieve.\n\n"
-        + goal + "\n" + table(runs) + "\n\n## Position error over time\n\n" + "\n".join(figure_lines)
+        + goal + "\n" + table(runs) + "\n\n" + _plant_section(plant_runs)
+        + "## Position error over time\n\n" + "\n".join(figure_lines)
     )
     written.append(doc)
     return written
+
+
+def _plant_section(plant_runs: dict | None) -> str:
+    if not plant_runs:
+        return ""
+    return (
+        "## What motor lag and drag cost\n\n"
+        "The stack assumes ideal rotors and still air; here the plant has first-order motors (thrust from rotor "
+        "speed, which follows its command with the time constants shown: up / down) or linear body drag, or both "
+        "(`[plant]` in a scenario, docs/scenarios.md). The observers see both as disturbance: their errors "
+        "against the arm's reaction grow by what they absorb.\n\n" + plant_table(plant_runs) + "\n\n"
+    )
 
 
 def _relative(path: Path, base: Path) -> str:
@@ -124,7 +182,8 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     started = time.perf_counter()
     runs = run_all(args.duration, args.scenarios)
-    for path in write_report(runs, args.doc, args.images, time.perf_counter() - started):
+    plant_runs = run_plant_effects(args.duration, [name for name in PLANT_SCENARIOS if name in args.scenarios])
+    for path in write_report(runs, args.doc, args.images, time.perf_counter() - started, plant_runs):
         print(f"wrote {path}")
     return 0
 

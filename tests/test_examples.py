@@ -23,5 +23,7 @@ def test_ablation_writes_its_table_and_figures(tmp_path):
     rows = [line for line in text.splitlines() if line.startswith("| arm-sweep |")]
     assert len(rows) == 4 and any("model feed-forward (oracle)" in row for row in rows)
     assert "**arm-sweep goal**" in text
+    plant_rows = [line for line in text.splitlines() if line.startswith("| arm-sweep, SE(3) + observers |")]
+    assert len(plant_rows) == len(ablation.PLANT_VARIANTS) and any("motors 50 ms" in row for row in plant_rows)
     assert (images / "results_arm-sweep.png").stat().st_size > 10_000
     assert "images/results_arm-sweep.png" in text
