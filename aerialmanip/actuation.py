@@ -243,6 +243,7 @@ def layout_x(
     Order: 0 front-right ccw, 1 back-left ccw, 2 front-left cw, 3 back-right cw
     (x forward, y left).  ``frame_id`` is -1: the rotors are not URDF frames.
     """
+    _check_layout("layout_x", arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed)
     d = arm_length / math.sqrt(2.0)
     placements = (((d, -d), 1), ((-d, d), 1), ((d, d), -1), ((-d, -d), -1))
     return _layout("layout_x", placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix)
@@ -254,6 +255,7 @@ def layout_plus(arm_length: float, height: float = 0.0, thrust_coefficient: floa
 
     Order: 0 right ccw, 1 left ccw, 2 front cw, 3 back cw (x forward, y left).
     """
+    _check_layout("layout_plus", arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed)
     L = arm_length
     placements = (((0.0, -L), 1), ((0.0, L), 1), ((L, 0.0), -1), ((-L, 0.0), -1))
     return _layout("layout_plus", placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix)
@@ -266,6 +268,7 @@ def layout_hexarotor(arm_length: float, height: float = 0.0, thrust_coefficient:
     Order: counter-clockwise seen from above starting at the front-right arm
     (azimuth -30 deg), spins alternating ccw, cw, ... (not PX4's motor numbering).
     """
+    _check_layout("layout_hexarotor", arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed)
     placements = tuple(
         ((arm_length * math.cos(math.radians(-30.0 + 60.0 * k)), arm_length * math.sin(math.radians(-30.0 + 60.0 * k))),
          1 if k % 2 == 0 else -1)
@@ -274,8 +277,7 @@ def layout_hexarotor(arm_length: float, height: float = 0.0, thrust_coefficient:
     return _layout("layout_hexarotor", placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix)
 
 
-def _layout(owner, placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix):
-    """Rotors at ``placements`` ((x, y), spin) in the plane ``height`` above the base, thrust along +z."""
+def _check_layout(owner, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed) -> None:
     for name, value in (
         ("arm_length", arm_length),
         ("thrust_coefficient", thrust_coefficient),
@@ -284,8 +286,12 @@ def _layout(owner, placements, arm_length, height, thrust_coefficient, moment_co
     ):
         if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
             raise ConfigError(f"{owner}: {name} must be positive and finite, got {value!r}")
-    if not (isinstance(height, (int, float)) and math.isfinite(height)):
+    if not (isinstance(height, (int, float)) and not isinstance(height, bool) and math.isfinite(height)):
         raise ConfigError(f"{owner}: height must be finite (m), got {height!r}")
+
+
+def _layout(owner, placements, arm_length, height, thrust_coefficient, moment_coefficient, max_rotor_speed, prefix):
+    """Rotors at ``placements`` ((x, y), spin) in the plane ``height`` above the base, thrust along +z."""
     rotors = []
     for index, ((x, y), spin) in enumerate(placements):
         p_B = np.array([x, y, float(height)])

@@ -160,7 +160,7 @@ class JointTimelines:
     def __post_init__(self):
         for key, profile in self.joints:
             if profile.dim != 1:
-                raise ConfigError(f"arm joint '{key}': its profile has {profile.dim} components, expected 1")
+                raise ConfigError(f"references.arm: joint '{key}': its profile has {profile.dim} components, expected 1")
 
     def bind(self, joint_names) -> "BoundJointTimelines":
         """The per-joint profiles as one profile over the robot's arm joints ``joint_names``."""

@@ -4,6 +4,7 @@ relative paths, rotor layouts).  Each run is one or two simulated seconds."""
 from __future__ import annotations
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -155,3 +156,30 @@ def test_a_bad_rotor_layout_is_refused(layout, message):
 def test_urdf_layout_needs_rotor_blocks(borinot):
     with pytest.raises(ConfigError, match="declares no rotor blocks"):
         plant_rotors({"type": "urdf"}, borinot)
+
+
+BASE = 'name = "b"\nduration = 1.0\n[initial]\np_WB = [0.0, 0.0, 1.0]\n[references.position]\ntype = "constant"\nvalues = [0.0, 0.0, 1.0]\n'
+
+
+@pytest.mark.parametrize("extra, message", [
+    ('[references.arm.arm_joint_1]\ntype = "constant"\nvalues = [0.1, 0.2]', "joint 'arm_joint_1': its profile has 2 components"),
+    ('[references.arm]\narm_joint_1 = 3', "joint 'arm_joint_1': expected a table with a 'type'"),
+    ('[references.arm.arm_joint_1]\ntype = "waypoints"\ninitial = [0.0]\ntransitions = [[0, 1, [1.0]]]\nblend = 7',
+     "joint 'arm_joint_1': unknown blend 7"),
+    ('[references.arm.0]\ntype = "tabulated"\ntimes = [0, 1, 1]\nvalues = [0, 1, 2]', "joint '0': .*times must increase strictly"),
+    ('[references.arm.0]\ntype = "tabulated"\nfile = "missing.csv"', "joint '0': no such table file"),
+    ('[references.arm]', "give a profile"),
+    ('[observer_initial]\nF_hat_W = [1, 2]', "field 'observer_initial': observer_initial.F_hat_W must be 3 finite numbers"),
+    ('[plant]\ndrag_B = "lots"', "field 'plant': plant.drag_B must be a number"),
+    ('[gains.se3]\nk_x = -1', "field 'gains': gains.se3.k_x"),
+    ('[rotor_layout]\ntype = "octo"', "field 'rotor_layout': rotor_layout type 'octo'"),
+    ('[rotor_layout]\ntype = "x"\narm_length = "long"', "field 'rotor_layout': rotor_layout: layout_x: arm_length must be positive"),
+])
+def test_a_bad_new_field_is_refused_with_file_and_field(tmp_path, capsys, extra, message):
+    path = tmp_path / "bad.toml"
+    path.write_text(BASE + extra + "\n")
+    assert main(["simulate", str(path), "--out", str(tmp_path / "out"), "--no-plots", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and str(path) in err[0], err
+    assert re.search(message, err[0]), err[0]
+    assert not (tmp_path / "out").exists()

@@ -181,10 +181,9 @@ def _scenario(data: dict, locate: _Locator) -> Scenario:
 
 
 def _field_named_in(message: str, data: dict) -> str | None:
-    for field in data:
-        if field in message:
-            return field
-    return None
+    # The longest name that the message mentions ('observer_initial', not 'initial').
+    named = [field for field in data if field in message]
+    return max(named, key=len) if named else None
 
 
 def _table(cls, name: str, values, locate: _Locator):
@@ -232,7 +231,7 @@ def _joint_timelines(table: dict, folder: Path) -> JointTimelines:
         try:
             joints.append((key, profile_from_dict(profile, where="joint", base_dir=folder)))
         except ConfigError as error:
-            raise ConfigError(f"references.arm: joint '{key}': {str(error).split(': ', 1)[-1]}") from None
+            raise ConfigError(f"references.arm: joint '{key}': {str(error).removeprefix('joint: ')}") from None
     return JointTimelines(tuple(joints))
 
 

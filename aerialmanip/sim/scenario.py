@@ -14,9 +14,9 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..stack import registry
-from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
 from ..stack.gains import check_gains
+from ..stack.stacks import StackConfig, rotors_from_layout
 from .observer_start import check_observer_initial
 from .plant_effects import check_plant
 
@@ -220,6 +220,8 @@ class Scenario:
         object.__setattr__(self, "observer_initial", check_observer_initial(self.observer_initial))
         object.__setattr__(self, "gains", check_gains(self.gains))
         object.__setattr__(self, "plant", check_plant(self.plant))
+        if self.rotor_layout and self.rotor_layout.get("type", "x") != "urdf":
+            rotors_from_layout(self.rotor_layout)  # checked now, though the robot decides whether it is flown
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")

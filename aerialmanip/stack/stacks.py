@@ -127,7 +127,7 @@ def rotors_from_layout(layout: dict):
         options["max_rotor_speed"] = math.sqrt(max_thrust / coefficient)
     try:
         return LAYOUTS[kind](**options)
-    except TypeError as error:
+    except (TypeError, ConfigError) as error:
         raise ConfigError(f"rotor_layout: {error}") from None
 
 
