@@ -145,8 +145,11 @@ class PlantEffects:
         self._tau = None
 
     @classmethod
-    def for_scenario(cls, scenario, robot, rotors) -> "PlantEffects | None":
-        """The scenario's (and the URDF's) effects, or None when there are none."""
+    def for_scenario(cls, scenario, robot, rotors, n_commands: int | None = None) -> "PlantEffects | None":
+        """The scenario's (and the URDF's) effects, or None when there are none.
+
+        n_commands : the number of rotor thrusts the stack commands (must match ``rotors``
+        when motors are simulated)."""
         plant = scenario.plant or {}
         up, down = plant.get("motor_time_constant"), plant.get("motor_time_constant_down")
         if up is None and rotors and robot.rotors and tuple(rotors) == tuple(robot.rotors):
@@ -155,7 +158,14 @@ class PlantEffects:
         drag = plant.get("drag_B")
         if up is None and drag is None:
             return None
+        if up is not None and n_commands is not None and n_commands != len(rotors):
+            raise ConfigError(f"plant: the stack commands {n_commands} rotors, the vehicle has {len(rotors)}")
         return cls(rotors, up, down, drag)
+
+    @property
+    def last_tau(self) -> np.ndarray | None:
+        """The generalized force (nv,) last handed to the plant (None before the first step)."""
+        return self._tau
 
     @property
     def rotor_speeds(self) -> np.ndarray | None:

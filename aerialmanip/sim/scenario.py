@@ -112,7 +112,8 @@ class References:
     """What the controllers track.
 
     position : Profile (3,) p_ref_W, m.  arm : Profile (n,) q_arm_ref, rad (None: hold
-    zero).  angular_velocity : Profile (3,) w_ref_B, rad/s, for the thesis's
+    zero), or :class:`~aerialmanip.timelines.JointTimelines` (one profile per joint,
+    by URDF name or index, bound to the robot by the simulator).  angular_velocity : Profile (3,) w_ref_B, rad/s, for the thesis's
     angular-velocity controller (None: zero).  yaw : Profile (1,) heading, rad, for SE(3).
     """
 

@@ -83,7 +83,8 @@ class Simulator:
             stack = make_stack(scenario.stack_config(), self.robot, oracle=self._true_disturbance)
         self.stack = stack
         # Plant effects (issue 11): motor lag and body drag between the stack's output and the plant; None: ideal.
-        self.plant_effects = PlantEffects.for_scenario(scenario, self.robot, plant_rotors(scenario.rotor_layout, self.robot))
+        self.plant_effects = PlantEffects.for_scenario(
+            scenario, self.robot, plant_rotors(scenario.rotor_layout, self.robot), n_commands=self.stack.n_rotors)
         self._rotor_command = np.zeros(self.stack.n_rotors)
         self.references = references if references is not None else ScenarioReferences(
             scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names)
@@ -256,7 +257,8 @@ class Simulator:
 
     def _record_final_sample(self) -> None:
         f_ext = self._external_wrench(self.t, self.q)
-        args = (self.model, self.data, self.q, self.v, self.tau) + (() if f_ext is None else (f_ext,))
+        tau = self.tau if self.plant_effects is None or self.plant_effects.last_tau is None else self.plant_effects.last_tau
+        args = (self.model, self.data, self.q, self.v, tau) + (() if f_ext is None else (f_ext,))
         self._record(self.t, pin.aba(*args))
 
     # -- results --------------------------------------------------------------------------------
