@@ -123,3 +123,29 @@ def test_a_csv_with_a_bad_row_names_its_line(tmp_path):
     (tmp_path / "bad.csv").write_text("t, q\n0, 0\n1, oops\n")
     with pytest.raises(ConfigError, match=r"bad.csv:3: not a row of numbers"):
         tabulated_from_dict({"type": "tabulated", "file": "bad.csv"}, "references.arm", base_dir=tmp_path)
+
+
+def test_under_se3_a_tabulated_position_keeps_the_attitude_reference_continuous_and_a_cosine_does_not():
+    # SE(3) turns the reference's acceleration into the attitude reference: a profile
+    # whose acceleration jumps (cosine, at its ends) makes the attitude error jump within
+    # one control tick; the tabulated spline (continuous to snap inside, to jerk at its
+    # ends) and the septic blend do not.  Measured largest step per 1 ms tick:
+    # cosine 0.83 deg, tabulated 0.0031 deg, septic 0.00013 deg.
+    from aerialmanip.sim import InitialState, References, Scenario, SimConfig
+    from aerialmanip.sim.simulator import Simulator
+
+    times = np.linspace(0.0, 4.0, 9)
+    x = 0.5 * (1.0 - np.cos(np.pi * times / 4.0))
+    profiles = {
+        "tabulated": Tabulated(times, np.column_stack([x, 0.0 * x, 1.0 + 0.0 * x])),
+        "cosine": Waypoints((0.0, 0.0, 1.0), (Transition(0.0, 4.0, (0.5, 0.0, 1.0)),), blend="cosine"),
+    }
+    steps, errors = {}, {}
+    for name, position in profiles.items():
+        scenario = Scenario(name=name, duration=4.5, controller="se3", initial=InitialState(p_WB=(0.0, 0.0, 1.0)),
+                            references=References(position=position), sim=SimConfig(log_dt=1e-3))
+        result = Simulator(scenario).run()
+        steps[name] = float(np.max(np.abs(np.diff(result.attitude_error_deg))))
+        errors[name] = float(np.max(np.linalg.norm(result.q[:, :3] - result.p_ref_W, axis=1)))
+    assert steps["cosine"] > 0.5 and steps["tabulated"] < 0.02
+    assert errors["tabulated"] < 0.01  # m; measured 2.6 mm
