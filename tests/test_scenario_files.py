@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import re
 import shutil
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -183,3 +184,15 @@ def test_a_bad_new_field_is_refused_with_file_and_field(tmp_path, capsys, extra,
     assert len(err) == 1 and str(path) in err[0], err
     assert re.search(message, err[0]), err[0]
     assert not (tmp_path / "out").exists()
+
+
+def test_the_example_scenario_file_runs_from_anywhere(tmp_path, monkeypatch, capsys):
+    example = Path(__file__).resolve().parent.parent / "examples" / "scenarios" / "arm-routine.toml"
+    monkeypatch.chdir(tmp_path)  # its robot and its table are found relative to the file
+    out = tmp_path / "out"
+    assert main(["simulate", str(example), "--duration", "3", "--out", str(out), "--no-plots", "--quiet"]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    meta = json.loads(json.dumps(load_scenario(example).to_dict()))
+    assert meta["plant"]["motor_time_constant"] == [0.0125] and meta["gains"]["force_observer"]["K_F"] == [36.0] * 3
+    # Measured over the first 3 s: 0.09 cm RMSE, joints within 0.2 deg of their timelines.
+    assert summary["position_rmse_m"] < 0.005 and max(summary["joint_max_error_deg"]) < 1.0
