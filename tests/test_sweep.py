@@ -69,8 +69,8 @@ def test_random_draws_are_seeded_per_vehicle_and_grids_cycle(mixed):
     assert grid == [(0.15, -0.05), (0.15, 0.05), (0.25, -0.05), (0.25, 0.05)]
     vehicles = make_vehicles(mixed)
     assert vehicles[1].scenario["events"][0]["mass"] == mixed.values(1)["events[0].mass"]
-    assert vehicles[1].scenario["gain_overrides"]["se3"]["k_x"][0] == mixed.values(1)["gains.se3.k_x[0]"]
-    assert vehicles[1].scenario["gain_overrides"]["se3"]["k_x"][1] == pytest.approx(22.5)  # the others as in the set
+    assert vehicles[1].scenario["gains"]["se3"]["k_x"][0] == mixed.values(1)["gains.se3.k_x[0]"]
+    assert vehicles[1].scenario["gains"]["se3"]["k_x"][1] == pytest.approx(22.5)  # the others as in the set
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "euler"])

@@ -15,8 +15,11 @@ import numpy as np
 from ..errors import ConfigError
 from ..sensing.params import SensingConfig
 from ..stack import registry
-from ..stack.stacks import StackConfig
 from ..trajectories import Constant, Profile
+from ..stack.gains import check_gains
+from ..stack.stacks import StackConfig, rotors_from_layout
+from .observer_start import check_observer_initial
+from .plant_effects import check_plant
 
 CONTROLLERS = registry.names(registry.CONTROLLERS)
 COMPENSATIONS = registry.names(registry.COMPENSATIONS)
@@ -110,7 +113,8 @@ class References:
     """What the controllers track.
 
     position : Profile (3,) p_ref_W, m.  arm : Profile (n,) q_arm_ref, rad (None: hold
-    zero).  angular_velocity : Profile (3,) w_ref_B, rad/s, for the thesis's
+    zero), or :class:`~aerialmanip.timelines.JointTimelines` (one profile per joint,
+    by URDF name or index, bound to the robot by the simulator).  angular_velocity : Profile (3,) w_ref_B, rad/s, for the thesis's
     angular-velocity controller (None: zero).  yaw : Profile (1,) heading, rad, for SE(3).
     """
 
@@ -178,12 +182,15 @@ class Scenario:
     robot : load() source (None: the shipped vehicle).  controller : 'thesis' or
     'se3'.  compensation : 'none', 'observer' or 'model' (the model's exact arm
     reaction, an oracle for comparison).  gains : a gain-set name ('default' or
-    'table-4.1').  actuator_limits : rotor thrusts in [0, f_max] and joint efforts
+    'table-4.1'), or a table of a set and overrides (:mod:`aerialmanip.stack.gains`).  actuator_limits : rotor thrusts in [0, f_max] and joint efforts
     clipped.  transient : s, excluded from the observer-error summary.
     position_axes : which axes the thesis's thrust controller regulates (its §4.1: z).
     rotor_layout : for robots whose URDF declares no rotors, e.g.
-    ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``.
-    gain_overrides : changes to the gain set, ``{"se3": {"k_x": [30, 30, 22.5]}}``.
+    ``{"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}``
+    (types x, +, hexarotor, urdf; ``replace_urdf = true`` flies it instead of the URDF's).
+    observer_initial : where the observers start ('auto', 'hover', 'zero' or
+    ``{F_hat_W, T_hat_B}``; :mod:`aerialmanip.sim.observer_start`).
+    plant : optional motor lag and body drag (:mod:`aerialmanip.sim.plant_effects`).
     sensing : what the stack reads: the plant's state ('truth', the default) or sensors
     through an estimator (:class:`~aerialmanip.sensing.SensingConfig`, docs/sensing.md).
     """
@@ -197,15 +204,16 @@ class Scenario:
     events: tuple = ()
     controller: str = "thesis"
     compensation: str = "observer"
-    gains: str = "default"
+    gains: str | dict = "default"
     actuator_limits: bool = True
     sim: SimConfig = field(default_factory=SimConfig)
     transient: float = 2.0
     position_axes: tuple[bool, bool, bool] = (False, False, True)
     rotor_layout: dict | None = None
     literal: bool = False
-    gain_overrides: dict | None = None
     sensing: SensingConfig = field(default_factory=SensingConfig)
+    observer_initial: str | dict = "auto"
+    plant: dict | None = None
 
     def __post_init__(self):
         if not self.name:
@@ -214,6 +222,11 @@ class Scenario:
         object.__setattr__(self, "transient", _finite(self.transient, "transient")[0])
         registry.check("controller", registry.CONTROLLERS, self.controller)
         registry.check("compensation", registry.COMPENSATIONS, self.compensation)
+        object.__setattr__(self, "observer_initial", check_observer_initial(self.observer_initial))
+        object.__setattr__(self, "gains", check_gains(self.gains))
+        object.__setattr__(self, "plant", check_plant(self.plant))
+        if self.rotor_layout and self.rotor_layout.get("type", "x") != "urdf":
+            rotors_from_layout(self.rotor_layout)  # checked now, though the robot decides whether it is flown
         for event in self.events:
             if not isinstance(event, (Payload, Gust)):
                 raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
@@ -225,7 +238,6 @@ class Scenario:
         return StackConfig(
             controller=self.controller, compensation=self.compensation, gains=self.gains, control_dt=self.sim.control_dt,
             actuator_limits=self.actuator_limits, position_axes=tuple(self.position_axes), rotor_layout=self.rotor_layout,
-            gain_overrides=self.gain_overrides,
         )
 
     def replace(self, **changes) -> "Scenario":
@@ -250,8 +262,9 @@ class Scenario:
             "transient": self.transient,
             "position_axes": list(self.position_axes),
             "rotor_layout": self.rotor_layout,
-            "gain_overrides": self.gain_overrides,
             "sensing": self.sensing.to_dict(),
+            "observer_initial": self.observer_initial,
+            "plant": self.plant,
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],

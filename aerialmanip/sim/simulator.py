@@ -35,7 +35,10 @@ from ..errors import ConfigError
 from ..stack.compiled import CompiledStack, arm_tick, euler_advance, stack_tick
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
 from ..stack.layout import R_ARM, R_P, pack_reference, reference_size
+from ..stack.stacks import plant_rotors
 from .integrators import make_integrator
+from .observer_start import initial_estimates
+from .plant_effects import PlantEffects
 from .result import ExitStatus, SimResult
 from .references import ScenarioReferences, fill_references
 from .scenario import Gust, Payload, Scenario
@@ -83,7 +86,12 @@ class Simulator:
         if stack is None:
             stack = make_stack(scenario.stack_config(), self.robot, oracle=self._true_disturbance)
         self.stack = stack
-        self.references = references if references is not None else ScenarioReferences(scenario.references, self.robot.n_arm)
+        # Plant effects (issue 11): motor lag and body drag between the stack's output and the plant; None: ideal.
+        self.plant_effects = PlantEffects.for_scenario(
+            scenario, self.robot, plant_rotors(scenario.rotor_layout, self.robot), n_commands=self.stack.n_rotors)
+        self._rotor_command = np.zeros(self.stack.n_rotors)
+        self.references = references if references is not None else ScenarioReferences(
+            scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
         self._gusts = [e for e in scenario.events if isinstance(e, Gust)]
         self._payload_mass = 0.0
@@ -93,10 +101,13 @@ class Simulator:
         self.q, self.v = self._initial_state()
         self.tau = np.zeros(self.model.nv)
         self.sensing = _make_sensing(scenario, self.robot)  # None: the stack reads the truth
-        self.stack.reset(0.0, self._stack_state(0.0, self.q, self.v))
-        self._compiled = isinstance(self.stack, CompiledStack) and self.sensing is None
+        # Observers start at the arm's static reaction when the run starts in hover (observer_start's rule).
+        self.stack.reset(0.0, self._stack_state(0.0, self.q, self.v),
+                         *initial_estimates(scenario, self.robot, self.q, self.v, self.references))
+        # The compiled loop serves the common case: the stack reads the truth and the plant
+        # has no motor lag or drag; then the plant state lives in the stack's workspace.
+        self._compiled = isinstance(self.stack, CompiledStack) and self.sensing is None and self.plant_effects is None
         if self._compiled:
-            # the stack reads the truth: the plant state lives in its workspace, advanced in place
             self.q, self.v, self.tau = self.stack.q, self.stack.v, self.stack.tau
         self.status: ExitStatus | None = None
         self.message = ""
@@ -180,7 +191,10 @@ class Simulator:
                     self.tau = stack.step_arm(t, self._stack_state(t, q, v), self._reference).tau
                 if k >= self._next_payload_step:
                     self._apply_due_payloads(t)
-                q_next, v_next, a = integrate(q, v, self.tau, self._external_wrench(t, q), dt)
+                tau = self.tau
+                if self.plant_effects is not None:  # PLANT EFFECTS HOOK (issue 11): lag and drag, see plant_effects
+                    tau = self.plant_effects.apply(tau, self._rotor_command, v, dt)
+                q_next, v_next, a = integrate(q, v, tau, self._external_wrench(t, q), dt)
                 self._last_a = a
                 if k % log_every == 0:
                     self.q, self.v = q, v
@@ -321,7 +335,8 @@ class Simulator:
     # -- pieces of a step ----------------------------------------------------------------------
     def _control(self, t: float) -> None:
         reference = self.references.sample(t)
-        self.tau = self.stack.step(t, self._stack_state(t, self.q, self.v), reference).tau
+        output = self.stack.step(t, self._stack_state(t, self.q, self.v), reference)
+        self.tau, self._rotor_command = output.tau, output.rotor_thrusts
         self._reference = reference
         self._row = np.zeros(reference_size(self.robot.n_arm))
         pack_reference(reference, self._row)
@@ -383,7 +398,8 @@ class Simulator:
 
     def _record_final_sample(self) -> None:
         f_ext = self._external_wrench(self.t, self.q)
-        args = (self.model, self.data, self.q, self.v, self.tau) + (() if f_ext is None else (f_ext,))
+        tau = self.tau if self.plant_effects is None or self.plant_effects.last_tau is None else self.plant_effects.last_tau
+        args = (self.model, self.data, self.q, self.v, tau) + (() if f_ext is None else (f_ext,))
         self._record(self.t, pin.aba(*args))
 
     # -- results --------------------------------------------------------------------------------
@@ -405,6 +421,7 @@ class Simulator:
             "steps": self.step_index,
             "wall_time": self.wall_time,
             "sensing": self.scenario.sensing.mode,
+            "ticks": _tick_counts(self.stack.output()),
         }
         channels = self._log.channels()
         if self.sensing is not None:
@@ -440,6 +457,12 @@ def gust_wrench_B(gusts, t: float, q: np.ndarray):
         return None
     R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
     return R_WB.T @ np.sum([g.force_W for g in active], axis=0), np.sum([g.torque_B for g in active], axis=0)
+
+
+def _tick_counts(output) -> dict:
+    """The stack's cumulative tick counters (StackOutput), for the summary's saturation fractions."""
+    names = ("control_ticks", "rotor_saturated_ticks", "joint_ticks", "arm_saturated_ticks")
+    return {name: int(getattr(output, name, 0)) for name in names}
 
 
 def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:

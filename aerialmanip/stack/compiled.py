@@ -29,7 +29,7 @@ from ..jit import kernel
 from ..observers import force_observer_params, force_observer_step, torque_observer_params, torque_observer_step
 from . import layout as L
 from .contract import ReferenceSample, StackOutput, VehicleState
-from .gains import gain_set, with_overrides
+from .gains import gain_set
 
 
 # -- rotations on floats (the kernel cannot call Pinocchio; tests hold these to pin's) --------------
@@ -102,6 +102,7 @@ def arm_tick(W, b, ref, ro, g, go):
     joint, limit, _, q, v, tau, _, _ = workspace_offsets(W, b)
     u = tau + 6
     # the law reads joint angles at q + 7 and rates at v + 6 of the same vector W
+    W[b + L.S_JOINT_TICKS] += 1.0
     joint_pd_law(W, joint, n, g, go + 6, W, q + 7, W, v + 6, ref, ro + L.R_ARM, ro + L.R_ARM + n, W, u)
     if W[b + L.P0 + L.P_ARM_LIMITED] != 0.0:
         saturated = clip_joint_torques(W, u, W, limit, n)
@@ -296,7 +297,7 @@ class CompiledStack:
         if robot.n_arm and robot.nq - 7 != robot.n_arm:
             raise ConfigError(f"robot '{robot.name}' has arm joints with nq != nv: only revolute/prismatic joints are supported")
         self.config, self.robot, self.oracle = config, robot, oracle
-        self.gains = with_overrides(gain_set(config.gains, robot), config.gain_overrides)
+        self.gains = gain_set(config.gains, robot)
         self.n_arm, self.nv = robot.n_arm, robot.nv
         actuator = make_actuator(config, robot)
         self.n_rotors = actuator.n
@@ -420,14 +421,9 @@ class CompiledStack:
             F_hat_W=x[f + 3:f + 6], v_hat_W=x[f:f + 3], T_hat_B=x[o + 3:o + 6], w_hat_B=x[o:o + 3],
             w_ref_B=x[L.S_W_REF:L.S_W_REF + 3], attitude_error_deg=float(x[L.S_ATT_ERR]),
             rotor_saturated=bool(x[L.S_ROTOR_SAT]), arm_saturated=bool(x[L.S_ARM_SAT]),
+            control_ticks=int(x[L.S_TICKS]), rotor_saturated_ticks=int(x[L.S_ROTOR_SAT_TICKS]),
+            joint_ticks=int(x[L.S_JOINT_TICKS]), arm_saturated_ticks=int(x[L.S_ARM_SAT_TICKS]),
         )
-
-    @property
-    def counters(self) -> dict:
-        """Control ticks since reset, and how many of them saturated a rotor or a joint."""
-        x = self.W
-        return {"control_ticks": int(x[L.S_TICKS]), "rotor_saturated_ticks": int(x[L.S_ROTOR_SAT_TICKS]),
-                "arm_saturated_ticks": int(x[L.S_ARM_SAT_TICKS])}
 
 
 def _vector3(value) -> np.ndarray:

@@ -51,6 +51,7 @@ STATE = Layout((
     ("control_ticks", 1),                    # counters since reset
     ("rotor_saturated_ticks", 1),
     ("arm_saturated_ticks", 1),
+    ("joint_ticks", 1),                      # joint-loop ticks (control ticks included)
 ))
 S_FORCE = STATE.offset("force_observer")
 S_TORQUE_OBS = STATE.offset("torque_observer")
@@ -67,6 +68,7 @@ S_SE3 = STATE.offset("se3")
 S_TICKS = STATE.offset("control_ticks")
 S_ROTOR_SAT_TICKS = STATE.offset("rotor_saturated_ticks")
 S_ARM_SAT_TICKS = STATE.offset("arm_saturated_ticks")
+S_JOINT_TICKS = STATE.offset("joint_ticks")
 
 PARAMS = Layout((
     ("control_dt", 1),        # s

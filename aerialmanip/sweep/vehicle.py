@@ -156,15 +156,18 @@ def _set_path(data: dict, path: str, value: float, sweep: str) -> None:
 
 
 def _set_gain(data: dict, base: Scenario, path: str, value: float) -> None:
-    """``gains.<group>.<field>[i]``: one number of the scenario's gain set, as gain_overrides."""
+    """``gains.<group>.<field>[i]``: one number of the scenario's gain set, as an override in
+    the scenario's gains table (``{"set": name, group: {field: value}}``)."""
     steps = _steps(path)
     if len(steps) not in (3, 4) or not isinstance(steps[1], str) or not isinstance(steps[2], str):
         raise ConfigError(f"parameter path '{path}': gains are 'gains.<group>.<field>' or 'gains.<group>.<field>[i]'")
     group, name = steps[1], steps[2]
-    overrides = data.setdefault("gain_overrides", {})
+    overrides = data.get("gains")
+    if not isinstance(overrides, dict):
+        overrides = data["gains"] = {"set": overrides or "default"}
     current = overrides.get(group, {}).get(name)
     if current is None:
-        gains = _gain_table(base.gains, base.robot, json.dumps(base.gain_overrides))
+        gains = _gain_table(json.dumps(base.gains), base.robot)
         if group not in gains or not isinstance(gains[group], dict) or name not in gains[group]:
             raise ConfigError(f"parameter path '{path}': the gain set has no gain '{group}.{name}'")
         current = copy.deepcopy(gains[group][name])
@@ -178,12 +181,12 @@ def _set_gain(data: dict, base: Scenario, path: str, value: float) -> None:
 
 
 @functools.lru_cache(maxsize=8)
-def _gain_table(gains: str, robot: str | None, overrides_json: str) -> dict:
-    """The scenario's gain set as a table (loaded once per sweep, not once per vehicle)."""
+def _gain_table(gains_json: str, robot: str | None) -> dict:
+    """The scenario's gains (a set's name or a table) as a full table (loaded once per sweep)."""
     from ..robot import load
-    from ..stack.gains import gain_set, with_overrides
+    from ..stack.gains import gain_set
 
-    return with_overrides(gain_set(gains, load(robot)), json.loads(overrides_json)).to_dict()
+    return gain_set(json.loads(gains_json), load(robot)).to_dict()
 
 
 def _urdf_text(source) -> str:
