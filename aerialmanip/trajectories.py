@@ -166,7 +166,11 @@ class Waypoints(Profile):
             inside = (times >= start) & (times < end)
             if np.any(inside):
                 tau = (times[inside] - start) / (end - start)
-                blend = np.array(_septic_blend(tau)).T * self._time_scales[index]  # (m, 5), as derivatives()
+                if self._shape is _septic_blend:  # polynomial: vectorises to the same numbers
+                    shape = np.array(_septic_blend(tau)).T
+                else:  # math.sin/cos inside: per sample, as derivatives() does
+                    shape = np.array([self._shape(float(x)) for x in tau])
+                blend = shape * self._time_scales[index]  # (m, 5), as derivatives()
                 out[inside] = blend[:, :, None] * delta
                 out[inside, 0] += origin
         return out

@@ -40,8 +40,8 @@ def test_overrides_replace_only_the_named_gains(robot):
 def test_the_stack_flies_with_the_overridden_gains(robot):
     scenario = load_scenario("arm-sweep").replace(duration=0.2, gains={"set": "table-4.1", "se3": {"k_x": 30.0}})
     simulator = Simulator(scenario, robot=robot)
-    assert simulator.stack.force_observer.gains.K_F == (2.0,) * 3  # Table 4.1's
-    assert simulator.stack.controller.gains.k_x == (30.0,) * 3
+    assert simulator.stack.gains.force_observer.K_F == (2.0,) * 3  # Table 4.1's
+    assert simulator.stack.gains.se3.k_x == (30.0,) * 3
     result = simulator.run()
     assert result.meta["gains"]["se3"]["k_x"] == [30.0] * 3
     assert result.meta["gains"]["observer_integrator"] == "explicit"

@@ -16,14 +16,14 @@ ROOT = Path(__file__).resolve().parents[1] / "aerialmanip"
 
 # (layer rank, module prefixes): a module belongs to the first rank whose prefix matches.
 LAYERS = (
-    (0, ("errors", "params", "jit", "frames", "trajectories", "validation", "urdf")),
+    (0, ("errors", "params", "jit", "frames", "trajectories", "timelines", "validation", "urdf")),
     (1, ("model",)),
     (2, ("dynamics", "robot", "newton_euler", "sensing")),
     (3, ("observers", "control", "actuation")),
     (4, ("stack",)),
     (5, ("sim", "scenarios")),
     (6, ("live", "viz", "viz_html", "plots", "sweep", "runner")),
-    (7, ("cli",)),
+    (7, ("console", "cli")),  # the console is a front end over live and viz, as the command line is
 )
 NEVER = {("observers", "control"), ("control", "observers")}
 
@@ -75,7 +75,7 @@ def _violations(module: str, path: Path, source: str | None = None) -> list[str]
     rank, found = _rank(module), []
     for target in _imports(module, path, source):
         target_rank = _rank(target)
-        if target_rank is None:
+        if target_rank is None or rank is None:
             continue  # the package root (__version__) and names re-exported there
         if target_rank > rank:
             found.append(f"{module} (layer {rank}) imports {target} (layer {target_rank})")

@@ -99,3 +99,9 @@ def test_vectorised_profiles_give_exactly_the_scalar_numbers():
         for row, t in zip(expected, times):
             pack_reference(source.sample(float(t)), row)
         np.testing.assert_array_equal(rows, expected, err_msg=name)
+    for blend in ("septic", "cosine", "minimum_jerk"):  # every blend, inside and after its move
+        from aerialmanip.trajectories import Transition, Waypoints
+
+        profile = Waypoints((0.0, 1.0), (Transition(0.5, 1.5, (1.0, -2.0)), Transition(2.0, 2.0, (0.0, 0.0))), blend=blend)
+        times = np.linspace(0.0, 3.0, 301)
+        np.testing.assert_array_equal(profile.derivatives_many(times), np.array([profile.derivatives(t) for t in times]))

@@ -21,7 +21,7 @@ import math
 from ..errors import AerialManipError
 from .vehicle import Vehicle
 
-TIMING_KEYS = ("wall_time_s", "steps_per_second")
+TIMING_KEYS = ("wall_time_s", "steps_per_second", "real_time_factor")
 ENGINES = ("batch", "serial")
 
 
