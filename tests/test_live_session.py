@@ -131,3 +131,13 @@ def test_paced_session_in_its_own_process_streams_state_and_saves_on_sigterm(tmp
     result = SimResult.load(tmp_path / "live" / "result.npz")
     assert result.q[-1, 2] > start_z + 0.05
     assert json.loads((tmp_path / "live" / "commands.json").read_text())[0]["client"] == "script:1"
+
+
+def test_a_session_that_cannot_start_says_why_in_one_line(tmp_path):
+    from aerialmanip.errors import AerialManipError
+
+    session = LiveSession(record=tmp_path / "never", robot=str(tmp_path / "missing.urdf"), quiet=True)
+    with pytest.raises(AerialManipError, match="the session could not start: .*missing.urdf") as error:
+        session.start()
+    assert "\n" not in str(error.value)
+    assert session.stop(timeout=5) is None and not session.alive

@@ -162,5 +162,8 @@ def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip
     page.evaluate("window.__xr.controllers.right.updateButtonValue('squeeze', 0)")
     page.evaluate("window.aerialmanipConsole.xr.session.end()")
     page.wait_for_function("window.aerialmanipConsole.state.mode === 'failsafe'", timeout=WAIT_MS)
+    failed_at = state(page)["t"]
+    page.wait_for_function(f"window.aerialmanipConsole.state.t > {failed_at + 1.0}", timeout=WAIT_MS)
+    assert state(page)["mode"] == "failsafe"  # the idle page does not resume by itself: zeros are not fresh input
     page.close()
     assert errors == []

@@ -496,13 +496,16 @@ class LiveSession:
         """Wait for the session to end by itself (or be stopped) and save."""
         if self._process is None:
             return self.saved
-        if self.saved is None:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.saved is None and (deadline is None or time.monotonic() < deadline):
             try:
-                event = self._events.get(timeout=timeout)
-                if event.get("type") == "saved":
-                    self.saved = event
+                event = self._events.get(timeout=0.5)
             except queue.Empty:
-                pass
+                if not self._process.is_alive():
+                    break  # it ended without saving (it never started, or it was killed)
+                continue
+            if event.get("type") == "saved":
+                self.saved = event
         self._process.join(10.0)
         if self._process.is_alive():
             self.kill()

@@ -112,7 +112,7 @@
   window.addEventListener("keydown", function (event) {
     var key = event.key.toLowerCase();
     consoleState.keys.shift = event.shiftKey;
-    if (key === " ") { send({ type: "hold" }); event.preventDefault(); return; }
+    if (key === " ") { stopSending(); send({ type: "hold" }); event.preventDefault(); return; }
     if (key === "t") { send({ type: "takeover" }); return; }
     if (KEYS[key]) consoleState.keys[key] = true;
   });
@@ -154,7 +154,7 @@
       var axes = { x: -dead(pad.axes[3]), y: -dead(pad.axes[2]), z: -dead(pad.axes[1]), yaw: -dead(pad.axes[0]),
                    j1: buttonValue(pad, 5) - buttonValue(pad, 4), j2: buttonValue(pad, 7) - buttonValue(pad, 6) };
       edge(pad, 0, function () { send({ type: "takeover" }); });
-      edge(pad, 1, function () { send({ type: "hold" }); });
+      edge(pad, 1, function () { stopSending(); send({ type: "hold" }); });
       var any = false;
       for (var a in axes) if (Math.abs(axes[a]) > 0) any = true;
       return any ? axes : null;
@@ -176,17 +176,25 @@
       arm_rate: [axes.j1 * SPEED.joint, axes.j2 * SPEED.joint]
     };
   }
-  function flying() { return consoleState.operator && consoleState.operator === consoleState.client; }
+  // While this page flies, it keeps sending (zeros when idle, like an RC transmitter), so the vehicle stays in
+  // "flying". After a hold or a failsafe it sends nothing until there is input again: zeros are not fresh input.
+  function flying() {
+    return consoleState.operator && consoleState.operator === consoleState.client && !consoleState.stopped
+      && consoleState.state && consoleState.state.mode === "flying";
+  }
+  function stopSending() { consoleState.stopped = true; }
   function tick() {
     if (document.hidden) return;   // a hidden page sends nothing: the session fails safe
     var xr = consoleState.xr;
     if (xr.session) {
       var xrAxes = xrInput();
+      if (xrAxes || (xr.gripping && xr.target)) consoleState.stopped = false;
       if (xr.gripping && xr.target) { send({ type: "ee_target", p_W: xr.target, source: "xr" }); return; }
       if (xrAxes || flying()) { send(commandOf(xrAxes || { x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 }, "xr")); }
       return;
     }
     var keyboard = keyboardAxes(), pad = gamepadAxes();
+    if (keyboard || pad) consoleState.stopped = false;
     if (keyboard) send(commandOf(keyboard, "keyboard"));
     else if (pad) send(commandOf(pad, "gamepad"));
     else if (flying()) send(commandOf({ x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 }, consoleState.lastSource || "keyboard"));
@@ -267,6 +275,7 @@
     });
     session.addEventListener("end", function () {
       // The XR session ending is a failsafe: the vehicle holds (PX4-like).
+      stopSending();
       send({ type: "failsafe", reason: "XR session ended" });
       renderer.setAnimationLoop(null);
       xr.session = null; xrFrame = null; xr.gripping = false; xr.gripOrigin = null; xr.target = null;
