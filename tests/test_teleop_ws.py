@@ -248,3 +248,17 @@ def test_scene_feed_sends_the_whole_scene_then_updates(console):
     length = struct.unpack_from("<I", update)[0]
     command = umsgpack.unpackb(update[4:4 + length])
     assert command["type"] in ("set_transform", "set_property", "set_object")
+
+
+def test_host_policy_answers_loopback_and_what_host_gave_never_other_names():
+    from aerialmanip.console.server import HostPolicy, host_of
+
+    loopback = HostPolicy("127.0.0.1")
+    assert all(loopback(host_of(h)) for h in ("localhost:8765", "127.0.0.1:8765", "[::1]:8765", "LOCALHOST"))
+    assert not any(loopback(host_of(h)) for h in ("evil.example", "192.168.1.5:8765", "localhost.evil.example", None))
+    assert not loopback(host_of("http://127.0.0.1.evil.example:8765"))
+    wildcard = HostPolicy("0.0.0.0")
+    assert wildcard(host_of("192.168.1.5:8765")) and wildcard(host_of("[fe80::1]:8765"))
+    assert not wildcard(host_of("evil.example:8765"))
+    named = HostPolicy("10.0.0.7")
+    assert named(host_of("10.0.0.7:8765")) and not named(host_of("10.0.0.8:8765"))

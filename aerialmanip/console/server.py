@@ -25,9 +25,11 @@ from __future__ import annotations
 
 import asyncio
 import http
+import ipaddress
 import itertools
 import json
 import queue
+import socket
 import threading
 import time
 from pathlib import Path
@@ -144,6 +146,37 @@ def host_of(header: str | None) -> str | None:
     return text.rsplit(":", 1)[0] if text.count(":") == 1 else text
 
 
+class HostPolicy:
+    """Which Host (and Origin) names a server bound to ``bind`` answers to.
+
+    Always the loopback names.  A ``--host`` other than loopback adds that name; a
+    wildcard (0.0.0.0, ::) adds this machine's names and any IP literal (the console
+    reached across a network by address).  Never an arbitrary domain name: that is what
+    DNS rebinding would send.
+    """
+
+    def __init__(self, bind: str):
+        self.names = set(LOOPBACK_NAMES) | {host_of(bind)}
+        self.wildcard = bind in ("0.0.0.0", "::", "")
+        if self.wildcard:
+            self.names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
+
+    def __call__(self, name: str | None) -> bool:
+        if name is None:
+            return False
+        if name in self.names:
+            return True
+        return self.wildcard and _is_ip_literal(name)
+
+
+def _is_ip_literal(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+        return True
+    except ValueError:
+        return False
+
+
 class ConsoleServer:
     """The console's HTTP + websocket server, a front end of a :class:`LiveSession`.
 
@@ -160,7 +193,7 @@ class ConsoleServer:
         self.host = host
         self.requested_port = port
         self.port: int | None = None
-        self.allowed_hosts = set(LOOPBACK_NAMES) | ({host_of(host)} if host not in ("127.0.0.1", "localhost") else set())
+        self.allowed = HostPolicy(host)
         self.states = session.subscribe()
         self.with_scene = scene
         self.latest: dict | None = None
@@ -230,12 +263,12 @@ class ConsoleServer:
     def _http(self, connection, request):
         """Refuse foreign Host and Origin headers; serve the page's files; let /ws and /scene through."""
         host = host_of(request.headers.get("Host"))
-        if host not in self.allowed_hosts:
+        if not self.allowed(host):
             return connection.respond(http.HTTPStatus.FORBIDDEN, f"Host {request.headers.get('Host')!r} is not served here\n")
         path = request.path.split("?", 1)[0]
         if path in ("/ws", "/scene"):
             origin = request.headers.get("Origin")
-            if origin is not None and host_of(origin) not in self.allowed_hosts:
+            if origin is not None and not self.allowed(host_of(origin)):
                 return connection.respond(http.HTTPStatus.FORBIDDEN, f"Origin {origin!r} is not allowed\n")
             return None
         return self._file(connection, path)

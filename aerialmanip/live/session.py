@@ -22,6 +22,7 @@ death) saves the recording: ``result.npz`` and ``summary.json`` in the schema of
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import multiprocessing
@@ -400,6 +401,8 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
         events.put({"type": "error", "message": f"{error.__class__.__name__}: {error}" if not isinstance(error, AerialManipError) else str(error)})
         return
     parent = multiprocessing.parent_process()
+    gc.collect()
+    gc.freeze()  # the model, robot and stack are long-lived: later collections need not walk them
     events.put({"type": "ready", "t": core.t})
 
     def report(line):
