@@ -315,6 +315,8 @@ class ConsoleServer:
             self._viewers.discard(websocket)
 
     async def _client(self, websocket) -> None:
+        from websockets.exceptions import ConnectionClosed
+
         client_id = f"ws:{next(self._ids)}"
         bucket = TokenBucket()
         self._clients[websocket] = client_id
@@ -330,11 +332,11 @@ class ConsoleServer:
                     continue
                 try:
                     reply = self._handle(client_id, parse_message(text))
-                except MessageError as error:
+                except (MessageError, AerialManipError) as error:
                     reply = {"type": "error", "message": str(error)}
                 if reply is not None:
                     await websocket.send(json.dumps(reply))
-        except Exception:  # a connection dropped mid-message: the session goes on
+        except ConnectionClosed:  # the client went away: the session goes on
             pass
         finally:
             self._clients.pop(websocket, None)
