@@ -262,3 +262,16 @@ def test_host_policy_answers_loopback_and_what_host_gave_never_other_names():
     assert not wildcard(host_of("evil.example:8765"))
     named = HostPolicy("10.0.0.7")
     assert named(host_of("10.0.0.7:8765")) and not named(host_of("10.0.0.8:8765"))
+
+
+def test_the_page_loads_nothing_from_the_network(console):
+    import re
+
+    connection = http.client.HTTPConnection("127.0.0.1", console.port, timeout=10)
+    for path in ("/", "/static/console.js", "/static/console.css"):
+        connection.request("GET", path)
+        response = connection.getresponse()
+        text = response.read().decode()
+        assert response.status == 200
+        assert re.findall(r"(?:https?:)?//[a-z0-9.-]+\.[a-z]{2,}", text) == [], path  # no absolute URL: no CDN
+    connection.close()
