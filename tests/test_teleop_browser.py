@@ -139,10 +139,19 @@ def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip
     page.wait_for_function("window.aerialmanipConsole.xrFrame && window.aerialmanipConsole.xrFrame.sources.some("
                            "s => s.handedness === 'right' && s.position)", timeout=WAIT_MS)
     assert button.text_content() == "Exit VR"
-    # the right thumbstick pushed forward flies forward (heading +x)
+    # the user stands on the virtual ground, 1.5 m from the vehicle and facing it (XR -z), a ball on each controller
+    vehicle_xr = page.evaluate("""(() => {
+        const c = window.aerialmanipConsole, v = new MeshCat.THREE.Vector3();
+        c.viewer.scene.updateMatrixWorld(true);
+        c.viewer.scene_tree.find(["meshcat", "body_axes"]).object.getWorldPosition(v);
+        return [v.x, v.y, v.z]; })()""")
+    assert vehicle_xr == pytest.approx([0.0, state(page)["p_WB"][2], -1.5], abs=0.1)
+    assert page.evaluate("window.aerialmanipConsole.xr.hands.right.visible")
+    # the right thumbstick pushed forward flies where the headset looks (at first along W +y)
     start = state(page)
     page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, -1)")
-    page.wait_for_function(f"window.aerialmanipConsole.state.p_WB[0] > {start['p_WB'][0] + 0.15}", timeout=WAIT_MS)
+    page.wait_for_function(f"window.aerialmanipConsole.state.p_WB[1] > {start['p_WB'][1] + 0.15}", timeout=WAIT_MS)
+    assert abs(state(page)["p_WB"][0] - start["p_WB"][0]) < 0.05
     assert state(page)["source"] == "xr"
     page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, 0)")
     page.evaluate("window.__xr.controllers.right.updateButtonValue('squeeze', 1)")

@@ -190,7 +190,7 @@
       var xrAxes = xrInput();
       if (xrAxes || (xr.gripping && xr.target)) consoleState.stopped = false;
       if (xr.gripping && xr.target) { send({ type: "ee_target", p_W: xr.target, source: "xr" }); return; }
-      if (xrAxes || flying()) { send(commandOf(xrAxes || { x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 }, "xr")); }
+      if (xrAxes || flying()) { send(xrCommandOf(xrAxes || { x: 0, y: 0, z: 0, yaw: 0, j1: 0, j2: 0 })); }
       return;
     }
     var keyboard = keyboardAxes(), pad = gamepadAxes();
@@ -203,7 +203,18 @@
   setInterval(tick, SEND_PERIOD_MS);
 
   // -- WebXR ------------------------------------------------------------------------------------
-  var xrFrame = null;   // the latest XR frame's controller poses, read by tick()
+  var xrFrame = null;   // the latest XR frame's controller poses and view direction, read by tick()
+  // In VR the right thumbstick flies where the user looks (forward and right of the headset's
+  // horizontal heading, in W), not along the vehicle's heading: the pilot sees the vehicle from outside.
+  function xrCommandOf(axes) {
+    var forward = (xrFrame && xrFrame.forward_W) || [0, 1], right = [forward[1], -forward[0]];
+    return {
+      type: "command", frame: "world", source: "xr",
+      velocity_W: [(axes.x * forward[0] - axes.y * right[0]) * SPEED.horizontal,
+                   (axes.x * forward[1] - axes.y * right[1]) * SPEED.horizontal, axes.z * SPEED.vertical],
+      yaw_rate: axes.yaw * SPEED.yaw, arm_rate: [0, 0]
+    };
+  }
   function xrInput() {
     var xr = consoleState.xr;
     if (!xrFrame) return null;
@@ -250,8 +261,40 @@
     navigator.xr.requestSession("immersive-vr", { optionalFeatures: ["local-floor"] }).then(startXR)
       .catch(function (error) { showMessage("cannot enter VR: " + error); });
   });
+  // The headset's horizontal looking direction in W (unit 2-vector). XR space is three.js's (y up);
+  // MeshCat shows W in it as x_three = x_W, y_three = z_W, z_three = -y_W.
+  function viewForward(pose) {
+    if (!pose) return null;
+    var o = pose.transform.orientation;
+    var f = new MeshCat.THREE.Vector3(0, 0, -1).applyQuaternion(new MeshCat.THREE.Quaternion(o.x, o.y, o.z, o.w));
+    var x = f.x, y = -f.z, n = Math.hypot(x, y);
+    return n > 1e-6 ? [x / n, y / n] : null;
+  }
+  // Put the user on the virtual ground (W z = 0 at the XR floor), 1.5 m from the vehicle, facing it
+  // (the user looks along W +y at first).
+  function placeUser() {
+    var THREE = MeshCat.THREE, scene = viewer.scene;
+    try {
+      var vehicle = viewer.scene_tree.find(["meshcat", "body_axes"]).object, w = new THREE.Vector3();
+      scene.updateMatrixWorld(true);
+      vehicle.getWorldPosition(w);
+      var height = consoleState.state ? consoleState.state.p_WB[2] : w.y;
+      scene.position.set(scene.position.x - w.x, scene.position.y + height - w.y, scene.position.z - 1.5 - w.z);
+    } catch (error) { showMessage("VR: could not place the view: " + error); }
+  }
   function startXR(session) {
     var renderer = viewer.renderer, xr = consoleState.xr;
+    xr.scenePosition = viewer.scene.position.clone();
+    placeUser();
+    var hands = {};
+    ["left", "right"].forEach(function (side) {
+      var ball = new MeshCat.THREE.Mesh(new MeshCat.THREE.SphereGeometry(0.025, 12, 8),
+        new MeshCat.THREE.MeshBasicMaterial({ color: side === "right" ? 0xff6f00 : 0x1e88e5 }));
+      ball.visible = false;
+      viewer.scene.add(ball);   // drawn where the controller is: XR space mapped into the scene's frame
+      hands[side] = ball;
+    });
+    xr.hands = hands;
     renderer.xr.enabled = true;
     renderer.xr.setReferenceSpaceType("local-floor");
     renderer.xr.setSession(session);
@@ -268,9 +311,14 @@
         var source = session.inputSources[i], entry = { handedness: source.handedness, gamepad: source.gamepad, position: null };
         var space = source.gripSpace || source.targetRaySpace, pose = space ? frame.getPose(space, xr.space) : null;
         if (pose) { var p = pose.transform.position; entry.position = [p.x, p.y, p.z]; }
+        var hand = xr.hands[source.handedness];
+        if (hand) {
+          hand.visible = entry.position !== null;
+          if (entry.position) hand.position.copy(viewer.scene.worldToLocal(new MeshCat.THREE.Vector3(p.x, p.y, p.z)));
+        }
         sources.push(entry);
       }
-      xrFrame = { sources: sources };
+      xrFrame = { sources: sources, forward_W: viewForward(frame.getViewerPose(xr.space)) };
       consoleState.xrFrame = xrFrame;
     });
     session.addEventListener("end", function () {
@@ -278,6 +326,8 @@
       stopSending();
       send({ type: "failsafe", reason: "XR session ended" });
       renderer.setAnimationLoop(null);
+      Object.keys(xr.hands).forEach(function (side) { viewer.scene.remove(xr.hands[side]); });
+      viewer.scene.position.copy(xr.scenePosition);
       xr.session = null; xrFrame = null; xr.gripping = false; xr.gripOrigin = null; xr.target = null;
       vrButton.textContent = "Enter VR";
     });
