@@ -69,6 +69,13 @@ def _terminate_as_interrupt(number, frame):
     raise KeyboardInterrupt
 
 
+def _pacing_line(saved: dict) -> str:
+    if "rtf" not in saved:  # the paced loop itself failed: the recording is all there is
+        return ""
+    return (f", real-time factor {saved['rtf']:.3f}, lateness p50 {saved['lateness_p50_ms']:.2f} ms, "
+            f"p99 {saved['lateness_p99_ms']:.2f} ms, {saved['overruns']} overruns of {saved['chunks']} chunks")
+
+
 def run_teleop(args) -> int:
     from ..live.session import LiveSession
     from ..robot import load
@@ -105,9 +112,7 @@ def run_teleop(args) -> int:
     if saved is None:
         print("aerialmanip teleop: the session ended without saving", file=sys.stderr)
         return 1
-    print(f"aerialmanip teleop: {saved['reason']}; {saved['t']:.1f} s flown, real-time factor {saved['rtf']:.3f}, "
-          f"lateness p50 {saved['lateness_p50_ms']:.2f} ms, "
-          f"p99 {saved['lateness_p99_ms']:.2f} ms, {saved['overruns']} overruns of {saved['chunks']} chunks")
+    print(f"aerialmanip teleop: {saved['reason']}; {saved['t']:.1f} s flown" + _pacing_line(saved))
     print(f"wrote {saved['record']}/result.npz, summary.json, commands.json")
     if args.plots:
         from ..plots import save_all

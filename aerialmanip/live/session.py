@@ -398,7 +398,8 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     try:
         core = SessionCore(options.scenario, limits=options.limits)
     except Exception as error:  # reported to the parent as one line
-        events.put({"type": "error", "message": f"{error.__class__.__name__}: {error}" if not isinstance(error, AerialManipError) else str(error)})
+        message = str(error) if isinstance(error, AerialManipError) else f"{error.__class__.__name__}: {error}"
+        events.put({"type": "error", "message": message})
         return
     parent = multiprocessing.parent_process()
     gc.collect()
@@ -414,9 +415,11 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
         totals = run_paced(core, inputs, outputs, stop_event, options.chunk, options.state_rate,
                            parent_alive=(parent.is_alive if parent is not None else None), report=report)
     finally:
-        reason = core.stop_requested or (stop_reason[0] if stop_reason else "") or (core.sim.message if core.sim.done else "stopped")
+        reason = (core.stop_requested or (stop_reason[0] if stop_reason else "")
+                  or (core.sim.message if core.sim.done else "stopped"))
         path = core.save(options.record, reason, totals)
-        events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": core.sim.status.value if core.sim.status else "completed", **totals})
+        status = core.sim.status.value if core.sim.status else "completed"
+        events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": status, **totals})
         _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason})
 
 
