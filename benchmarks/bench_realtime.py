@@ -25,8 +25,6 @@ import sys
 import tempfile
 import time
 
-import numpy as np
-
 
 def paced_nothing(duration: float, chunk: float, results) -> None:
     from aerialmanip.live.session import Pacer

@@ -141,3 +141,9 @@ def test_a_session_that_cannot_start_says_why_in_one_line(tmp_path):
         session.start()
     assert "\n" not in str(error.value)
     assert session.stop(timeout=5) is None and not session.alive
+
+
+def test_a_stop_message_ends_the_session(core):
+    assert core.running
+    core.handle("mavlink:1", Control("stop", reason="ground station asked"))
+    assert not core.running and core.stop_requested == "ground station asked"

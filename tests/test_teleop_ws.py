@@ -44,6 +44,7 @@ async def connect(console, **kwargs):
     websocket = await ws_connect(f"ws://127.0.0.1:{console.port}/ws", **kwargs)
     hello = json.loads(await websocket.recv())
     assert hello["type"] == "hello" and hello["protocol"] == 1
+    assert hello["limits"]["stale_timeout"] == 0.5 and len(hello["limits"]["max_speed_W"]) == 3
     return websocket, hello["client"]
 
 

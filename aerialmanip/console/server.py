@@ -24,6 +24,7 @@ through its input queue and a state subscription.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import http
 import ipaddress
 import itertools
@@ -195,6 +196,8 @@ class ConsoleServer:
         self.port: int | None = None
         self.allowed = HostPolicy(host)
         self.states = session.subscribe()
+        limits = getattr(getattr(session, "options", None), "limits", None)
+        self.limits = dataclasses.asdict(limits) if limits is not None else None  # told to every client in "hello"
         self.with_scene = scene
         self.latest: dict | None = None
         self.operator: str | None = None
@@ -254,7 +257,7 @@ class ConsoleServer:
         self._loop = asyncio.get_running_loop()
         self._shutdown = asyncio.Event()
         async with serve(self._connection, self.host, self.requested_port, process_request=self._http,
-                         max_size=MAX_FRAME, ping_interval=5, ping_timeout=5, compression=None) as server:
+                         max_size=MAX_FRAME, ping_interval=10, ping_timeout=10, compression=None) as server:
             self.port = server.sockets[0].getsockname()[1]
             self._ready.set()
             await self._shutdown.wait()
@@ -323,7 +326,8 @@ class ConsoleServer:
         warned_rate = 0.0
         try:
             await websocket.send(json.dumps({"type": "hello", "protocol": PROTOCOL, "client": client_id,
-                                             "operator": self.operator, "messages": sorted(MESSAGES)}))
+                                             "operator": self.operator, "messages": sorted(MESSAGES),
+                                             "limits": self.limits}))
             async for text in websocket:
                 if not bucket.take():
                     if time.monotonic() - warned_rate > 1.0:
