@@ -44,6 +44,7 @@ async def connect(console, **kwargs):
     websocket = await ws_connect(f"ws://127.0.0.1:{console.port}/ws", **kwargs)
     hello = json.loads(await websocket.recv())
     assert hello["type"] == "hello" and hello["protocol"] == 1
+    assert hello["limits"]["stale_timeout"] == 0.5 and len(hello["limits"]["max_speed_W"]) == 3
     return websocket, hello["client"]
 
 
@@ -248,3 +249,30 @@ def test_scene_feed_sends_the_whole_scene_then_updates(console):
     length = struct.unpack_from("<I", update)[0]
     command = umsgpack.unpackb(update[4:4 + length])
     assert command["type"] in ("set_transform", "set_property", "set_object")
+
+
+def test_host_policy_answers_loopback_and_what_host_gave_never_other_names():
+    from aerialmanip.console.server import HostPolicy, host_of
+
+    loopback = HostPolicy("127.0.0.1")
+    assert all(loopback(host_of(h)) for h in ("localhost:8765", "127.0.0.1:8765", "[::1]:8765", "LOCALHOST"))
+    assert not any(loopback(host_of(h)) for h in ("evil.example", "192.168.1.5:8765", "localhost.evil.example", None))
+    assert not loopback(host_of("http://127.0.0.1.evil.example:8765"))
+    wildcard = HostPolicy("0.0.0.0")
+    assert wildcard(host_of("192.168.1.5:8765")) and wildcard(host_of("[fe80::1]:8765"))
+    assert not wildcard(host_of("evil.example:8765"))
+    named = HostPolicy("10.0.0.7")
+    assert named(host_of("10.0.0.7:8765")) and not named(host_of("10.0.0.8:8765"))
+
+
+def test_the_page_loads_nothing_from_the_network(console):
+    import re
+
+    connection = http.client.HTTPConnection("127.0.0.1", console.port, timeout=10)
+    for path in ("/", "/static/console.js", "/static/console.css"):
+        connection.request("GET", path)
+        response = connection.getresponse()
+        text = response.read().decode()
+        assert response.status == 200
+        assert re.findall(r"(?:https?:)?//[a-z0-9.-]+\.[a-z]{2,}", text) == [], path  # no absolute URL: no CDN
+    connection.close()

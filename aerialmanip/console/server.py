@@ -24,10 +24,13 @@ through its input queue and a state subscription.
 from __future__ import annotations
 
 import asyncio
+import dataclasses
 import http
+import ipaddress
 import itertools
 import json
 import queue
+import socket
 import threading
 import time
 from pathlib import Path
@@ -144,6 +147,37 @@ def host_of(header: str | None) -> str | None:
     return text.rsplit(":", 1)[0] if text.count(":") == 1 else text
 
 
+class HostPolicy:
+    """Which Host (and Origin) names a server bound to ``bind`` answers to.
+
+    Always the loopback names.  A ``--host`` other than loopback adds that name; a
+    wildcard (0.0.0.0, ::) adds this machine's names and any IP literal (the console
+    reached across a network by address).  Never an arbitrary domain name: that is what
+    DNS rebinding would send.
+    """
+
+    def __init__(self, bind: str):
+        self.names = set(LOOPBACK_NAMES) | {host_of(bind)}
+        self.wildcard = bind in ("0.0.0.0", "::", "")
+        if self.wildcard:
+            self.names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
+
+    def __call__(self, name: str | None) -> bool:
+        if name is None:
+            return False
+        if name in self.names:
+            return True
+        return self.wildcard and _is_ip_literal(name)
+
+
+def _is_ip_literal(name: str) -> bool:
+    try:
+        ipaddress.ip_address(name)
+        return True
+    except ValueError:
+        return False
+
+
 class ConsoleServer:
     """The console's HTTP + websocket server, a front end of a :class:`LiveSession`.
 
@@ -160,8 +194,10 @@ class ConsoleServer:
         self.host = host
         self.requested_port = port
         self.port: int | None = None
-        self.allowed_hosts = set(LOOPBACK_NAMES) | ({host_of(host)} if host not in ("127.0.0.1", "localhost") else set())
+        self.allowed = HostPolicy(host)
         self.states = session.subscribe()
+        limits = getattr(getattr(session, "options", None), "limits", None)
+        self.limits = dataclasses.asdict(limits) if limits is not None else None  # told to every client in "hello"
         self.with_scene = scene
         self.latest: dict | None = None
         self.operator: str | None = None
@@ -221,7 +257,7 @@ class ConsoleServer:
         self._loop = asyncio.get_running_loop()
         self._shutdown = asyncio.Event()
         async with serve(self._connection, self.host, self.requested_port, process_request=self._http,
-                         max_size=MAX_FRAME, ping_interval=5, ping_timeout=5, compression=None) as server:
+                         max_size=MAX_FRAME, ping_interval=10, ping_timeout=10, compression=None) as server:
             self.port = server.sockets[0].getsockname()[1]
             self._ready.set()
             await self._shutdown.wait()
@@ -230,12 +266,12 @@ class ConsoleServer:
     def _http(self, connection, request):
         """Refuse foreign Host and Origin headers; serve the page's files; let /ws and /scene through."""
         host = host_of(request.headers.get("Host"))
-        if host not in self.allowed_hosts:
+        if not self.allowed(host):
             return connection.respond(http.HTTPStatus.FORBIDDEN, f"Host {request.headers.get('Host')!r} is not served here\n")
         path = request.path.split("?", 1)[0]
         if path in ("/ws", "/scene"):
             origin = request.headers.get("Origin")
-            if origin is not None and host_of(origin) not in self.allowed_hosts:
+            if origin is not None and not self.allowed(host_of(origin)):
                 return connection.respond(http.HTTPStatus.FORBIDDEN, f"Origin {origin!r} is not allowed\n")
             return None
         return self._file(connection, path)
@@ -282,13 +318,16 @@ class ConsoleServer:
             self._viewers.discard(websocket)
 
     async def _client(self, websocket) -> None:
+        from websockets.exceptions import ConnectionClosed
+
         client_id = f"ws:{next(self._ids)}"
         bucket = TokenBucket()
         self._clients[websocket] = client_id
         warned_rate = 0.0
         try:
             await websocket.send(json.dumps({"type": "hello", "protocol": PROTOCOL, "client": client_id,
-                                             "operator": self.operator, "messages": sorted(MESSAGES)}))
+                                             "operator": self.operator, "messages": sorted(MESSAGES),
+                                             "limits": self.limits}))
             async for text in websocket:
                 if not bucket.take():
                     if time.monotonic() - warned_rate > 1.0:
@@ -297,11 +336,11 @@ class ConsoleServer:
                     continue
                 try:
                     reply = self._handle(client_id, parse_message(text))
-                except MessageError as error:
+                except (MessageError, AerialManipError) as error:
                     reply = {"type": "error", "message": str(error)}
                 if reply is not None:
                     await websocket.send(json.dumps(reply))
-        except Exception:  # a connection dropped mid-message: the session goes on
+        except ConnectionClosed:  # the client went away: the session goes on
             pass
         finally:
             self._clients.pop(websocket, None)

@@ -22,6 +22,7 @@ death) saves the recording: ``result.npz`` and ``summary.json`` in the schema of
 
 from __future__ import annotations
 
+import gc
 import json
 import math
 import multiprocessing
@@ -397,9 +398,12 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     try:
         core = SessionCore(options.scenario, limits=options.limits)
     except Exception as error:  # reported to the parent as one line
-        events.put({"type": "error", "message": f"{error.__class__.__name__}: {error}" if not isinstance(error, AerialManipError) else str(error)})
+        message = str(error) if isinstance(error, AerialManipError) else f"{error.__class__.__name__}: {error}"
+        events.put({"type": "error", "message": message})
         return
     parent = multiprocessing.parent_process()
+    gc.collect()
+    gc.freeze()  # the model, robot and stack are long-lived: later collections need not walk them
     events.put({"type": "ready", "t": core.t})
 
     def report(line):
@@ -411,9 +415,11 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
         totals = run_paced(core, inputs, outputs, stop_event, options.chunk, options.state_rate,
                            parent_alive=(parent.is_alive if parent is not None else None), report=report)
     finally:
-        reason = core.stop_requested or (stop_reason[0] if stop_reason else "") or (core.sim.message if core.sim.done else "stopped")
+        reason = (core.stop_requested or (stop_reason[0] if stop_reason else "")
+                  or (core.sim.message if core.sim.done else "stopped"))
         path = core.save(options.record, reason, totals)
-        events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": core.sim.status.value if core.sim.status else "completed", **totals})
+        status = core.sim.status.value if core.sim.status else "completed"
+        events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": status, **totals})
         _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason})
 
 
@@ -496,13 +502,16 @@ class LiveSession:
         """Wait for the session to end by itself (or be stopped) and save."""
         if self._process is None:
             return self.saved
-        if self.saved is None:
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while self.saved is None and (deadline is None or time.monotonic() < deadline):
             try:
-                event = self._events.get(timeout=timeout)
-                if event.get("type") == "saved":
-                    self.saved = event
+                event = self._events.get(timeout=0.5)
             except queue.Empty:
-                pass
+                if not self._process.is_alive():
+                    break  # it ended without saving (it never started, or it was killed)
+                continue
+            if event.get("type") == "saved":
+                self.saved = event
         self._process.join(10.0)
         if self._process.is_alive():
             self.kill()
