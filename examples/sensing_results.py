@@ -86,11 +86,13 @@ def figure(results: dict, scenario: str, path: Path) -> Path:
         for axis, color in zip(range(3), ("C0", "C1", "C2")):
             ax.plot(t, error[:, axis], color=color, linewidth=0.7, label=f"{'xyz'[axis]} error")
             ax.fill_between(t, -3 * sigma[:, axis], 3 * sigma[:, axis], color=color, alpha=0.12, linewidth=0)
+        settled = t >= 0.5  # the scale of the flight, not of the start's 2 cm uncertainty
+        ax.set_ylim(-4 * sigma[settled].max(), 4 * sigma[settled].max())
         ax.set_ylabel(f"position error ({unit})")
         ax.set_title(f"{scenario}, {label}: estimator position error and its 3-sigma band")
         ax.legend(fontsize=7, ncol=3, loc="upper right")
     ax = axes[2]
-    for label, color in (("truth", "k"), ("mocap-class", "C3")):
+    for label, color in (("mocap-class", "C3"), ("truth", "k")):
         result = results[scenario, label]
         ax.plot(result.t, result.T_true_B[:, 1], color=color, linewidth=0.6, alpha=0.6, label=f"T_y true ({label})")
         ax.plot(result.t, result.T_hat_B[:, 1], color=color, linewidth=1.2, linestyle="--", label=f"T_y estimate ({label})")
