@@ -86,7 +86,7 @@ def figure(results: dict, scenario: str, path: Path) -> Path:
         for axis, color in zip(range(3), ("C0", "C1", "C2")):
             ax.plot(t, error[:, axis], color=color, linewidth=0.7, label=f"{'xyz'[axis]} error")
             ax.fill_between(t, -3 * sigma[:, axis], 3 * sigma[:, axis], color=color, alpha=0.12, linewidth=0)
-        settled = t >= 0.5  # the scale of the flight, not of the start's 2 cm uncertainty
+        settled = t >= min(0.5, t[-1] / 2)  # the scale of the flight, not of the start's 2 cm uncertainty
         ax.set_ylim(-4 * sigma[settled].max(), 4 * sigma[settled].max())
         ax.set_ylabel(f"position error ({unit})")
         ax.set_title(f"{scenario}, {label}: estimator position error and its 3-sigma band")
