@@ -44,8 +44,8 @@ class StackConfig:
     table overriding a set, :func:`.gains.check_gains`).  control_dt: the
     control period, s.  actuator_limits: rotor thrusts in [0, f_max] and joint efforts
     clipped.  position_axes: the axes the thesis's thrust controller regulates.
-    rotor_layout: a rotor table for robots whose URDF declares none (see
-    :func:`rotors_from_layout`).
+    rotor_layout: a rotor table for robots whose URDF declares none, or replacing
+    the URDF's with ``replace_urdf = true`` (see :func:`plant_rotors`).
     """
 
     controller: str = "thesis"
