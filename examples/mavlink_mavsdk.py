@@ -58,15 +58,18 @@ async def fly(url: str) -> dict:
     heading = (await telemetry.heading()).heading_deg
     await offboard.set_velocity_ned(VelocityNedYaw(0.0, 0.0, 0.0, heading))
     await offboard.start()
+    north_from = time.time()
     await offboard.set_velocity_ned(VelocityNedYaw(1.0, 0.0, 0.0, heading))  # 1 m/s north
     await asyncio.sleep(2.0)
     end = (await telemetry.position_velocity_ned()).position
+    north_to = time.time()
     result = {
         "relative_altitude_m": altitude,
         "north_m": end.north_m - start.north_m,
         "east_m": end.east_m - start.east_m,
         "flight_mode": (await telemetry.flight_mode()).name,
-        "last_setpoint_unix": time.time(),
+        "north_from_unix": north_from,
+        "north_to_unix": north_to,
     }
     return result
 

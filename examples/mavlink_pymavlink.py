@@ -103,7 +103,7 @@ def local_position(gcs):
 
 
 def fly_position_mode(gcs, seconds: float = 2.0) -> dict:
-    """Stick forward (half) in Position mode for ``seconds``; MANUAL_CONTROL at 25 Hz."""
+    """Stick forward (half) in Position mode for ``seconds`` of vehicle time; MANUAL_CONTROL at 25 Hz."""
     def sticks(forward):  # x forward, y right, z throttle 0..1000 (500: hold altitude), r yaw
         gcs.mav.manual_control_send(gcs.target_system, forward, 0, 500, 0, 0)
 
@@ -112,12 +112,13 @@ def fly_position_mode(gcs, seconds: float = 2.0) -> dict:
         sticks(0)
         time.sleep(0.04)
     out["set_mode"] = command(gcs, mavutil.mavlink.MAV_CMD_DO_SET_MODE, 1, 3, 0)
-    start = local_position(gcs)
-    t_end = time.monotonic() + seconds
-    while time.monotonic() < t_end:
+    start = release = local_position(gcs)
+    # for `seconds` of the vehicle's (simulated) time, read from the telemetry as we go
+    wall_limit = time.monotonic() + 10 * seconds
+    while release.time_boot_ms - start.time_boot_ms < seconds * 1000 and time.monotonic() < wall_limit:
         sticks(500)
         time.sleep(0.04)
-    release = local_position(gcs)
+        release = latest(gcs, "LOCAL_POSITION_NED")
     for _ in range(25):
         sticks(0)
         time.sleep(0.04)

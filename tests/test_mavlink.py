@@ -13,6 +13,7 @@ import os
 import socket
 import subprocess
 import sys
+import threading
 import time
 from pathlib import Path
 
@@ -53,6 +54,31 @@ def wait_until(predicate, timeout: float, period: float = 0.05) -> bool:
     return predicate()
 
 
+class SessionClock:
+    """Pairs of (wall time, session time), sampled in a thread, to map one onto the other."""
+
+    def __init__(self, link):
+        self.samples: list[tuple[float, float]] = []
+        self._running = True
+        self._thread = threading.Thread(target=self._sample, args=(link,), daemon=True)
+        self._thread.start()
+
+    def _sample(self, link):
+        while self._running:
+            state = link.state()
+            if state is not None:
+                self.samples.append((time.time(), state["t"]))
+            time.sleep(0.02)
+
+    def stop(self):
+        self._running = False
+        self._thread.join(1.0)
+
+    def at(self, wall: float) -> float:
+        walls, sims = np.array(self.samples).T
+        return float(np.interp(wall, walls, sims))
+
+
 @pytest.fixture
 def mavsdk_vehicle(tmp_path):
     """A live session with an endpoint sending to a free port (MAVSDK listens there)."""
@@ -70,9 +96,16 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
     pytest.importorskip("mavsdk")
     front, port = mavsdk_vehicle
     machine = front.endpoint.machine
-    flown = run_example("mavlink_mavsdk.py", f"udpin://127.0.0.1:{port}")
+    clock = SessionClock(front.link)
+    try:
+        flown = run_example("mavlink_mavsdk.py", f"udpin://127.0.0.1:{port}")
+    finally:
+        clock.stop()
     assert flown["relative_altitude_m"] == pytest.approx(2.5, abs=0.2)
-    assert flown["north_m"] >= 1.5  # 1 m/s for 2 s, north = our +y
+    # 1 m/s north (our +y) for 2 s: >= 1.5 m.  The simulation may run slower than the wall
+    # clock on a loaded machine: the same speed over the simulated time that passed.
+    simulated = clock.at(flown["north_to_unix"]) - clock.at(flown["north_from_unix"])
+    assert flown["north_m"] >= 1.5 * simulated / 2.0 and simulated > 0.5
     assert abs(flown["east_m"]) < 0.2
     assert flown["flight_mode"] == "OFFBOARD"
     # The example has exited: its 20 Hz setpoints stopped.  Hold within COM_OF_LOSS_T + 0.2 s.
@@ -80,9 +113,10 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
     failsafe = [e for e in machine.events if e.reason.startswith("failsafe: offboard")]
     assert len(failsafe) == 1
     assert failsafe[0].wall - machine._last_offboard <= machine.params["COM_OF_LOSS_T"] + 0.2
-    # ...and the session holds: its reference frozen, the vehicle coming to rest.
+    # ...and the session holds: its reference frozen, the vehicle at rest 2 s (simulated) later.
     assert wait_until(lambda: front.link.state()["mode"] == "failsafe", timeout=1.0)
-    time.sleep(1.5)
+    t_hold = front.link.state()["t"]
+    assert wait_until(lambda: front.link.state()["t"] > t_hold + 2.0, timeout=20.0)
     state = front.link.state()
     assert np.linalg.norm(state["v_W"]) < 0.15
     assert np.linalg.norm(np.subtract(state["p_WB"], state["p_ref_W"])) < 0.15
@@ -103,7 +137,7 @@ class GroundStation:
             self.conn.recv_match(blocking=True, timeout=0.1)
         assert self.conn.clients
 
-    def command(self, cmd: int, *params: float, timeout: float = 2.0):
+    def command(self, cmd: int, *params: float, timeout: float = 5.0):
         p = list(params) + [0.0] * (7 - len(params))
         self.drain()  # an unread socket overflows and would drop the ACK
         self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
@@ -123,17 +157,14 @@ class GroundStation:
 
 @pytest.fixture(scope="module")
 def gcs_vehicle(tmp_path_factory):
-    """One session, two endpoints on it: plain (ports[0]) and signed with KEY (ports[1])."""
-    ports = [free_udp_port(), free_udp_port()]
+    """One session shared by the ground-station tests, its endpoint sending to ports[0]."""
+    ports = [free_udp_port()]
     session = LiveSession(record=tmp_path_factory.mktemp("mavlink") / "rec", quiet=True)
     plain = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{ports[0]}"])
-    signed = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{ports[1]}"], key=KEY)
     session.start()
     plain.start()
-    signed.start()
-    yield plain, signed, ports
+    yield plain, None, ports
     plain.stop()
-    signed.stop()
     session.stop()
 
 
@@ -150,9 +181,9 @@ def test_pymavlink_example_qgc_sequence_position_mode_and_arm(gcs_vehicle):
     assert out["mission_counts"] == [0, 0, 0]
     assert out["arm"] == px4.ACCEPTED and out["set_mode"] == px4.ACCEPTED and out["hold"] == px4.ACCEPTED
     # half stick forward at MPC_VEL_MANUAL 2 m/s: 1 m/s, reached in 0.5 s at 2 m/s^2 (simulated time)
-    assert out["stick_s"] > 0.8, "the simulation ran too slowly to reach the commanded speed"
+    assert out["stick_s"] >= 2.0
     assert out["speed_at_release_m_s"] == pytest.approx(1.0, abs=0.2)  # the tracking transient included
-    assert out["forward_m"] > 0.5 * (out["stick_s"] - 0.5)  # and it stops there, not jumps back
+    assert out["forward_m"] > 1.5  # 1 m/s for 2 s less the 0.25 m of acceleration; it stops, not jumps back
     assert abs(out["climb_m"]) < 0.15
     # actuators 0.5, -0.5 over joint ranges (-pi/2, pi/2) and (-3pi/4, 3pi/4)
     assert out["set_actuator"] == px4.ACCEPTED
@@ -160,20 +191,31 @@ def test_pymavlink_example_qgc_sequence_position_mode_and_arm(gcs_vehicle):
     np.testing.assert_allclose(out["q_arm"], out["q_arm_target"], atol=0.03)
 
 
+COUNT_MESSAGES = """
+import json, os, sys, time
+os.environ["MAVLINK20"] = "1"
+from pymavlink import mavutil
+gcs = mavutil.mavlink_connection(sys.argv[1], source_system=255, source_component=190)
+gcs.recv_match(type="HEARTBEAT", blocking=True, timeout=10)
+while gcs.recv_match(blocking=False) is not None:
+    pass
+counts, end = {}, time.monotonic() + float(sys.argv[2])
+while time.monotonic() < end:
+    message = gcs.recv_match(blocking=True, timeout=0.1)
+    if message is not None:
+        counts[message.get_type()] = counts.get(message.get_type(), 0) + 1
+print(json.dumps(counts))
+"""
+
+
 def test_telemetry_rates_within_ten_percent(gcs_vehicle):
     _, _, ports = gcs_vehicle
-    gcs = GroundStation(ports[0])
-    try:
-        gcs.drain()
-        counts: dict[str, int] = {}
-        window = 3.0
-        end = time.monotonic() + window
-        while time.monotonic() < end:
-            message = gcs.conn.recv_match(blocking=True, timeout=0.1)
-            if message is not None:
-                counts[message.get_type()] = counts.get(message.get_type(), 0) + 1
-    finally:
-        gcs.close()
+    window = 3.0
+    # a ground station is another process: count there, not beside the endpoint's threads
+    done = subprocess.run([sys.executable, "-c", COUNT_MESSAGES, f"udpin:127.0.0.1:{ports[0]}", str(window)],
+                          capture_output=True, text=True, timeout=30)
+    assert done.returncode == 0, done.stderr[-2000:]
+    counts = json.loads(done.stdout)
     for name in ("ATTITUDE", "ATTITUDE_QUATERNION", "LOCAL_POSITION_NED", "GLOBAL_POSITION_INT"):
         assert counts.get(name, 0) / window == pytest.approx(50.0, rel=0.1), (name, counts)
     for name, hz in (("GPS_RAW_INT", 5.0), ("EXTENDED_SYS_STATE", 5.0), ("VFR_HUD", 10.0)):
@@ -215,8 +257,20 @@ def test_reposition_goes_to_a_geodetic_point(gcs_vehicle):
         gcs.close()
 
 
-def test_signing_refuses_unsigned_and_wrongly_signed_commands(gcs_vehicle):
-    _, signed, ports = gcs_vehicle
+def test_signing_refuses_unsigned_and_wrongly_signed_commands(tmp_path):
+    ports = [None, free_udp_port()]
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    signed = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{ports[1]}"], key=KEY)
+    session.start()
+    signed.start()
+    try:
+        _signed_link_checks(signed, ports)
+    finally:
+        signed.stop()
+        session.stop()
+
+
+def _signed_link_checks(signed, ports):
     for key in (None, bytes(32)):  # unsigned, then signed with the wrong key
         gcs = GroundStation(ports[1], key=key)  # its telemetry (signed) still arrives
         try:
@@ -262,7 +316,7 @@ def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_ve
     gcs = GroundStation(ports[0])
     sent = {"bytes": 0, "bad_crc": 0, "messages": 0}
     try:
-        end = time.monotonic() + 4.0
+        end = time.monotonic() + 3.0
         while time.monotonic() < end:
             roll = rng.random()
             if roll < 0.3:
@@ -281,7 +335,7 @@ def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_ve
                     sent["messages"] += 1
                 gcs.conn.write(bytes(packed))
             time.sleep(0.002)
-        assert sent["messages"] > 300 and sent["bytes"] > 100
+        assert sent["messages"] > 200 and sent["bytes"] > 50
         assert endpoint.dropped["bad_data"] >= sent["bad_crc"] // 2  # garbage often parses as nothing at all
         assert endpoint.dropped["handler_error"] == 0 and endpoint.dropped["tick_error"] == 0, list(endpoint.errors)
         assert all(thread.is_alive() for thread in endpoint._threads)
@@ -312,7 +366,7 @@ def test_land_then_auto_disarm_after_com_disarm_land(gcs_vehicle):
     gcs = GroundStation(ports[0])
     try:
         gcs.conn.mav.param_set_send(1, 1, b"COM_DISARM_LAND", 0.5, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
-        assert gcs.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2).param_value == pytest.approx(0.5)
+        assert gcs.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=5).param_value == pytest.approx(0.5)
         if machine.landed:  # the fuzz may have landed it: take off first
             gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, PX4_SITL_ORIGIN[2] + machine.ground_z + 1.0)

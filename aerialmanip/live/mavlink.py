@@ -235,6 +235,7 @@ class MavlinkEndpoint:
         self._state_fresh_at = -math.inf
         self._last_state_t = None
         self._replies: list = []
+        self._geo_t, self._geo = None, (0.0, 0.0, 0.0)
 
     # -- life -----------------------------------------------------------------------------------
     def start(self) -> "MavlinkEndpoint":
@@ -644,7 +645,7 @@ class MavlinkEndpoint:
             return mav.local_position_ned_encode(boot_ms, *p_NED, *v_NED)
         heading_deg = math.degrees(frames.yaw_ned_from_enu(view.yaw)) % 360.0
         if name in ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "VFR_HUD"):
-            lat, lon, alt = self.origin.geodetic(view.p_W)
+            lat, lon, alt = self._geodetic(view)
         if name == "GLOBAL_POSITION_INT":
             relative_mm = int((view.p_W[2] - self.machine.ground_z) * 1000)
             v_cm = np.clip(np.round(v_NED * 100), -32767, 32767).astype(int)
@@ -670,6 +671,12 @@ class MavlinkEndpoint:
         if name == "DEBUG_VECT":
             return [mav.debug_vect_encode(label.encode(), int(now * 1e6), *vector) for label, vector in _arm_vectors(view, m)]
         return None
+
+    def _geodetic(self, view: px4.VehicleView) -> tuple[float, float, float]:
+        """The vehicle's (lat, lon, alt), computed once per state (pymap3d costs ~0.1 ms)."""
+        if self._geo_t != view.t:
+            self._geo_t, self._geo = view.t, self.origin.geodetic(view.p_W)
+        return self._geo
 
     def _autopilot_version(self):
         from .. import __version__
