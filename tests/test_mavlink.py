@@ -437,8 +437,11 @@ def _console_then_mavlink_then_console(ws, gcs, machine):
     ws.send(json.dumps({"type": "command", "velocity_W": [0.5, 0.0, 0.0]}))
     assert "mavlink has control" in ws_next("error")["message"]
     # The console takes it back: MAVLink reports Hold and stops sending setpoints.
+    gcs.drain()
     ws.send(json.dumps({"type": "takeover"}))
     assert wait_until(lambda: machine.mode == px4.HOLD and "took control" in machine.events[-1].reason, timeout=3.0)
+    text = gcs.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=3.0)  # what QGC shows
+    assert text.text == f"HOLD: {client} took control" and text.severity == mavlink2.MAV_SEVERITY_WARNING
     heartbeat = gcs.latest("HEARTBEAT", timeout=3.0)
     assert heartbeat.custom_mode == px4.custom_mode(px4.HOLD)
     time.sleep(0.5)

@@ -236,6 +236,7 @@ class MavlinkEndpoint:
         self._last_state_t = None
         self._replies: list = []
         self._geo_t, self._geo = None, (0.0, 0.0, 0.0)
+        self._announced = 0
 
     # -- life -----------------------------------------------------------------------------------
     def start(self) -> "MavlinkEndpoint":
@@ -293,6 +294,7 @@ class MavlinkEndpoint:
                     self._refresh_state(now)
                     self.machine.update(now, self._view if self._state_is_fresh(now) else None)
                     self._flush_commands()
+                    self._announce_events()
                     self._send_due_telemetry(now)
             except Exception as exc:  # noqa: BLE001 - keep flying; counted
                 self.dropped["tick_error"] += 1
@@ -303,6 +305,17 @@ class MavlinkEndpoint:
                 deadline = time.monotonic()  # fell behind (a loaded machine): do not burst to catch up
             elif delay > 0:
                 time.sleep(delay)
+
+    def _announce_events(self) -> None:
+        """Each mode change as a STATUSTEXT (QGC shows them; failsafes as warnings)."""
+        events = self.machine.events
+        for event in events[self._announced:]:
+            severity = 4 if event.reason.startswith("failsafe") or "took control" in event.reason else 6  # WARNING / INFO
+            text = f"{event.mode}: {event.reason}"[:50]
+            message = self.links[0].conn.mav.statustext_encode(severity, text.encode("ascii", "replace"))
+            for link in self.links:
+                link.send(message)
+        self._announced = len(events)
 
     def _refresh_state(self, now: float) -> None:
         state = self.port.state()
