@@ -126,13 +126,13 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
 class GroundStation:
     """A pymavlink client on a free port the vehicle sends to (udpout on its side)."""
 
-    def __init__(self, port: int, key: bytes | None = None, system: int = 255):
+    def __init__(self, port: int, key: bytes | None = None, system: int = 255, wait: float = 10.0):
         self.conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", source_system=system, source_component=190)
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True)
         # The vehicle sends first (udpout); its address is known once anything arrives
         # (with a wrong key nothing it sends parses, but it arrives).
-        deadline = time.monotonic() + 10
+        deadline = time.monotonic() + wait
         while not self.conn.clients and time.monotonic() < deadline:
             self.conn.recv_match(blocking=True, timeout=0.1)
         assert self.conn.clients
@@ -439,9 +439,9 @@ def _console_then_mavlink_then_console(ws, gcs, machine):
     # The console takes it back: MAVLink reports Hold and stops sending setpoints.
     gcs.drain()
     ws.send(json.dumps({"type": "takeover"}))
-    assert wait_until(lambda: machine.mode == px4.HOLD and "took control" in machine.events[-1].reason, timeout=3.0)
-    text = gcs.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=3.0)  # what QGC shows
+    text = gcs.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=5.0)  # what QGC shows (reading all along)
     assert text.text == f"HOLD: {client} took control" and text.severity == mavlink2.MAV_SEVERITY_WARNING
+    assert machine.mode == px4.HOLD and "took control" in machine.events[-1].reason
     heartbeat = gcs.latest("HEARTBEAT", timeout=3.0)
     assert heartbeat.custom_mode == px4.custom_mode(px4.HOLD)
     time.sleep(0.5)
@@ -472,7 +472,7 @@ def test_headless_teleop_flies_from_a_ground_station_and_saves_on_ctrl_c(tmp_pat
                                 f"udpout:127.0.0.1:{port}", "--mavlink-key", str(key_file), "--record", str(record)],
                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
-        gcs = GroundStation(port, key=KEY)
+        gcs = GroundStation(port, key=KEY, wait=60.0)  # the command starts a whole session first
         try:
             assert gcs.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
             # position telemetry starts once the session flies (the endpoint is up before it)

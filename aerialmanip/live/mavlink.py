@@ -57,6 +57,9 @@ DEBUG_VECT is the arm: four vectors per period (module :func:`_arm_vectors`)."""
 
 TICK_HZ = 50.0
 """The endpoint's telemetry/state-machine tick; no stream goes faster."""
+CATCH_UP_S = 0.1
+"""A tick late by less than this is made up at once (streams keep their average rate);
+later than this, the schedule restarts from now."""
 
 PX4_SITL_ORIGIN = (47.397742, 8.545594, 488.0)
 """PX4 SITL's default home (lat deg, lon deg, alt m): the default geodetic origin of W."""
@@ -228,7 +231,6 @@ class MavlinkEndpoint:
         self._lock = threading.RLock()
         self._running = False
         self._threads: list[threading.Thread] = []
-        self._t0 = time.monotonic()
         self._due: dict[str, float] = {}
         self._state: dict | None = None
         self._view: px4.VehicleView | None = None
@@ -301,10 +303,11 @@ class MavlinkEndpoint:
                 self.errors.append(f"tick: {exc!r}")
             deadline += period
             delay = deadline - time.monotonic()
-            if delay < -period:
-                deadline = time.monotonic()  # fell behind (a loaded machine): do not burst to catch up
+            if delay < -CATCH_UP_S:
+                deadline = time.monotonic()  # far behind: start afresh rather than burst
             elif delay > 0:
                 time.sleep(delay)
+            # a little behind (a loaded machine): the next ticks run at once, the rates hold
 
     def _announce_events(self) -> None:
         """Each mode change as a STATUSTEXT (QGC shows them; failsafes as warnings)."""
@@ -621,7 +624,7 @@ class MavlinkEndpoint:
             due = self._due.get(name, now)
             if now + 1e-4 < due:
                 continue
-            self._due[name] = due + period if now - due < period else now + period
+            self._due[name] = due + period if now - due < max(period, CATCH_UP_S) else now + period
             message = self._telemetry(name, now)
             for each in message if isinstance(message, list) else [message]:
                 if each is not None:
@@ -631,59 +634,17 @@ class MavlinkEndpoint:
     def _telemetry(self, name: str, now: float):
         """The message (or list of messages) of a stream, None if there is nothing to say yet."""
         mav = self.links[0].conn.mav
-        m = self.machine
-        # time_boot_ms is the simulation's clock, as in PX4 SITL's lockstep
-        clock = self._view.t if self._view is not None else now - self._t0
-        boot_ms = int(clock * 1000) & 0xFFFFFFFF
         if name == "HEARTBEAT":
+            m = self.machine
             return mav.heartbeat_encode(2, 12, _base_mode(m), px4.custom_mode(m.mode), 4 if m.armed else 3, 3)
         if name == "SYS_STATUS":
-            return _sys_status(mav, m.prearm_ok() and self._state_is_fresh(now), dict(self.dropped))
+            return _sys_status(mav, self.machine.prearm_ok() and self._state_is_fresh(now), dict(self.dropped))
         if name == "BATTERY_STATUS":
             # No battery is modelled: every field says "unknown" (MAVLink's invalid values).
             return mav.battery_status_encode(0, 1, 0, INT16_MAX, [65535] * 10, -1, -1, -1, -1)
-        view = self._view if self._state_is_fresh(now) else None
-        if view is None:
+        if not self._state_is_fresh(now):
             return None
-        R_NED_FRD = frames.R_NED_FRD_from_R_WB(view.R_WB)
-        w_FRD = frames.frd_from_flu(view.w_B)
-        p_NED, v_NED = frames.ned_from_enu(view.p_W), frames.ned_from_enu(view.v_W)
-        if name == "ATTITUDE":
-            roll, pitch, yaw = pin.rpy.matrixToRpy(R_NED_FRD)
-            return mav.attitude_encode(boot_ms, roll, pitch, yaw, *w_FRD)
-        if name == "ATTITUDE_QUATERNION":
-            x, y, z, w = frames.quat_xyzw_from_rotation(R_NED_FRD)
-            return mav.attitude_quaternion_encode(boot_ms, w, x, y, z, *w_FRD, [0.0] * 4)
-        if name == "LOCAL_POSITION_NED":
-            return mav.local_position_ned_encode(boot_ms, *p_NED, *v_NED)
-        heading_deg = math.degrees(frames.yaw_ned_from_enu(view.yaw)) % 360.0
-        if name in ("GLOBAL_POSITION_INT", "GPS_RAW_INT", "VFR_HUD"):
-            lat, lon, alt = self._geodetic(view)
-        if name == "GLOBAL_POSITION_INT":
-            relative_mm = int((view.p_W[2] - self.machine.ground_z) * 1000)
-            v_cm = np.clip(np.round(v_NED * 100), -32767, 32767).astype(int)
-            return mav.global_position_int_encode(boot_ms, int(round(lat * 1e7)), int(round(lon * 1e7)), int(alt * 1000),
-                                                  relative_mm, *v_cm, int(heading_deg * 100) % 36000)
-        if name == "GPS_RAW_INT":
-            ground_cm = int(min(np.hypot(v_NED[0], v_NED[1]) * 100, 65534))
-            course = int(math.degrees(math.atan2(v_NED[1], v_NED[0])) % 360.0 * 100) % 36000
-            return mav.gps_raw_int_encode(int(time.time() * 1e6), 3, int(round(lat * 1e7)), int(round(lon * 1e7)),
-                                          int(alt * 1000), 50, 80, ground_cm, course, 12)
-        if name == "VFR_HUD":
-            speed = float(np.hypot(v_NED[0], v_NED[1]))
-            return mav.vfr_hud_encode(speed, speed, int(heading_deg) % 360, 0, alt, -float(v_NED[2]))
-        if name == "EXTENDED_SYS_STATE":
-            return mav.extended_sys_state_encode(3, m.landed_state)  # MAV_VTOL_STATE_MC
-        if name == "HOME_POSITION":
-            if m.home_W is None:
-                return None
-            lat, lon, alt = self.origin.geodetic(m.home_W)
-            home_NED = frames.ned_from_enu(m.home_W)
-            return mav.home_position_encode(int(round(lat * 1e7)), int(round(lon * 1e7)), int(alt * 1000), *home_NED,
-                                            [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(time.time() * 1e6))
-        if name == "DEBUG_VECT":
-            return [mav.debug_vect_encode(label.encode(), int(now * 1e6), *vector) for label, vector in _arm_vectors(view, m)]
-        return None
+        return _STATE_TELEMETRY[name](mav, _Sample(self._view, self.machine, self, now))
 
     def _geodetic(self, view: px4.VehicleView) -> tuple[float, float, float]:
         """The vehicle's (lat, lon, alt), computed once per state (pymap3d costs ~0.1 ms)."""
@@ -699,6 +660,97 @@ class MavlinkEndpoint:
         major, minor, patch = (int(x) if x.isdigit() else 0 for x in (__version__.split(".") + ["0", "0"])[:3])
         version = (major << 24) | (minor << 16) | (patch << 8) | 0xFF  # FIRMWARE_VERSION_TYPE_OFFICIAL
         return mav.autopilot_version_encode(capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, SYSTEM_ID, [0] * 18)
+
+
+class _Sample:
+    """One state, in the wire's frames and units, for the telemetry encoders below."""
+
+    def __init__(self, view: px4.VehicleView, machine: px4.Px4Machine, endpoint: "MavlinkEndpoint", now: float):
+        self.view, self.machine, self.now = view, machine, now
+        self.boot_ms = int(view.t * 1000) & 0xFFFFFFFF  # the simulation's clock, as PX4 SITL's lockstep
+        self.R_NED_FRD = frames.R_NED_FRD_from_R_WB(view.R_WB)
+        self.w_FRD = frames.frd_from_flu(view.w_B)
+        self.p_NED, self.v_NED = frames.ned_from_enu(view.p_W), frames.ned_from_enu(view.v_W)
+        self.heading_deg = math.degrees(frames.yaw_ned_from_enu(view.yaw)) % 360.0
+        self._endpoint = endpoint
+
+    @property
+    def geodetic(self) -> tuple[float, float, float]:
+        return self._endpoint._geodetic(self.view)
+
+    @property
+    def horizontal_speed(self) -> float:
+        return float(np.hypot(self.v_NED[0], self.v_NED[1]))
+
+
+def _e7(degrees: float) -> int:
+    return int(round(degrees * 1e7))
+
+
+def _attitude(mav, s: _Sample):
+    roll, pitch, yaw = pin.rpy.matrixToRpy(s.R_NED_FRD)
+    return mav.attitude_encode(s.boot_ms, roll, pitch, yaw, *s.w_FRD)
+
+
+def _attitude_quaternion(mav, s: _Sample):
+    x, y, z, w = frames.quat_xyzw_from_rotation(s.R_NED_FRD)
+    return mav.attitude_quaternion_encode(s.boot_ms, w, x, y, z, *s.w_FRD, [0.0] * 4)
+
+
+def _local_position(mav, s: _Sample):
+    return mav.local_position_ned_encode(s.boot_ms, *s.p_NED, *s.v_NED)
+
+
+def _global_position(mav, s: _Sample):
+    lat, lon, alt = s.geodetic
+    relative_mm = int((s.view.p_W[2] - s.machine.ground_z) * 1000)
+    v_cm = np.clip(np.round(s.v_NED * 100), -32767, 32767).astype(int)
+    return mav.global_position_int_encode(s.boot_ms, _e7(lat), _e7(lon), int(alt * 1000), relative_mm, *v_cm,
+                                          int(s.heading_deg * 100) % 36000)
+
+
+def _gps_raw(mav, s: _Sample):
+    lat, lon, alt = s.geodetic
+    ground_cm = int(min(s.horizontal_speed * 100, 65534))
+    course = int(math.degrees(math.atan2(s.v_NED[1], s.v_NED[0])) % 360.0 * 100) % 36000
+    # a 3D fix at the true position: 12 satellites, eph 0.5 m, epv 0.8 m
+    return mav.gps_raw_int_encode(int(time.time() * 1e6), 3, _e7(lat), _e7(lon), int(alt * 1000), 50, 80, ground_cm, course, 12)
+
+
+def _vfr_hud(mav, s: _Sample):
+    speed = s.horizontal_speed
+    return mav.vfr_hud_encode(speed, speed, int(s.heading_deg) % 360, 0, s.geodetic[2], -float(s.v_NED[2]))
+
+
+def _extended_sys_state(mav, s: _Sample):
+    return mav.extended_sys_state_encode(3, s.machine.landed_state)  # MAV_VTOL_STATE_MC
+
+
+def _home_position(mav, s: _Sample):
+    home_W = s.machine.home_W
+    if home_W is None:
+        return None
+    lat, lon, alt = s._endpoint.origin.geodetic(home_W)
+    return mav.home_position_encode(_e7(lat), _e7(lon), int(alt * 1000), *frames.ned_from_enu(home_W),
+                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(time.time() * 1e6))
+
+
+def _debug_vectors(mav, s: _Sample):
+    return [mav.debug_vect_encode(label.encode(), int(s.now * 1e6), *vector) for label, vector in _arm_vectors(s.view, s.machine)]
+
+
+_STATE_TELEMETRY = {
+    "ATTITUDE": _attitude,
+    "ATTITUDE_QUATERNION": _attitude_quaternion,
+    "LOCAL_POSITION_NED": _local_position,
+    "GLOBAL_POSITION_INT": _global_position,
+    "GPS_RAW_INT": _gps_raw,
+    "VFR_HUD": _vfr_hud,
+    "EXTENDED_SYS_STATE": _extended_sys_state,
+    "HOME_POSITION": _home_position,
+    "DEBUG_VECT": _debug_vectors,
+}
+"""Encoders of the streams that need the vehicle's state."""
 
 
 def _arm_vectors(view: px4.VehicleView, machine: px4.Px4Machine):
