@@ -141,3 +141,31 @@ def test_parameters_validate():
     assert not params.set("COM_OF_LOSS_T", math.nan) and not params.set("COM_OF_LOSS_T", 1e6)
     assert not params.set("NOT_A_PARAM", 1.0)
     assert params["COM_OF_LOSS_T"] == 2.0
+
+
+def test_position_targets_in_each_mavlink_frame():
+    """SET_POSITION_TARGET_LOCAL_NED's frames, converted to ENU setpoint fields."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from aerialmanip.live import mavlink as endpoint
+
+    facing_north = view(p_W=(1.0, 2.0, 3.0), yaw=math.pi / 2)  # body x = north, body y (right) = east
+
+    def target(frame, mask, x=0.0, y=0.0, z=0.0, vx=0.0, vy=0.0, vz=0.0, yaw=0.0, yaw_rate=0.0):
+        msg = mavlink2.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, x, y, z, vx, vy, vz, 0, 0, 0, yaw, yaw_rate)
+        return endpoint._target_fields(msg, facing_north, not mask & 7, not mask & 56)
+
+    position_only = 8 | 16 | 32 | 448 | 2048  # ignore velocity, acceleration, yaw rate
+    velocity_only = 7 | 448 | 2048
+    local = target(1, position_only, x=5.0, y=6.0, z=-7.0, yaw=0.0)  # NED (north 5, east 6, up 7), facing north
+    np.testing.assert_allclose(local["position_W"], [6.0, 5.0, 7.0])
+    assert local["yaw"] == pytest.approx(math.pi / 2)
+    offset = target(7, position_only, x=1.0, z=-1.0)  # 1 m north and 1 m up of the vehicle
+    np.testing.assert_allclose(offset["position_W"], [1.0, 3.0, 4.0])
+    body_velocity = target(8, velocity_only, vx=1.0, vy=0.5)  # forward (north) 1, right (east) 0.5
+    np.testing.assert_allclose(body_velocity["velocity_W"], [0.5, 1.0, 0.0], atol=1e-12)
+    body_offset = target(9, position_only, x=1.0, y=1.0)  # 1 m ahead (north), 1 m right (east)
+    np.testing.assert_allclose(body_offset["position_W"], [2.0, 3.0, 3.0], atol=1e-12)
+    turn = target(1, 7 | 56 | 448 | 1024, yaw_rate=0.3)  # yaw rate only: clockwise seen from above
+    np.testing.assert_allclose(turn["velocity_W"], 0.0)
+    assert turn["yaw_rate"] == pytest.approx(-0.3)

@@ -395,9 +395,16 @@ class MavlinkEndpoint:
 
     def _setpoint_fields(self, msg) -> dict | None:
         """SET_POSITION_TARGET_LOCAL_NED -> setpoint fields (ENU); None (counted) if unusable."""
+        usable = self._usable_target(msg)
+        if usable is None or self._view is None:
+            return None
+        use_position, use_velocity = usable
+        return _target_fields(msg, self._view, use_position, use_velocity)
+
+    def _usable_target(self, msg) -> tuple[bool, bool] | None:
+        """(position used, velocity used) of a target whose mask, frame and values make sense."""
         mask = msg.type_mask
-        use_position = not mask & IGNORE_POSITION
-        use_velocity = not mask & IGNORE_VELOCITY
+        use_position, use_velocity = not mask & IGNORE_POSITION, not mask & IGNORE_VELOCITY
         partial = (mask & IGNORE_POSITION) not in (0, IGNORE_POSITION) or (mask & IGNORE_VELOCITY) not in (0, IGNORE_VELOCITY)
         if partial or mask & FORCE_SET or not (use_position or use_velocity or not mask & IGNORE_YAW_RATE):
             self._absurd("type_mask")  # PX4 also rejects per-axis mixes it cannot fly
@@ -405,37 +412,15 @@ class MavlinkEndpoint:
         if msg.coordinate_frame not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
             self._absurd("frame")
             return None
-        position = np.array([msg.x, msg.y, msg.z], float)
-        velocity = np.array([msg.vx, msg.vy, msg.vz], float)
-        if (use_position and not _bounded(position, LIMIT_POSITION_M)) or (use_velocity and not _bounded(velocity, LIMIT_SPEED_M_S)):
+        if (use_position and not _bounded([msg.x, msg.y, msg.z], LIMIT_POSITION_M)) or (
+                use_velocity and not _bounded([msg.vx, msg.vy, msg.vz], LIMIT_SPEED_M_S)):
             self._absurd("setpoint")
             return None
         if (not mask & IGNORE_YAW and not _bounded([msg.yaw], LIMIT_ANGLE_RAD)) or (
                 not mask & IGNORE_YAW_RATE and not _bounded([msg.yaw_rate], LIMIT_RATE_RAD_S)):
             self._absurd("yaw")
             return None
-        view = self._view
-        if view is None:
-            return None
-        body = msg.coordinate_frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED)
-        # Body frames: x forward, y right along the current heading, z down (PX4's BODY_NED).
-        yaw_ned = frames.yaw_ned_from_enu(view.yaw)
-        R_heading = pin.rpy.rpyToMatrix(0.0, 0.0, yaw_ned) if body else np.eye(3)
-        fields: dict = {}
-        if use_position:
-            p_NED = R_heading @ position
-            if msg.coordinate_frame != MAV_FRAME_LOCAL_NED:
-                p_NED = p_NED + frames.ned_from_enu(view.p_W)
-            fields["position_W"] = frames.enu_from_ned(p_NED)
-        if use_velocity:
-            fields["velocity_W"] = frames.enu_from_ned(R_heading @ velocity)
-        if not use_position and not use_velocity:
-            fields["velocity_W"] = np.zeros(3)  # yaw rate only: turn on the spot
-        if not mask & IGNORE_YAW:
-            fields["yaw"] = frames.yaw_enu_from_ned(msg.yaw)
-        elif not mask & IGNORE_YAW_RATE:
-            fields["yaw_rate"] = -float(msg.yaw_rate)  # NED yaw rate is about down
-        return fields
+        return use_position, use_velocity
 
     def _on_manual_control(self, link: _Link, msg) -> None:
         axes = []
@@ -751,6 +736,37 @@ _STATE_TELEMETRY = {
     "DEBUG_VECT": _debug_vectors,
 }
 """Encoders of the streams that need the vehicle's state."""
+
+
+def _target_fields(msg, view: px4.VehicleView, use_position: bool, use_velocity: bool) -> dict:
+    """A checked SET_POSITION_TARGET_LOCAL_NED as setpoint fields (ENU, SI).
+
+    MAVLink's frames: LOCAL_NED absolute; LOCAL_OFFSET_NED positions relative to the
+    vehicle; BODY_NED positions as LOCAL_NED, velocities along the heading (x forward,
+    y right); BODY_OFFSET_NED both along the heading, positions relative to the vehicle.
+    """
+    frame = msg.coordinate_frame
+    R_heading = pin.rpy.rpyToMatrix(0.0, 0.0, frames.yaw_ned_from_enu(view.yaw))
+    fields: dict = {}
+    if use_position:
+        p_NED = np.array([msg.x, msg.y, msg.z], float)
+        if frame == MAV_FRAME_BODY_OFFSET_NED:
+            p_NED = R_heading @ p_NED
+        if frame in (MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_OFFSET_NED):
+            p_NED = p_NED + frames.ned_from_enu(view.p_W)
+        fields["position_W"] = frames.enu_from_ned(p_NED)
+    elif use_velocity:  # (with a position, PX4's velocity is a feed-forward: the target rules)
+        v_NED = np.array([msg.vx, msg.vy, msg.vz], float)
+        if frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+            v_NED = R_heading @ v_NED
+        fields["velocity_W"] = frames.enu_from_ned(v_NED)
+    else:
+        fields["velocity_W"] = np.zeros(3)  # yaw rate only: turn on the spot
+    if not msg.type_mask & IGNORE_YAW:
+        fields["yaw"] = frames.yaw_enu_from_ned(msg.yaw)
+    elif not msg.type_mask & IGNORE_YAW_RATE:
+        fields["yaw_rate"] = -float(msg.yaw_rate)  # NED yaw rate is about down
+    return fields
 
 
 def _arm_vectors(view: px4.VehicleView, machine: px4.Px4Machine):
