@@ -169,3 +169,12 @@ def test_position_targets_in_each_mavlink_frame():
     turn = target(1, 7 | 56 | 448 | 1024, yaw_rate=0.3)  # yaw rate only: clockwise seen from above
     np.testing.assert_allclose(turn["velocity_W"], 0.0)
     assert turn["yaw_rate"] == pytest.approx(-0.3)
+
+
+def test_a_refused_mode_change_does_not_take_control(machine):
+    machine.update(1.0, view(t=1.0, operator="ws:1"))
+    machine.take_commands()
+    assert machine.set_mode(1.0, px4.OFFBOARD) == px4.DENIED
+    assert machine.take_commands() == []
+    assert machine.set_mode(1.0, px4.HOLD) == px4.ACCEPTED
+    assert machine.take_commands()[0] == ("takeover", {})

@@ -309,22 +309,24 @@ class Px4Machine:
         return ACCEPTED
 
     def set_mode(self, now: float, mode: tuple[int, int]) -> int:
+        """A mode change (an explicit command: an accepted one takes control)."""
         if mode == self.mode and self.has_control():
             return ACCEPTED
-        if mode in MODE_NAMES:
-            self._take_control()
         if mode == OFFBOARD:
             if now - self._last_offboard > self.params["COM_OF_LOSS_T"]:
                 return DENIED  # PX4: offboard needs a setpoint stream first
+            self._take_control()
             self._enter(now, OFFBOARD, "set mode")
             self._forward_offboard(now)
             return ACCEPTED
         if mode == POSITION:
             if now - self._last_manual > self.params["COM_RC_LOSS_T"]:
                 return DENIED  # PX4: no manual control input
+            self._take_control()
             self._enter(now, POSITION, "set mode")
             return ACCEPTED
         if mode == HOLD:
+            self._take_control()
             self._enter_hold(now, "set mode")
             return ACCEPTED
         if mode == TAKEOFF:
