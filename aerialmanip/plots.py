@@ -647,3 +647,50 @@ def save_all(result: SimResult, out_dir: str | os.PathLike, robot=None, dpi: int
         make_figure(name, result, robot=robot, n_snapshots=n_snapshots).savefig(path, dpi=dpi)
         written.append(path)
     return written
+
+
+# -- sweeps ------------------------------------------------------------------------------------------------------
+def _sweep_grid(metrics: list[str]):
+    ncols = min(4, len(metrics))
+    nrows = -(-len(metrics) // ncols)
+    figure = Figure(figsize=(3.2 * ncols, 2.4 * nrows))
+    axes = figure.subplots(nrows, ncols, squeeze=False).flat
+    for ax in list(axes)[len(metrics):]:
+        ax.axis("off")
+    # fixed spacing: tight_layout costs seconds on a figure of 30 panels
+    figure.subplots_adjust(hspace=0.7, wspace=0.35, top=1 - 0.6 / (2.4 * nrows), bottom=0.4 / (2.4 * nrows))
+    return figure, axes
+
+
+def _sweep_panel(ax, title: str, xlabel: str | None = None) -> None:
+    ax.set_title(title, fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.locator_params(nbins=4)  # few ticks: drawing them is most of a panel's cost
+    if xlabel:
+        ax.set_xlabel(xlabel, fontsize=7)
+
+
+def sweep_figures(rows: list[dict], parameters: list[str], metrics: list[str], out_dir, name: str, dpi: int = 90) -> list[Path]:
+    """A sweep's figures: ``sweep_vs_<parameter>.png`` (each metric against that parameter,
+    diverged vehicles in red) and ``sweep_histograms.png``.  rows : one dict per vehicle
+    with its ``status``, the parameters and the metrics (numbers)."""
+    out_dir = Path(out_dir)
+    colours = ["tab:red" if row.get("status") == "diverged" else "tab:blue" for row in rows]
+    written = []
+    for parameter in parameters:
+        figure, axes = _sweep_grid(metrics)
+        for ax, metric in zip(axes, metrics):
+            ax.scatter([row[parameter] for row in rows], [row[metric] for row in rows], s=6, c=colours)
+            _sweep_panel(ax, metric, parameter)
+        figure.suptitle(f"{name}: metrics against {parameter} ({len(rows)} vehicles; red: diverged)", fontsize=10)
+        slug = "".join(c if c.isalnum() else "_" for c in parameter).strip("_").replace("__", "_")
+        written.append(out_dir / f"sweep_vs_{slug}.png")
+        figure.savefig(written[-1], dpi=dpi)
+    figure, axes = _sweep_grid(metrics)
+    for ax, metric in zip(axes, metrics):
+        ax.hist([row[metric] for row in rows], bins=min(30, max(5, len(rows) // 4)), color="tab:blue")
+        _sweep_panel(ax, metric)
+    figure.suptitle(f"{name}: distributions over {len(rows)} vehicles", fontsize=10)
+    written.append(out_dir / "sweep_histograms.png")
+    figure.savefig(written[-1], dpi=dpi)
+    return written

@@ -21,7 +21,7 @@ TIMEOUT = 120  # s, for every wait on the cluster
 @pytest.fixture(scope="module")
 def client():
     cluster = distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                                       scheduler_port=0, dashboard_address=None, silence_logs=50)
+                                       scheduler_port=0, dashboard_address="127.0.0.1:0", silence_logs=50)
     client = distributed.Client(cluster, timeout=TIMEOUT)
     client.wait_for_workers(2, timeout=TIMEOUT)
     yield client

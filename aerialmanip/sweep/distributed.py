@@ -56,7 +56,7 @@ def connect(address: str):
     kind, value = parse_scheduler(address)
     if kind == "local":
         cluster = LocalCluster(n_workers=value, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               scheduler_port=0, dashboard_address=None, silence_logs=50)  # CRITICAL: no shutdown chatter
+                               scheduler_port=0, dashboard_address="127.0.0.1:0", silence_logs=50)  # CRITICAL: no shutdown chatter
         return Client(cluster), cluster
     try:
         return Client(value, timeout=30), None
