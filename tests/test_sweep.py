@@ -173,3 +173,26 @@ def test_builtin_sweeps_have_their_documented_shape():
     assert 0.0 <= min(masses) < 0.02 and 0.28 < max(masses) < 0.3
     with pytest.raises(ConfigError, match="unknown sweep"):
         load_spec("no-such-sweep")
+
+
+@pytest.mark.parametrize("name, literal", [("thesis-4.1", False), ("thesis-4.1", True), ("thesis-4.2", True),
+                                           ("arm-sweep", False), ("figure8-grasp", False)])
+def test_a_written_scenario_file_reads_back_as_the_same_scenario(tmp_path, name, literal):
+    from aerialmanip import scenarios
+    from aerialmanip.scenarios.files import load_scenario_file, write_scenario_file
+
+    scenario = scenarios.get(name, literal=literal).replace(gain_overrides={"se3": {"k_x": [30.0, 30.0, 22.5]}})
+    assert load_scenario_file(write_scenario_file(scenario, tmp_path / "s.json")) == scenario
+    with pytest.raises(ConfigError, match="written as .json"):
+        write_scenario_file(scenario, tmp_path / "s.toml")
+
+
+def test_gain_overrides_reach_the_stack_and_are_checked(robot):
+    from aerialmanip.stack.gains import gain_set, with_overrides
+
+    gains = with_overrides(gain_set("default", robot), {"force_observer": {"K_F": [16.0, 25.0, 36.0]}})
+    assert gains.force_observer.K_F == (16.0, 25.0, 36.0) and gains.se3 == gain_set("default", robot).se3
+    with pytest.raises(ConfigError, match="unknown gain 'K_Q'"):
+        with_overrides(gains, {"force_observer": {"K_Q": 1.0}})
+    with pytest.raises(ConfigError):
+        with_overrides(gains, {"force_observer": {"K_F": -1.0}})
