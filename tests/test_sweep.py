@@ -196,3 +196,12 @@ def test_gain_overrides_reach_the_stack_and_are_checked(robot):
         with_overrides(gains, {"force_observer": {"K_Q": 1.0}})
     with pytest.raises(ConfigError):
         with_overrides(gains, {"force_observer": {"K_F": -1.0}})
+
+
+def test_large_sweeps_run_in_consecutive_batches(mixed, monkeypatch):
+    from aerialmanip.sweep import batch
+
+    vehicles = make_vehicles(mixed.replace(vehicles=3, duration=0.1))
+    whole = run_vehicles(vehicles)
+    monkeypatch.setattr(batch, "MAX_LANES", 2)
+    assert rows_equal(whole, run_vehicles(vehicles), 0.0) is None

@@ -49,7 +49,23 @@ def cap_threads(threads: int) -> int:
     return threads
 
 
+MAX_LANES = 256
+"""Vehicles in lock-step at once: each keeps its whole log (about 1.3 MB for a 12 s
+flight logged at 5 ms), so larger sweeps run in consecutive batches of this many."""
+
+
 def run_batch(vehicles, threads: int = 1, progress=None) -> list[dict]:
+    """Rows of ``vehicles`` (in order), in batches of at most :data:`MAX_LANES`."""
+    vehicles = list(vehicles)
+    batches = [vehicles[i:i + MAX_LANES] for i in range(0, len(vehicles), MAX_LANES)]
+    rows = []
+    for number, batch in enumerate(batches):
+        report = None if progress is None else (lambda done, total, n=number: progress(n * total + done, len(batches) * total))
+        rows += _run_lanes(batch, threads, report)
+    return rows
+
+
+def _run_lanes(vehicles, threads: int, progress) -> list[dict]:
     """Rows of ``vehicles`` (in order); vehicles sharing dt and integrator run as one batch."""
     threads = cap_threads(threads)
     rows: dict[int, dict] = {}
