@@ -20,19 +20,31 @@ EXIT_BAD_INPUT = 2
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = _parser()
-    args = parser.parse_args(argv)
+    from .inputs import one_line
+    from .cli_input import UsageError, closed_stdout, one_line_parser, sigterm_as_interrupt
+
+    parser = one_line_parser(_parser())
+    try:
+        args = parser.parse_args(argv)
+    except UsageError as error:
+        print(error, file=sys.stderr)
+        return EXIT_BAD_INPUT
     if not hasattr(args, "run"):
-        parser.print_help()
+        parser.print_usage(sys.stderr)
+        print("aerialmanip: error: a command is needed (see aerialmanip --help)", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
-        return args.run(args) or 0
+        with sigterm_as_interrupt():
+            return args.run(args) or 0
     except AerialManipError as error:
-        print(f"aerialmanip {args.command}: error: {error}", file=sys.stderr)
+        print(f"aerialmanip {args.command}: error: {one_line(error)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print(f"aerialmanip {args.command}: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # `aerialmanip ... | head`: the reader left; nothing to say
+        closed_stdout()
+        return 0
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -116,14 +128,25 @@ def _run_simulate(args) -> int:
         args.scenario, literal=args.literal, dt=args.dt, duration=args.duration, gains=args.gains, integrator=args.integrator,
         controller=args.controller, compensation=args.compensation, robot=args.robot,
     )
-    out = Path(args.out) if args.out else Path("results") / (scenario.name + ("-literal" if scenario.literal else ""))
+    from .inputs import safe_name
+
+    out = Path(args.out) if args.out else Path("results") / safe_name(scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)
-    outcome = run_scenario(scenario, out, plots=not args.no_plots, html=args.html, progress=progress)
+    try:
+        outcome = run_scenario(scenario, out, plots=not args.no_plots, html=args.html, progress=progress)
+    except AerialManipError as error:  # found once the robot is loaded: name the file it came from
+        if Path(args.scenario).suffix and not str(error).startswith(args.scenario):
+            raise type(error)(f"{args.scenario}: {error}") from None
+        raise
     if progress is not None:
         progress.close()
     print(format_summary(outcome.summary))
     for path in outcome.files:
         print(f"wrote {path}")
+    if outcome.interrupted:
+        print(f"aerialmanip simulate: interrupted {outcome.interrupted}; result.npz and summary.json are saved in {out}",
+              file=sys.stderr)
+        return 1
     if outcome.result.status.value != "completed":
         print(f"aerialmanip simulate: {outcome.result.message}; what was computed is saved in {out}", file=sys.stderr)
         return 1

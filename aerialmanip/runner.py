@@ -28,6 +28,7 @@ class Outcome:
     result: SimResult
     summary: dict
     files: list[Path]
+    interrupted: str | None = None  # what Ctrl-C stopped after the data was saved (e.g. the figures)
 
 
 def load_scenario(source: str | os.PathLike, literal: bool = False) -> Scenario:
@@ -85,23 +86,33 @@ def run_scenario(
 ) -> Outcome:
     """Simulate ``scenario``; write ``result.npz``, ``summary.json``, unless ``plots`` is
     False ``fig_*.png``, and with ``html`` a self-contained ``flight.html`` into ``out_dir``."""
+    from .inputs import check_events, check_out_dir, check_run_size
     from .sim.simulator import Simulator
     from .sim.summary import summarize
 
-    simulator = Simulator(scenario, robot=robot)
-    result = simulator.run(progress=progress)
     out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    check_out_dir(out)  # before the run: a long run must not be lost to a bad --out
+    simulator = Simulator(scenario, robot=robot)
+    check_run_size(scenario, simulator.robot)
+    check_events(scenario, simulator.robot)
+    result = simulator.run(progress=progress)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise ConfigError(f"--out {out}: cannot create it: {error.strerror}") from None
     summary = summarize(result)
     files = [result.save(out / "result.npz"), _write_json(out / "summary.json", summary)]
-    if plots:
-        from .plots import save_all
+    try:
+        if plots:
+            from .plots import save_all
 
-        files += save_all(result, out, robot=simulator.robot)
-    if html:
-        from .viz import write_flight_html
+            files += save_all(result, out, robot=simulator.robot)
+        if html:
+            from .viz import write_flight_html
 
-        files.append(write_flight_html(result, simulator.robot, out / "flight.html"))
+            files.append(write_flight_html(result, simulator.robot, out / "flight.html"))
+    except KeyboardInterrupt:  # the data is saved; the figures are what was stopped
+        return Outcome(result=result, summary=summary, files=files, interrupted="while the figures were drawn")
     return Outcome(result=result, summary=summary, files=files)
 
 

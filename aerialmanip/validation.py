@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ModelError
+from .inputs import read_file_bytes
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
 INERTIA_RELATIVE_TOLERANCE = 1e-9
@@ -75,17 +76,15 @@ def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
     return summary
 
 
+MAX_URDF_BYTES = 64 * 2**20
+"""Largest URDF file read, bytes (meshes are separate files; a URDF is kilobytes)."""
+
+
 def _parse_xml(path: Path) -> ET.Element:
-    if not path.exists():
-        raise ModelError(f"{path}: no such file")
-    if path.is_dir():
-        raise ModelError(f"{path}: is a directory, not a URDF file")
-    try:
-        text = path.read_bytes()
-    except OSError as error:
-        raise ModelError(f"{path}: cannot read: {error.strerror}") from None
+    text = read_file_bytes(path, "URDF file", MAX_URDF_BYTES, error=ModelError)
     if not text.strip():
         raise ModelError(f"{path}: file is empty")
+    _refuse_doctype(path, text)
     try:
         root = ET.fromstring(text)
     except ET.ParseError as error:
@@ -94,6 +93,36 @@ def _parse_xml(path: Path) -> ET.Element:
     if root.tag != "robot":
         raise ModelError(f"{path}: root element is <{root.tag}>, expected <robot>")
     return root
+
+
+def _refuse_doctype(path: Path, text: bytes) -> None:
+    """Refuse a document type declaration before the tree is built.
+
+    A URDF needs none; a DTD is how XML defines entities, and entities are how a file
+    expands to gigabytes ("billion laughs") or names an external file or URL for the
+    parser to fetch.  expat reads the whole file once here, with external entities
+    and parameter entities off, and stops at the first ``<!DOCTYPE``.
+    """
+    from xml.parsers import expat
+
+    class Refused(Exception):
+        pass
+
+    def refuse(*args):
+        raise Refused
+
+    parser = expat.ParserCreate()
+    parser.SetParamEntityParsing(expat.XML_PARAM_ENTITY_PARSING_NEVER)
+    parser.StartDoctypeDeclHandler = refuse
+    parser.EntityDeclHandler = refuse
+    parser.ExternalEntityRefHandler = refuse
+    try:
+        parser.Parse(text, True)
+    except Refused:
+        raise ModelError(f"{path}:{parser.CurrentLineNumber}: a DOCTYPE or entity declaration: "
+                         "a URDF needs none, and they can expand or fetch content") from None
+    except expat.ExpatError:
+        pass  # reported with its position by ElementTree below
 
 
 def _parse_reason(error: ET.ParseError) -> str:

@@ -41,6 +41,7 @@ import re
 from pathlib import Path
 
 from ..errors import AerialManipError, ConfigError
+from ..inputs import check_event_times, check_tree, read_text_file, yaml_safe_load
 from ..sim.scenario import Gust, InitialState, Payload, References, Scenario, SimConfig
 from ..trajectories import profile_from_dict
 
@@ -56,12 +57,19 @@ EVENT_TYPES = {"payload": Payload, "gust": Gust}
 def load_scenario_file(path: str | Path) -> Scenario:
     """Read and check a scenario file (.toml, .yaml/.yml or .json)."""
     path = Path(path)
-    text = _read(path)
-    data = _parse(path, text)
+    text = read_text_file(path)
+    try:
+        data = _parse(path, text)
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply to be a scenario file") from None
+    except ConfigError as error:
+        raise ConfigError(error if str(error).startswith(str(path)) else f"{path}: {error}") from None
     locate = _Locator(path, text)
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the file must hold a table of scenario fields")
+    check_tree(data, str(path))
     try:
+        _check_types(data, locate)
         return _scenario(data, locate)
     except ConfigError as error:
         message = str(error)
@@ -70,13 +78,67 @@ def load_scenario_file(path: str | Path) -> Scenario:
         raise ConfigError(f"{path}: {message}") from None
 
 
-def _read(path: Path) -> str:
-    if not path.is_file():
-        raise ConfigError(f"{path}: no such scenario file")
-    try:
-        return path.read_text()
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"{path}: cannot read: {error}") from None
+# What each field holds, checked before the dataclasses see it: numpy would take the
+# first element of a list for a number, and bool("no") is True.
+_NUMBER, _TEXT, _FLAG, _TABLE, _LIST = "a number", "a string", "true or false", "a table", "a list"
+FIELD_KINDS = {
+    "name": _TEXT, "description": _TEXT, "robot": _TEXT, "controller": _TEXT, "compensation": _TEXT, "gains": _TEXT,
+    "duration": _NUMBER, "transient": _NUMBER, "actuator_limits": _FLAG, "literal": _FLAG,
+    "references": _TABLE, "initial": _TABLE, "sim": _TABLE, "rotor_layout": _TABLE, "events": _LIST, "position_axes": _LIST,
+    "sim.dt": _NUMBER, "sim.control_dt": _NUMBER, "sim.log_dt": _NUMBER, "sim.joint_control_dt": _NUMBER,
+    "sim.integrator": _TEXT,
+    "initial.p_WB": _LIST, "initial.rpy": _LIST, "initial.q_arm": _LIST, "initial.v_W": _LIST, "initial.w_B": _LIST,
+}
+EVENT_KINDS = {"time": _NUMBER, "mass": _NUMBER, "radius": _NUMBER, "frame": _TEXT, "start": _NUMBER, "end": _NUMBER,
+               "force_W": _LIST, "torque_B": _LIST}
+
+
+def _is_kind(value, kind: str) -> bool:
+    if kind == _NUMBER:
+        return isinstance(value, (int, float)) and not isinstance(value, bool)
+    if kind == _TEXT:
+        return isinstance(value, str)
+    if kind == _FLAG:
+        return isinstance(value, bool)
+    if kind == _TABLE:
+        return isinstance(value, dict)
+    return isinstance(value, list)
+
+
+def _describe(value) -> str:
+    kinds = {bool: "true/false", int: "a number", float: "a number", str: "a string", list: "a list", dict: "a table"}
+    return f"{kinds.get(type(value), type(value).__name__)} ({value!r})"
+
+
+def _check_types(data: dict, locate: "_Locator") -> None:
+    """Each known field of the file holds the kind of value it must (one line naming it)."""
+    for field, kind in FIELD_KINDS.items():
+        table, _, key = field.rpartition(".")
+        holder = data.get(table) if table else data
+        if not isinstance(holder, dict) or key not in holder or holder[key] is None and field == "initial.q_arm":
+            continue
+        value = holder[key]
+        if field == "robot" and value is None:
+            continue
+        if not _is_kind(value, kind):
+            raise locate.fail(field, f"expected {kind}, got {_describe(value)}")
+    layout = data.get("rotor_layout")
+    if layout is not None:
+        from ..stack.stacks import rotors_from_layout
+
+        try:  # built now, so that a layout the run cannot use is refused before it
+            rotors_from_layout(layout)
+        except (ConfigError, TypeError, ValueError) as error:
+            raise locate.fail("rotor_layout", str(error).removeprefix("rotor_layout: ")) from None
+    axes = data.get("position_axes")
+    if axes is not None and (len(axes) != 3 or not all(isinstance(x, bool) for x in axes)):
+        raise locate.fail("position_axes", f"expected 3 of true/false (x, y, z), got {axes!r}")
+    for index, event in enumerate(data.get("events", [])):
+        if not isinstance(event, dict):
+            continue
+        for key, kind in EVENT_KINDS.items():
+            if key in event and not _is_kind(event[key], kind):
+                raise locate.fail("events", f"events[{index}].{key}: expected {kind}, got {_describe(event[key])}")
 
 
 def _parse(path: Path, text: str):
@@ -94,7 +156,7 @@ def _parse(path: Path, text: str):
         import yaml
 
         try:
-            return yaml.safe_load(text)
+            return yaml_safe_load(text)
         except yaml.YAMLError as error:
             mark = getattr(error, "problem_mark", None)
             where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -145,11 +207,13 @@ def _scenario(data: dict, locate: _Locator) -> Scenario:
     if "position_axes" in fields:
         fields["position_axes"] = tuple(bool(x) for x in fields["position_axes"])
     try:
-        return Scenario(**fields)
+        scenario = Scenario(**fields)
+        check_event_times(scenario, until=scenario.duration)
+        return scenario
     except ConfigError as error:
         field = _field_named_in(str(error), data)
         raise locate.fail(field, str(error)) if field else error from None
-    except TypeError as error:
+    except (TypeError, ValueError) as error:
         raise ConfigError(f"{locate.path}: {error}") from None
 
 
@@ -201,7 +265,7 @@ def _event(index: int, values, locate: _Locator):
     cls = EVENT_TYPES[values["type"]]
     try:
         return cls(**options)
-    except TypeError as error:
+    except (TypeError, ValueError) as error:
         raise locate.fail("events", f"{field}: {error}") from None
     except (ConfigError, AerialManipError) as error:
         raise locate.fail("events", f"{field}: {error}") from None

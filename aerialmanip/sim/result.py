@@ -101,13 +101,19 @@ class SimResult:
         try:
             with np.load(path, allow_pickle=False) as archive:
                 channels = {key: archive[key] for key in archive.files if key != "meta"}
-                meta = json.loads(str(archive["meta"])) if "meta" in archive.files else None
+                meta = str(archive["meta"]) if "meta" in archive.files else None
         except (OSError, ValueError, EOFError) as error:
             raise AerialManipError(f"{path}: not a readable result file ({error.__class__.__name__}: {error})") from None
         except Exception as error:  # zipfile.BadZipFile and friends
             raise AerialManipError(f"{path}: not a readable result file ({error.__class__.__name__})") from None
         if meta is None:
             raise AerialManipError(f"{path}: result file has no 'meta' entry")
+        try:
+            meta = json.loads(meta)
+        except (ValueError, RecursionError) as error:
+            raise AerialManipError(f"{path}: its 'meta' entry is not JSON ({error.__class__.__name__})") from None
+        if not isinstance(meta, dict):
+            raise AerialManipError(f"{path}: its 'meta' entry is a {type(meta).__name__}, not a table")
         try:
             return cls(channels, meta)
         except AerialManipError as error:

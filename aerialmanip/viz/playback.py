@@ -141,10 +141,12 @@ def play_main(result_path, speed: float = 1.0, html=None, port: int | None = Non
     result, a result of another robot, a busy port, a bad speed): one line
     ``aerialmanip play: error: ...`` on stderr, exit code 2.
     """
+    from ..inputs import check_result, one_line
     from ..sim.result import SimResult
 
     try:
         result = SimResult.load(result_path)
+        check_result(result, result_path)
         robot = robot_for_result(result)
         if html is not None:
             path = write_flight_html(result, robot, html, speed=speed)
@@ -154,7 +156,7 @@ def play_main(result_path, speed: float = 1.0, html=None, port: int | None = Non
             play(result, robot, speed=speed, port=port, open_browser=open_browser)
         return 0
     except AerialManipError as error:
-        print(f"aerialmanip play: error: {error}", file=sys.stderr)
+        print(f"aerialmanip play: error: {one_line(error)}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("aerialmanip play: stopped", file=sys.stderr)

@@ -1,0 +1,289 @@
+"""Input checks made before a run starts: files, parsed data, run sizes, output folders, results.
+
+Each check raises :class:`~aerialmanip.errors.ConfigError` (or ``AerialManipError``)
+with one line naming the file, the field and the value; :func:`one_line` makes sure a
+message stays one readable line whatever the input held (newlines, escape sequences,
+names thousands of characters long).  The command line prints that line and exits 2.
+"""
+
+from __future__ import annotations
+
+import errno
+import math
+import os
+import re
+import resource
+import stat
+from pathlib import Path
+
+from .errors import AerialManipError, ConfigError
+
+MAX_FILE_BYTES = 16 * 2**20
+"""Largest scenario (or table) file read, bytes: real ones are a few kB."""
+
+MAX_DEPTH = 32
+"""Deepest nesting of tables and lists in a scenario file (real ones nest 4 deep)."""
+
+MAX_NODES = 1_000_000
+"""Most values (numbers, strings, lists, tables) in a scenario file."""
+
+MAX_YAML_ALIASES = 50
+"""Most YAML aliases (``*name``) in a file: a few are handy, thousands are an expansion bomb."""
+
+MAX_PHYSICS_STEPS = 10**9
+"""Most physics steps in one run: at the fastest measured rate this is hours; more would not finish."""
+
+MAX_MESSAGE_WORD = 120
+"""A word (a name, a path) longer than this is shortened in messages, characters."""
+
+_CONTROL = re.compile(r"[\x00-\x1f\x7f\x9b]")
+
+
+# -- messages --------------------------------------------------------------------------------------
+
+
+def one_line(message: str) -> str:
+    """``message`` with control characters escaped (no raw newline or terminal escape
+    reaches the user's screen) and very long words shortened to their ends."""
+    text = _CONTROL.sub(lambda match: match.group(0).encode("unicode_escape").decode("ascii"), str(message))
+    return re.sub(r"\S{%d,}" % (MAX_MESSAGE_WORD + 1), lambda match: shorten(match.group(0)), text)
+
+
+def shorten(text: str, limit: int = MAX_MESSAGE_WORD) -> str:
+    """``text`` if it is at most ``limit`` characters, else its start and end around '...'."""
+    text = str(text)
+    if len(text) <= limit:
+        return text
+    head = (limit - 3) * 2 // 3
+    return f"{text[:head]}...{text[-(limit - 3 - head):]} ({len(text)} characters)"
+
+
+# -- files ------------------------------------------------------------------------------------------
+
+
+def read_text_file(path: Path, what: str = "scenario file", limit: int = MAX_FILE_BYTES) -> str:
+    """The UTF-8 text of a regular file of at most ``limit`` bytes (see :func:`read_file_bytes`)."""
+    data = read_file_bytes(path, what, limit)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as error:
+        raise ConfigError(f"{path}: not UTF-8 text (byte {error.start} is {data[error.start]:#04x})") from None
+
+
+def read_file_bytes(path: Path, what: str = "scenario file", limit: int = MAX_FILE_BYTES, error=ConfigError) -> bytes:
+    """The bytes of a regular file of at most ``limit`` bytes, checked before anything is read.
+
+    Pipes and character devices (/dev/zero) would block or never end, directories and
+    symbolic-link loops cannot be read: each is refused with its own reason.
+    """
+    try:
+        info = os.stat(path)
+    except OSError as failure:
+        if failure.errno == errno.ELOOP:
+            raise error(f"{path}: a loop of symbolic links, not a {what}") from None
+        if failure.errno in (errno.ENOENT, errno.ENOTDIR):
+            raise error(f"{path}: no such {what if error is ConfigError else 'file'}") from None
+        raise error(f"{path}: cannot read the {what}: {failure.strerror}") from None
+    if stat.S_ISDIR(info.st_mode):
+        raise error(f"{path}: is a directory, not a {what}")
+    if not stat.S_ISREG(info.st_mode):
+        raise error(f"{path}: not a regular file (a pipe, device or socket), not a {what}")
+    if info.st_size > limit:
+        raise error(f"{path}: {info.st_size / 2**20:.1f} MB is too large for a {what} (the limit is {limit / 2**20:.0f} MB)")
+    try:
+        with open(path, "rb") as stream:
+            data = stream.read(limit + 1)
+    except OSError as failure:
+        raise error(f"{path}: cannot read the {what}: {failure.strerror}") from None
+    if len(data) > limit:  # it grew while we looked
+        raise error(f"{path}: more than {limit / 2**20:.0f} MB, too large for a {what} (the limit)")
+    return data
+
+
+def yaml_safe_load(text: str):
+    """``yaml.safe_load`` that refuses more than :data:`MAX_YAML_ALIASES` aliases.
+
+    An alias shares a node, so a "billion laughs" file is small once parsed but
+    explodes when walked or converted; real scenario files need none or a few.
+    """
+    import yaml
+
+    class BoundedLoader(yaml.SafeLoader):
+        aliases = 0
+
+        def compose_node(self, parent, index):
+            if self.check_event(yaml.AliasEvent):
+                BoundedLoader.aliases += 1
+                if BoundedLoader.aliases > MAX_YAML_ALIASES:
+                    mark = self.peek_event().start_mark
+                    raise ConfigError(f"more than {MAX_YAML_ALIASES} YAML aliases (line {mark.line + 1}): "
+                                      "an alias expansion bomb is not a scenario")
+            return super().compose_node(parent, index)
+
+    loader = BoundedLoader(text)
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
+
+
+def check_tree(data, where: str) -> None:
+    """Refuse parsed data nested deeper than :data:`MAX_DEPTH`, with more than
+    :data:`MAX_NODES` values, or holding a non-finite number (named by its field path)."""
+    stack = [(data, "", 0)]
+    count = 0
+    while stack:
+        node, field, depth = stack.pop()
+        count += 1
+        if count > MAX_NODES:
+            raise ConfigError(f"{where}: more than {MAX_NODES:,} values: not a scenario file")
+        if depth > MAX_DEPTH:
+            raise ConfigError(f"{where}: field '{field}' is nested more than {MAX_DEPTH} deep")
+        if isinstance(node, dict):
+            stack.extend((value, f"{field}.{key}" if field else str(key), depth + 1) for key, value in node.items())
+        elif isinstance(node, (list, tuple)):
+            stack.extend((value, f"{field}[{i}]", depth + 1) for i, value in enumerate(node))
+        elif isinstance(node, float) and not math.isfinite(node):
+            raise ConfigError(f"{where}: field '{field}' is {node}, not a finite number")
+
+
+# -- a run's size ----------------------------------------------------------------------------------
+
+
+def log_bytes_per_sample(robot) -> int:
+    """Bytes one logged sample takes (every channel, float64), rounded up: the state,
+    the references, the wrenches, the observers and the actuators."""
+    n_arm = robot.nq - 7
+    return 8 * (1 + robot.nq + robot.nv + 4 * n_arm + 2 * max(len(robot.rotors), 4) + 48)
+
+
+def memory_limit_bytes() -> tuple[int, str]:
+    """Half of what this process may allocate: the smaller of RLIMIT_AS and the memory available."""
+    limits = []
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft not in (resource.RLIM_INFINITY, -1):
+        limits.append((soft, "the address-space limit"))
+    try:
+        with open("/proc/meminfo") as stream:
+            for line in stream:
+                if line.startswith("MemAvailable:"):
+                    limits.append((int(line.split()[1]) * 1024, "the memory available"))
+    except OSError:
+        pass
+    if not limits:
+        limits.append((8 * 2**30, "8 GB"))
+    size, what = min(limits)
+    return size // 2, f"half of {what}"
+
+
+def check_run_size(scenario, robot) -> None:
+    """Refuse, before the run, one whose steps, samples or log cannot fit or finish."""
+    sim, duration = scenario.sim, scenario.duration
+    if sim.dt >= duration:
+        raise ConfigError(f"dt = {sim.dt:g} s is not smaller than the duration {duration:g} s: not one physics step")
+    if sim.control_dt > duration:
+        raise ConfigError(f"control_dt = {sim.control_dt:g} s is longer than the duration {duration:g} s")
+    if sim.log_dt > duration:
+        raise ConfigError(f"log_dt = {sim.log_dt:g} s is longer than the duration {duration:g} s: the run would log no sample after t = 0")
+    steps = duration / sim.dt
+    if steps > MAX_PHYSICS_STEPS:
+        raise ConfigError(f"{steps:.3g} physics steps (duration {duration:g} s / dt {sim.dt:g} s) would not finish: "
+                          f"the limit is {MAX_PHYSICS_STEPS:.0e}")
+    samples = math.floor(duration / sim.log_dt) + 2
+    needed = 2 * samples * log_bytes_per_sample(robot)  # the log, and its copy when it grows or is saved
+    limit, what = memory_limit_bytes()
+    if needed > limit:
+        raise ConfigError(f"the run's log would need {needed / 1e9:.3g} GB ({samples:.3g} samples every {sim.log_dt:g} s): "
+                          f"the limit is {limit / 1e9:.3g} GB ({what}); shorten the run or log less often (log_dt)")
+
+
+def check_event_times(scenario, until: float | None = None) -> None:
+    """Events at or after 0 and, with ``until`` (a scenario file's own duration), not after it.
+
+    A built-in scenario shortened with ``--duration`` keeps its later events (they do
+    not happen); a file that places an event after its own end is a mistake.
+    """
+    from .sim.scenario import Gust, Payload
+
+    for index, event in enumerate(scenario.events):
+        field = f"events[{index}]"
+        if isinstance(event, Gust):
+            start, end, what = event.start, event.end, f"gust from {event.start:g} s to {event.end:g} s"
+        elif isinstance(event, Payload):
+            start, end, what = event.time, event.time, f"payload at {event.time:g} s"
+        else:
+            continue
+        if start < 0 or (until is not None and end > until):
+            span = f"0 to {until:g} s" if until is not None else "it starts at 0 s"
+            raise ConfigError(f"{field}: {what} is outside the run ({span})")
+
+
+def check_events(scenario, robot) -> None:
+    """Event times (see :func:`check_event_times`) and payload frames that exist, before the run."""
+    from .sim.scenario import Payload
+
+    check_event_times(scenario)
+    for index, event in enumerate(scenario.events):
+        if isinstance(event, Payload):
+            frame = event.frame or robot.ee_frame_name
+            if frame is None or not robot.model.existFrame(frame):
+                raise ConfigError(f"events[{index}]: payload frame '{frame}' is not a frame of robot '{robot.name}'")
+
+
+# -- output -----------------------------------------------------------------------------------------
+
+
+def safe_name(name: str) -> str:
+    """``name`` as one folder name: no separators, no '..', nothing but [A-Za-z0-9._-]."""
+    cleaned = re.sub(r"[^A-Za-z0-9._-]+", "_", str(name)).strip("._") or "scenario"
+    return cleaned[:80]
+
+
+def check_out_dir(out: Path) -> None:
+    """Refuse, before the run, an output folder that is a file or cannot be created or written."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise ConfigError(f"--out {out}: exists and is not a directory")
+    existing = out
+    while not existing.exists():
+        parent = existing.parent
+        if parent == existing:
+            break
+        existing = parent
+    if existing.exists() and not existing.is_dir():
+        raise ConfigError(f"--out {out}: {existing} is not a directory")
+    if existing.exists() and not os.access(existing, os.W_OK | os.X_OK):
+        raise ConfigError(f"--out {out}: {existing} is not writable")
+
+
+# -- results ----------------------------------------------------------------------------------------
+
+MAX_RESULT_SPAN = 1e7
+"""Longest time span of a result that play accepts, s (about 4 months of flight)."""
+
+
+def check_result(result, where) -> None:
+    """Refuse a result whose ``meta`` is not a table or whose time and state are not a flight."""
+    import numpy as np
+
+    if not isinstance(result.meta, dict):
+        raise AerialManipError(f"{where}: 'meta' is a {type(result.meta).__name__}, not a table")
+    robot = result.meta.get("robot")
+    if robot is not None and not isinstance(robot, dict):
+        raise AerialManipError(f"{where}: meta 'robot' is a {type(robot).__name__}, not a table")
+    try:
+        t = np.asarray(result.t, dtype=float)
+        q = np.asarray(result.q, dtype=float)
+        v = np.asarray(result.v, dtype=float)
+    except (TypeError, ValueError):
+        raise AerialManipError(f"{where}: t, q and v must be numbers") from None
+    if t.ndim != 1 or len(t) == 0:
+        raise AerialManipError(f"{where}: t must be a list of sample times, got shape {t.shape}")
+    if q.ndim != 2 or v.ndim != 2 or len(q) != len(t) or len(v) != len(t):
+        raise AerialManipError(f"{where}: q {q.shape} and v {v.shape} must have one row per sample time ({len(t)})")
+    if not np.all(np.isfinite(t)):
+        raise AerialManipError(f"{where}: t holds a non-finite time at sample {int(np.argmin(np.isfinite(t)))}")
+    if len(t) > 1 and not np.all(np.diff(t) > 0):
+        raise AerialManipError(f"{where}: t is not increasing (sample {int(np.argmin(np.diff(t) > 0)) + 1})")
+    if t[-1] - t[0] > MAX_RESULT_SPAN:
+        raise AerialManipError(f"{where}: a time span of {t[-1] - t[0]:.3g} s is not a flight (the limit is {MAX_RESULT_SPAN:.0e} s)")

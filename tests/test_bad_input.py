@@ -1,0 +1,476 @@
+"""Every input checked before the run: one line on stderr, exit code 2, no traceback (issue 11, §3).
+
+Each case runs the command line in this process (``aerialmanip.cli.main``, fast) and
+asserts the exit code, exactly one stderr line ``aerialmanip CMD: error: ...`` naming
+the problem, no traceback, a bounded time (a hang or a run that starts instead of being
+refused shows up here) and a bounded growth of this process's peak memory.  Signals,
+pipes and resource limits need a real process: those cases use a subprocess with a
+timeout and an RLIMIT_AS.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import math
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from aerialmanip.cli import main
+
+SECONDS = 20.0  # a refused input costs well under a second; a run that starts would blow this
+MEGABYTES = 400.0  # growth of the peak resident set allowed per case
+
+BASE = {
+    "name": "bad-input",
+    "duration": 0.2,
+    "references": {
+        "position": {"type": "constant", "values": [0.0, 0.0, 1.0]},
+        "arm": {"type": "waypoints", "initial": [0.0, 0.0], "transitions": [[0.05, 0.1, [0.1, 0.1]]]},
+    },
+    "initial": {"p_WB": [0.0, 0.0, 1.0]},
+    "events": [],
+    "sim": {"dt": 1e-3, "control_dt": 1e-3, "log_dt": 1e-2},
+}
+
+
+def _peak_mb() -> float:
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def _one_line(code: int, err: str, command: str, expected_code: int = 2) -> str:
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == expected_code, err
+    assert "Traceback" not in err, err
+    assert len(lines) == 1, err
+    assert lines[0].startswith(f"aerialmanip {command}: error: "), lines[0]
+    assert len(lines[0]) < 600, lines[0]
+    return lines[0]
+
+
+def _run(argv, capsys, command: str, *needles: str, expected_code: int = 2) -> str:
+    capsys.readouterr()
+    before, start = _peak_mb(), time.monotonic()
+    code = main([str(a) for a in argv])
+    elapsed, grown = time.monotonic() - start, _peak_mb() - before
+    captured = capsys.readouterr()
+    line = _one_line(code, captured.err, command, expected_code)
+    for needle in needles:
+        assert needle in line, line
+    assert elapsed < SECONDS, f"{elapsed:.1f} s"
+    assert grown < MEGABYTES, f"{grown:.0f} MB"
+    return line
+
+
+def _set(data: dict, path: str, value):
+    keys = path.split(".")
+    node = data
+    for key in keys[:-1]:
+        node = node[int(key)] if isinstance(node, list) else node[key]
+    if value is _DELETE:
+        del node[keys[-1]]
+    else:
+        node[keys[-1]] = value
+
+
+_DELETE = object()
+NAN, INF = float("nan"), float("inf")
+
+
+def _scenario_file(tmp_path: Path, changes: dict, suffix: str = ".json") -> Path:
+    data = copy.deepcopy(BASE)
+    for path, value in changes.items():
+        _set(data, path, value)
+    path = tmp_path / f"scenario{suffix}"
+    path.write_text(json.dumps(data))  # json writes NaN / Infinity, which Python's reader accepts
+    return path
+
+
+def _gust(**fields):
+    return {"type": "gust", "start": 0.05, "end": 0.1, "force_W": [1.0, 0.0, 0.0], **fields}
+
+
+def _payload(**fields):
+    return {"type": "payload", "time": 0.1, "mass": 0.1, **fields}
+
+
+# -- scenario files: types, shapes, sizes, values ------------------------------------------------
+
+FIELD_CASES = [
+    # wrong types: a string where a number belongs, a list where a number belongs, ...
+    ("duration-string", {"duration": "long"}, "duration"),
+    ("duration-list", {"duration": [1.0, 2.0]}, "duration"),
+    ("duration-table", {"duration": {"s": 1}}, "duration"),
+    ("duration-bool", {"duration": True}, "duration"),
+    ("name-number", {"name": 5}, "name"),
+    ("name-list", {"name": ["a"]}, "name"),
+    ("description-number", {"description": 5}, "description"),
+    ("references-string", {"references": "up"}, "references"),
+    ("position-string", {"references.position": "up"}, "references.position"),
+    ("position-values-string", {"references.position.values": "abc"}, "references.position"),
+    ("position-values-2", {"references.position.values": [0.0, 1.0]}, "position"),
+    ("position-values-nested", {"references.position.values": [[0.0, 0.0, 1.0]]}, "references.position"),
+    ("position-values-table", {"references.position.values": {"x": 1}}, "references.position"),
+    ("position-type-unknown", {"references.position.type": "spiral"}, "spiral"),
+    ("position-type-missing", {"references.position.type": _DELETE}, "type"),
+    ("arm-initial-3-for-2-joints", {"references.arm.initial": [0.0, 0.0, 0.0]}, "arm"),
+    ("arm-initial-number", {"references.arm.initial": 1.0}, "references.arm"),
+    ("arm-transitions-string", {"references.arm.transitions": "soon"}, "references.arm"),
+    ("arm-transition-short", {"references.arm.transitions": [[0.1]]}, "references.arm"),
+    ("arm-transition-target-3", {"references.arm.transitions": [[0.05, 0.1, [1.0, 2.0, 3.0]]]}, "arm"),
+    ("arm-transition-reversed", {"references.arm.transitions": [[0.1, 0.05, [0.1, 0.1]]]}, "references.arm"),
+    ("yaw-2", {"references.yaw": {"type": "constant", "values": [0.0, 0.0]}}, "yaw"),
+    ("angular-velocity-2", {"references.angular_velocity": {"type": "sinusoids", "amplitude": [1.0, 2.0]}}, "angular"),
+    ("sinusoid-amplitude-number", {"references.angular_velocity": {"type": "sinusoids", "amplitude": 1.0}}, "angular_velocity"),
+    ("initial-string", {"initial": "hover"}, "initial"),
+    ("initial-p-number", {"initial.p_WB": 1.0}, "p_WB"),
+    ("initial-p-2", {"initial.p_WB": [1.0, 2.0]}, "p_WB"),
+    ("initial-p-strings", {"initial.p_WB": ["a", "b", "c"]}, "p_WB"),
+    ("initial-q-arm-3", {"initial.q_arm": [0.0, 0.0, 0.0]}, "q_arm"),
+    ("initial-rpy-table", {"initial.rpy": {"roll": 1}}, "rpy"),
+    ("initial-w-string", {"initial.w_B": "fast"}, "w_B"),
+    ("initial-unknown", {"initial.speed": 1.0}, "initial.speed"),
+    ("events-string", {"events": "gusty"}, "events"),
+    ("events-number", {"events": [1]}, "events"),
+    ("event-type-unknown", {"events": [{"type": "storm"}]}, "events"),
+    ("gust-start-string", {"events": [_gust(start="now")]}, "events[0]"),
+    ("gust-force-2", {"events": [_gust(force_W=[1.0, 2.0])]}, "force_W"),
+    ("gust-unknown-field", {"events": [_gust(strength=3)]}, "events[0]"),
+    ("payload-mass-string", {"events": [_payload(mass="heavy")]}, "mass"),
+    ("payload-frame-number", {"events": [_payload(frame=5)]}, "frame"),
+    ("payload-frame-missing", {"events": [_payload(frame="no_such_frame")]}, "no_such_frame"),
+    ("sim-string", {"sim": "fast"}, "sim"),
+    ("sim-dt-string", {"sim.dt": "small"}, "dt"),
+    ("sim-dt-list", {"sim.dt": [1e-3]}, "dt"),
+    ("sim-integrator-number", {"sim.integrator": 4}, "integrator"),
+    ("sim-log-dt-zero", {"sim.log_dt": 0}, "log_dt"),
+    ("sim-control-not-multiple", {"sim.control_dt": 1.5e-3}, "control_dt"),
+    ("controller-number", {"controller": 5}, "controller"),
+    ("controller-unknown", {"controller": "pid"}, "pid"),
+    ("compensation-list", {"compensation": []}, "compensation"),
+    ("gains-number", {"gains": 3}, "gains"),
+    ("gains-unknown", {"gains": "fast"}, "fast"),
+    ("actuator-limits-string", {"actuator_limits": "yes"}, "actuator_limits"),
+    ("literal-string", {"literal": "no"}, "literal"),
+    ("transient-string", {"transient": "short"}, "transient"),
+    ("position-axes-string", {"position_axes": "xyz"}, "position_axes"),
+    ("position-axes-2", {"position_axes": [True, False]}, "position_axes"),
+    ("rotor-layout-string", {"rotor_layout": "x"}, "rotor_layout"),
+    ("rotor-layout-unknown", {"rotor_layout": {"type": "star"}}, "rotor_layout"),
+    ("robot-number", {"robot": 5}, "robot"),
+    ("robot-missing-file", {"robot": "no/such/robot.urdf"}, "robot.urdf"),
+    ("unknown-field", {"speed": 3.0}, "speed"),
+    # non-finite numbers anywhere
+    ("duration-nan", {"duration": NAN}, "duration"),
+    ("duration-inf", {"duration": INF}, "duration"),
+    ("position-nan", {"references.position.values": [NAN, 0.0, 1.0]}, "position"),
+    ("arm-transition-nan", {"references.arm.transitions": [[NAN, 0.1, [0.1, 0.1]]]}, "references.arm"),
+    ("arm-target-inf", {"references.arm.transitions": [[0.05, 0.1, [INF, 0.1]]]}, "references.arm"),
+    ("initial-p-inf", {"initial.p_WB": [0.0, INF, 1.0]}, "p_WB"),
+    ("gust-force-nan", {"events": [_gust(force_W=[NAN, 0.0, 0.0])]}, "force_W"),
+    ("payload-time-inf", {"events": [_payload(time=INF)]}, "time"),
+    ("sim-dt-nan", {"sim.dt": NAN}, "dt"),
+    ("transient-nan", {"transient": NAN}, "transient"),
+    ("rotor-layout-nan", {"rotor_layout": {"type": "x", "arm_length": NAN, "max_thrust": 15.0, "moment_coefficient": 0.016}},
+     "rotor_layout"),
+    # events before 0 or after the end; steps not smaller than the run; no sample
+    ("gust-before-0", {"events": [_gust(start=-1.0, end=0.1)]}, "events[0]"),
+    ("gust-after-end", {"events": [_gust(start=0.1, end=100.0)]}, "events[0]"),
+    ("payload-before-0", {"events": [_payload(time=-0.5)]}, "events[0]"),
+    ("payload-after-end", {"events": [_payload(time=100.0)]}, "events[0]"),
+    ("dt-equals-duration", {"sim": {"dt": 0.2, "control_dt": 0.2, "log_dt": 0.2}}, "dt"),
+    ("dt-above-duration", {"sim": {"dt": 0.5, "control_dt": 0.5, "log_dt": 0.5}}, "dt"),
+    ("log-dt-above-duration", {"sim.log_dt": 0.5}, "log_dt"),
+]
+
+
+@pytest.mark.parametrize("changes, needle", [case[1:] for case in FIELD_CASES], ids=[case[0] for case in FIELD_CASES])
+def test_a_bad_scenario_field_is_one_line_naming_it(changes, needle, tmp_path, capsys):
+    path = _scenario_file(tmp_path, changes)
+    line = _run(["simulate", path, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate", needle)
+    assert str(path) in line or "scenario" in line
+    assert not (tmp_path / "out").exists()  # refused before the run: nothing written
+
+
+TEXT_CASES = [
+    ("toml-nan", ".toml", 'name = "t"\nduration = nan\n[references.position]\ntype = "constant"\nvalues = [0, 0, 1]\n', "duration"),
+    ("toml-inf-in-list", ".toml", 'name = "t"\nduration = 1.0\n[references.position]\ntype = "constant"\nvalues = [0, inf, 1]\n',
+     "position"),
+    ("yaml-nan", ".yaml", "name: t\nduration: 1.0\nreferences:\n  position: {type: constant, values: [0, .nan, 1]}\n", "position"),
+    ("yaml-top-level-list", ".yaml", "- 1\n- 2\n", "table"),
+    ("yaml-malformed", ".yaml", "name: [unclosed\n", "malformed YAML"),
+    ("toml-malformed", ".toml", "name = \n", "malformed TOML"),
+    ("json-malformed", ".json", "{\"name\": }", "malformed JSON"),
+    ("empty-file", ".toml", "", "missing field"),
+    ("unknown-suffix", ".ini", "name = t\n", "unknown scenario file type"),
+    ("yaml-alias-bomb", ".yaml",
+     "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+         f"{chr(98 + i)}: &{chr(98 + i)} [*{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)},"
+         f" *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}, *{chr(97 + i)}]\n" for i in range(9)), "alias"),
+    ("json-deep", ".json", "[" * 200_000 + "]" * 200_000, "nested"),
+    ("yaml-deep", ".yaml", "[" * 20_000 + "]" * 20_000, "nested"),
+    ("toml-deep", ".toml", "x = " + "[" * 20_000 + "]" * 20_000 + "\n", "nested"),
+    ("json-deep-tables", ".json", '{"name": ' + '{"a": ' * 5000 + "1" + "}" * 5000 + "}", "nested"),
+]
+
+
+@pytest.mark.parametrize("suffix, text, needle", [case[1:] for case in TEXT_CASES], ids=[case[0] for case in TEXT_CASES])
+def test_a_bad_scenario_file_is_one_line(suffix, text, needle, tmp_path, capsys):
+    path = tmp_path / f"scenario{suffix}"
+    path.write_text(text)
+    _run(["simulate", path, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate", needle)
+    assert not (tmp_path / "out").exists()
+
+
+def test_a_file_that_is_not_text_is_one_line(tmp_path, capsys):
+    path = tmp_path / "scenario.toml"
+    path.write_bytes(b"\xff\xfe\x00binary\x80")
+    _run(["simulate", path, "--no-plots"], capsys, "simulate", str(path))
+
+
+def test_a_huge_file_is_refused_before_it_is_read(tmp_path, capsys):
+    path = tmp_path / "scenario.json"
+    with open(path, "wb") as stream:
+        stream.truncate(200 * 2**20)  # 200 MB (sparse): reading it would be the mistake
+    _run(["simulate", path, "--no-plots"], capsys, "simulate", "MB", "limit")
+
+
+@pytest.mark.parametrize("kind", ["fifo", "directory", "symlink-loop", "dev-zero", "missing"])
+def test_special_files_are_refused_without_reading(kind, tmp_path, capsys):
+    path = tmp_path / "scenario.toml"
+    if kind == "fifo":
+        os.mkfifo(path)  # reading it would block forever
+        needle = "not a regular file"
+    elif kind == "directory":
+        path.mkdir()
+        needle = "directory"
+    elif kind == "symlink-loop":
+        os.symlink(tmp_path / "other.toml", path)
+        os.symlink(path, tmp_path / "other.toml")
+        needle = "symbolic links"
+    elif kind == "dev-zero":
+        path = Path("/dev/zero")
+        needle = "not a regular file"
+    else:
+        needle = "no such scenario file"
+    _run(["simulate", path, "--no-plots"], capsys, "simulate", needle)
+
+
+# -- resources --------------------------------------------------------------------------------
+
+
+def test_a_log_that_cannot_fit_in_memory_is_refused_up_front(tmp_path, capsys):
+    # 9e8 samples (every step logged for 9e5 s): hundreds of GB, fewer steps than the step limit
+    path = _scenario_file(tmp_path, {"duration": 9e5, "sim": {"dt": 1e-3, "control_dt": 1e-3, "log_dt": 1e-3}})
+    _run(["simulate", path, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate", "GB", "limit", "samples")
+
+
+@pytest.mark.parametrize("argv, needles", [
+    (["--duration", "1e9"], ("physics steps", "limit")),
+    (["--duration", "1e5", "--dt", "1e-7"], ("physics steps", "limit")),  # 1e12 steps: would not finish
+    (["--duration", "1e-9"], ("dt",)),  # not one physics step
+])
+def test_runs_that_cannot_fit_or_finish_are_refused_up_front(argv, needles, tmp_path, capsys):
+    _run(["simulate", "thesis-4.1", "--out", tmp_path / "out", "--no-plots", "--quiet", *argv], capsys, "simulate", *needles)
+    assert not (tmp_path / "out").exists()
+
+
+# -- output ------------------------------------------------------------------------------------
+
+
+def test_out_that_is_a_file_is_refused_before_the_run(tmp_path, capsys):
+    out = tmp_path / "taken"
+    out.write_text("mine")
+    _run(["simulate", "thesis-4.1", "--out", out, "--no-plots", "--quiet"], capsys, "simulate", str(out), "not a directory")
+    assert out.read_text() == "mine"
+
+
+def test_out_that_cannot_be_created_is_refused_before_the_run(tmp_path, capsys):
+    _run(["simulate", "thesis-4.1", "--out", "/dev/null/out", "--no-plots", "--quiet"], capsys, "simulate", "/dev/null/out")
+
+
+@pytest.mark.skipif(os.geteuid() == 0, reason="root writes anywhere")
+def test_out_that_is_not_writable_is_refused_before_the_run(tmp_path, capsys):
+    locked = tmp_path / "locked"
+    locked.mkdir(mode=0o500)
+    _run(["simulate", "thesis-4.1", "--out", locked / "out", "--no-plots", "--quiet"], capsys, "simulate", "writable")
+
+
+def test_the_scenario_name_never_leaves_the_results_folder(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    path = _scenario_file(tmp_path, {"name": "../../escaped/../x", "duration": 0.05})
+    assert main(["simulate", str(path), "--no-plots", "--quiet"]) == 0
+    written = [p for p in tmp_path.rglob("result.npz")]
+    assert len(written) == 1 and (tmp_path / "results") in written[0].parents, written
+
+
+# -- the command line -----------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("argv, command, needle", [
+    (["simulate"], "simulate", "the following arguments are required"),
+    (["simulate", "thesis-4.1", "--dt", "abc"], "simulate", "--dt"),
+    (["simulate", "thesis-4.1", "--controller", "pid"], "simulate", "pid"),
+    (["simulate", "thesis-4.1", "--bogus"], "", "--bogus"),  # argparse reports extras at the top level
+    (["play"], "play", "result"),
+    (["play", "x.npz", "--speed", "fast"], "play", "--speed"),
+    (["frobnicate"], "", "frobnicate"),
+    (["--bogus"], "", "--bogus"),
+])
+def test_usage_errors_are_one_line_with_a_hint(argv, command, needle, capsys):
+    prefix = f"aerialmanip {command}".strip()
+    capsys.readouterr()
+    code = main(argv)
+    err = capsys.readouterr().err
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in err, err
+    assert lines[0].startswith(f"{prefix}: error: ") and needle in lines[0] and "--help" in lines[0], lines[0]
+
+
+def test_no_command_is_usage_on_stderr_with_exit_2(capsys):
+    code = main([])
+    captured = capsys.readouterr()
+    assert code == 2 and captured.out == ""
+    assert "usage" in captured.err and "--help" in captured.err
+
+
+@pytest.mark.parametrize("argv, command, needle", [
+    (["simulate", "bad\nname\r\x1b[31mred", "--no-plots"], "simulate", "bad\\nname"),
+    (["simulate", "a" * 5000, "--no-plots"], "simulate", "..."),
+    (["simulate", "dir/" + "b" * 5000 + ".toml", "--no-plots"], "simulate", "..."),
+    (["info", "no-such-robot\n"], "info", "no-such-robot"),
+    (["check", "x" * 3000 + ".urdf"], "check", "..."),
+    (["check", "/dev/zero"], "check", "/dev/zero"),
+    (["check", "/tmp"], "check", "/tmp"),
+])
+def test_messages_carry_no_raw_newline_and_long_names_are_shortened(argv, command, needle, capsys):
+    line = _run(argv, capsys, command, needle)
+    assert "\x1b" not in line and "\r" not in line
+
+
+# -- results for play -------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def good_result(tmp_path_factory):
+    from aerialmanip import viz
+
+    path = tmp_path_factory.mktemp("play") / "result.npz"
+    viz.demo_result(duration=0.5, dt=0.05, scenario="bad-play").save(path)
+    return path
+
+
+def _crafted(good_result: Path, tmp_path: Path, change) -> Path:
+    with np.load(good_result, allow_pickle=False) as archive:
+        channels = {key: archive[key] for key in archive.files}
+    change(channels)
+    path = tmp_path / "crafted.npz"
+    np.savez(path, **channels)
+    return path
+
+
+def _meta(value):
+    def change(channels):
+        channels["meta"] = np.array(value)
+    return change
+
+
+def _channel(name, function):
+    def change(channels):
+        channels[name] = function(channels[name])
+    return change
+
+
+PLAY_CASES = [
+    ("meta-list", _meta(json.dumps([1, 2])), "meta"),
+    ("meta-string", _meta(json.dumps("robot")), "meta"),
+    ("meta-not-json", _meta("{not json"), "meta"),
+    ("meta-robot-list", _meta(json.dumps({"robot": [1], "scenario": "x"})), "robot"),
+    ("q-wrong-width", _channel("q", lambda q: q[:, :3]), "q"),
+    ("q-wrong-length", _channel("q", lambda q: q[:-2]), "q"),
+    ("t-2d", _channel("t", lambda t: np.stack([t, t], axis=1)), "t"),
+    ("t-nan", _channel("t", lambda t: np.where(np.arange(len(t)) == 3, np.nan, t)), "t"),
+    ("t-decreasing", _channel("t", lambda t: t[::-1].copy()), "t"),
+    ("t-absurd-span", _channel("t", lambda t: t * 1e12), "span"),
+    ("t-strings", _channel("t", lambda t: np.array(["a"] * len(t))), "t"),
+    ("missing-channel", lambda channels: channels.pop("v"), "v"),
+]
+
+
+@pytest.mark.parametrize("change, needle", [case[1:] for case in PLAY_CASES], ids=[case[0] for case in PLAY_CASES])
+def test_play_refuses_crafted_results_in_one_line(change, needle, good_result, tmp_path, capsys):
+    path = _crafted(good_result, tmp_path, change)
+    _run(["play", path, "--html", tmp_path / "page.html"], capsys, "play", needle)
+    assert not (tmp_path / "page.html").exists()
+
+
+@pytest.mark.parametrize("damage", ["truncated", "not-a-zip", "empty"])
+def test_play_refuses_damaged_result_files(damage, good_result, tmp_path, capsys):
+    path = tmp_path / "damaged.npz"
+    data = good_result.read_bytes()
+    path.write_bytes({"truncated": data[: len(data) // 2], "not-a-zip": b"PK\x03\x04garbage" * 10, "empty": b""}[damage])
+    _run(["play", path, "--html", tmp_path / "page.html"], capsys, "play", str(path))
+
+
+# -- signals and pipes (a real process) ------------------------------------------------------
+
+
+def _limited():
+    """In the child: at most 3 GB of address space, so a runaway allocation fails fast."""
+    resource.setrlimit(resource.RLIMIT_AS, (3 * 2**30, 3 * 2**30))
+
+
+def _cli(*argv, **kwargs):
+    return subprocess.Popen([sys.executable, "-m", "aerialmanip.cli", *map(str, argv)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_limited, **kwargs)
+
+
+def test_sigterm_saves_what_was_computed_like_ctrl_c(tmp_path):
+    out = tmp_path / "out"
+    process = _cli("simulate", "thesis-4.1", "--duration", "600", "--out", out, "--no-plots")
+    try:
+        deadline = time.monotonic() + 60
+        line = ""
+        while "%" not in line and time.monotonic() < deadline:  # the run is under way
+            line = process.stderr.readline()
+        process.send_signal(signal.SIGTERM)
+        _, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 1, err
+    assert "Traceback" not in err
+    assert (out / "result.npz").is_file() and (out / "summary.json").is_file()
+    assert json.loads((out / "summary.json").read_text())["status"] == "interrupted"
+
+
+def test_ctrl_c_while_the_figures_are_drawn_exits_1_with_the_data_kept(tmp_path, capsys, monkeypatch):
+    import aerialmanip.plots
+
+    def interrupted(*args, **kwargs):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(aerialmanip.plots, "save_all", interrupted)
+    out = tmp_path / "out"
+    code = main(["simulate", str(_scenario_file(tmp_path, {"duration": 0.05})), "--out", str(out), "--quiet"])
+    err = capsys.readouterr().err
+    assert code == 1 and "Traceback" not in err and "figures" in err, err
+    assert (out / "result.npz").is_file() and (out / "summary.json").is_file()
+
+
+@pytest.mark.parametrize("argv", [("scenarios",), ("info", "--json")])
+def test_a_closed_stdout_ends_quietly(argv):
+    process = _cli(*argv)
+    process.stdout.close()  # `| head -0`: the reader is gone before the first line
+    _, err = process.communicate(timeout=60)
+    assert process.returncode == 0, err
+    assert err == ""
