@@ -26,6 +26,10 @@ from .errors import ModelError
 from .inputs import read_file_bytes
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
+MAX_MASS = 1e4
+"""Heaviest link accepted, kg: a finite 1e30 kg is a typo, not a vehicle."""
+MAX_INERTIA = 1e5
+"""Largest inertia entry accepted, kg m^2."""
 INERTIA_RELATIVE_TOLERANCE = 1e-9
 """Round-off allowed in the triangle inequality, relative to the largest moment."""
 
@@ -53,6 +57,7 @@ class UrdfSummary:
     joints: dict[str, tuple[str, str, str]] = field(default_factory=dict)  # type, parent, child
     masses: dict[str, float] = field(default_factory=dict)
     rotors: list[RotorSpec] = field(default_factory=list)
+    meshes: list[str] = field(default_factory=list)  # visual mesh file names, as written
 
 
 def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
@@ -66,21 +71,61 @@ def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
     a ``<limit>`` with effort and velocity; rotor blocks name existing links.
     """
     path = Path(path)
-    root = _parse_xml(path)
+    text, root = _parse_xml(path)
     where = str(path)
     summary = UrdfSummary(path=path, robot_name=root.get("name", ""), root_link="")
     _read_links(root, where, summary)
     _read_joints(root, where, summary)
+    _take_from_yourdfpy(_yourdfpy_robot(text, where), where, summary)
     summary.root_link = _find_single_root(where, summary)
     summary.rotors = _read_rotors(root, where, summary)
     return summary
+
+
+def _yourdfpy_robot(text: bytes, where: str):
+    """The file's model as yourdfpy reads it (links, joints, inertials, visuals, meshes).
+
+    The tree is built by a hardened lxml parser (no entity resolution, no DTD, no
+    network; the DOCTYPE was refused before) and handed to yourdfpy's parser: its own
+    ``URDF.load`` would parse with lxml's defaults and, on an error, retry with
+    ``recover=True``, silently dropping what it cannot read.
+    """
+    from lxml import etree
+    from yourdfpy import URDF
+
+    parser = etree.XMLParser(resolve_entities=False, no_network=True, load_dtd=False, huge_tree=False,
+                             remove_blank_text=True)
+    try:
+        return URDF._parse_robot(etree.fromstring(text, parser))
+    except (etree.XMLSyntaxError, KeyError, AttributeError, ValueError, TypeError) as error:
+        raise ModelError(f"{where}: yourdfpy cannot read the robot: {error.__class__.__name__}: {error}") from None
+
+
+def _take_from_yourdfpy(robot, where: str, summary: UrdfSummary) -> None:
+    """Links, masses, joints and meshes from yourdfpy's model, checked against the raw checks.
+
+    The checks in :func:`_read_links` and :func:`_read_joints` stay on the XML because
+    yourdfpy fills what is missing with defaults (a missing ``ixx`` becomes 1.0, a
+    missing mass value 0.0, a missing limit ``None``): only the text can tell a user
+    which attribute they forgot.  What the rest of the package uses comes from here.
+    """
+    names = [link.name for link in robot.links]
+    if names != summary.links:
+        raise ModelError(f"{where}: yourdfpy reads the links {names}, the XML {summary.links}")
+    summary.masses = {link.name: float(link.inertial.mass) if link.inertial is not None else 0.0 for link in robot.links}
+    summary.joints = {joint.name: (joint.type, joint.parent, joint.child) for joint in robot.joints}
+    summary.meshes = [
+        visual.geometry.mesh.filename
+        for link in robot.links for visual in link.visuals
+        if visual.geometry is not None and visual.geometry.mesh is not None
+    ]
 
 
 MAX_URDF_BYTES = 64 * 2**20
 """Largest URDF file read, bytes (meshes are separate files; a URDF is kilobytes)."""
 
 
-def _parse_xml(path: Path) -> ET.Element:
+def _parse_xml(path: Path) -> tuple[bytes, ET.Element]:
     text = read_file_bytes(path, "URDF file", MAX_URDF_BYTES, error=ModelError)
     if not text.strip():
         raise ModelError(f"{path}: file is empty")
@@ -92,7 +137,7 @@ def _parse_xml(path: Path) -> ET.Element:
         raise ModelError(f"{path}:{line}:{column}: malformed XML: {_parse_reason(error)}") from None
     if root.tag != "robot":
         raise ModelError(f"{path}: root element is <{root.tag}>, expected <robot>")
-    return root
+    return text, root
 
 
 def _refuse_doctype(path: Path, text: bytes) -> None:
@@ -153,6 +198,8 @@ def _read_inertial(link: ET.Element, where: str) -> float:
     mass = _float(mass_element.get("value"), f"{where}: mass")
     if mass < 0.0:
         raise ModelError(f"{where}: mass {mass:g} kg is negative")
+    if mass > MAX_MASS:
+        raise ModelError(f"{where}: mass {mass:g} kg is absurd for an aerial robot (the limit is {MAX_MASS:g} kg)")
     inertia = _read_inertia_matrix(inertial, where)
     if mass == 0.0:
         if np.any(inertia != 0.0):
@@ -170,7 +217,11 @@ def _read_inertia_matrix(inertial: ET.Element, where: str) -> np.ndarray:
         raise ModelError(f"{where}: <inertial> has no <inertia>")
     values = {}
     for key in ("ixx", "ixy", "ixz", "iyy", "iyz", "izz"):
-        values[key] = _float(element.get(key, "0"), f"{where}: inertia {key}")
+        if element.get(key) is None:  # URDF requires all six; yourdfpy would take 1.0 or 0.0
+            raise ModelError(f"{where}: <inertia> has no '{key}' (URDF needs ixx, ixy, ixz, iyy, iyz, izz)")
+        values[key] = _float(element.get(key), f"{where}: inertia {key}")
+        if abs(values[key]) > MAX_INERTIA:
+            raise ModelError(f"{where}: inertia {key} {values[key]:g} kg m^2 is absurd (the limit is {MAX_INERTIA:g})")
     v = values
     return np.array(
         [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
@@ -286,6 +337,8 @@ def _reachable_links(root_link: str, summary: UrdfSummary) -> set[str]:
 
 
 def _read_rotors(root: ET.Element, where: str, summary: UrdfSummary) -> list[RotorSpec]:
+    # yourdfpy cannot serve here: its model has no <gazebo> elements (URDF proper does
+    # not define them), so the RotorS motor blocks are read from the XML tree.
     rotors = []
     for plugin in root.iter("plugin"):
         if plugin.find("motorConstant") is None:

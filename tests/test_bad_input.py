@@ -474,3 +474,24 @@ def test_a_closed_stdout_ends_quietly(argv):
     _, err = process.communicate(timeout=60)
     assert process.returncode == 0, err
     assert err == ""
+
+
+# -- robots (URDF files) ------------------------------------------------------------------------
+
+_LINK = ('<robot name="r"><link name="base_link"><inertial><mass value="{mass}"/>'
+         '<inertia ixx="0.01" ixy="0" ixz="0" iyy="0.01" {iyz}izz="0.01"/></inertial></link></robot>')
+
+
+@pytest.mark.parametrize("text, needle", [
+    (_LINK.format(mass="1e30", iyz='iyz="0" '), "absurd"),
+    (_LINK.format(mass="inf", iyz='iyz="0" '), "not finite"),
+    (_LINK.format(mass="1", iyz=""), "has no 'iyz'"),
+    ('<!DOCTYPE robot [<!ENTITY x SYSTEM "file:///etc/passwd">]>' + _LINK.format(mass="1", iyz='iyz="0" '), "DOCTYPE"),
+    ("<robot name='r'><link name='a'/><link name='a'/></robot>", "defined twice"),
+], ids=["absurd-mass", "infinite-mass", "inertia-missing-attribute", "doctype-entity", "duplicate-link"])
+def test_a_bad_urdf_is_one_line(text, needle, tmp_path, capsys):
+    path = tmp_path / "robot.urdf"
+    path.write_text(text)
+    _run(["check", path], capsys, "check", str(path), needle)
+    scenario = _scenario_file(tmp_path, {"robot": str(path)})
+    _run(["simulate", scenario, "--no-plots", "--out", tmp_path / "out"], capsys, "simulate", needle)
