@@ -42,13 +42,17 @@ def test_thesis_4_1_climbs_to_3_m_and_holds_it(run_4_1):
     assert run_4_1.status is ExitStatus.COMPLETED
     after_climb = _window(run_4_1, 4.0, 14.0)
     z_error = np.abs(run_4_1.q[after_climb, 2] - 3.0)
-    assert z_error.max() < 0.01  # m, arm routine and pick-up included
+    # m, arm routine and pick-up included.  Measured 2.4 mm; the bound is about twice that, so
+    # that a thrust law using the total mass (arm included) instead of the body's m_B, which
+    # pre-compensates the arm twice and gives 8.2 mm, fails here.
+    assert z_error.max() < 0.005
 
 
 def test_thesis_4_1_joints_reach_40_and_30_degrees(run_4_1):
     for time, joint, target in ((6.0, 0, 40.0), (9.5, 0, 40.0), (9.5, 1, 30.0), (13.5, 0, 0.0), (13.5, 1, 0.0)):
         i = np.searchsorted(run_4_1.t, time)
-        assert abs(math.degrees(run_4_1.q[i, 7 + joint]) - target) < 0.5, (time, joint)
+        # measured at most 0.006 deg: 0.05 deg leaves room for integrator round-off, not for a wrong law
+        assert abs(math.degrees(run_4_1.q[i, 7 + joint]) - target) < 0.05, (time, joint)
 
 
 def test_thesis_4_1_force_estimate_tracks_truth_and_steps_by_the_payload(run_4_1):
