@@ -165,3 +165,54 @@ def test_shipped_urdf_is_found_in_an_installed_copy_not_the_checkout(tmp_path):
     urdf, module = located.stdout.split()
     assert Path(module).is_relative_to(site)
     assert Path(urdf).is_relative_to(site / "aerialmanip" / "urdf") and Path(urdf).is_file()
+
+
+# -- gusts -------------------------------------------------------------------------------------------
+
+
+class ZeroInput:
+    """A stack that applies nothing (the ControlStack contract by hand, as in test_sim)."""
+
+    n_rotors = 0
+
+    def __init__(self, robot):
+        from aerialmanip.stack import zero_output
+
+        self._output = zero_output(robot.nv, robot.n_arm, 0)
+
+    def reset(self, t, state, F_hat_W=None, T_hat_B=None):
+        return self._output
+
+    def step(self, t, state, reference):
+        return self._output
+
+    step_arm = step
+
+    def output(self):
+        return self._output
+
+    def gains_dict(self):
+        return {}
+
+
+def test_a_world_gust_on_a_pitched_body_pushes_along_the_world_axis():
+    """A second, independent gust-rotation test: no spin, a body pitched 90 deg.
+
+    force_W = +z world for 0.5 s gives 0.5 N s of momentum along world z.  Applied as if
+    it were in the body frame (or rotated by R_WB^T instead of R_WB), it would push
+    along world -x or +x: the momentum's direction tells the rotations apart.
+    Mutant: the gust force rotated with R_WB.T instead of R_WB in the simulator.
+    """
+    from aerialmanip.sim import Gust, SimConfig
+
+    robot = aerialmanip.load()
+    robot.model.gravity = pin.Motion.Zero()
+    force_W = np.array([0.0, 0.0, 1.0])
+    scenario = Scenario(
+        name="pitched-gust", duration=0.6, references=References(position=Constant((0.0, 0.0, 0.0))),
+        initial=InitialState(rpy=(0.0, np.pi / 2, 0.0)), events=(Gust(start=0.0, end=0.5, force_W=tuple(force_W)),),
+        sim=SimConfig(dt=1e-3, control_dt=0.1, log_dt=0.1, integrator="rk4"),
+    )
+    result = Simulator(scenario, robot=robot, stack=ZeroInput(robot)).run()
+    start, end = (np.concatenate(robot.centroidal_momentum(q, v))[:3] for q, v in ((result.q[0], result.v[0]), (result.q[-1], result.v[-1])))
+    np.testing.assert_allclose(end - start, 0.5 * force_W, rtol=0, atol=2e-3)  # N s
