@@ -16,14 +16,14 @@ ROOT = Path(__file__).resolve().parents[1] / "aerialmanip"
 
 # (layer rank, module prefixes): a module belongs to the first rank whose prefix matches.
 LAYERS = (
-    (0, ("errors", "params", "jit", "frames", "trajectories", "timelines", "validation", "urdf")),
+    (0, ("errors", "params", "inputs", "jit", "frames", "trajectories", "timelines", "validation", "urdf")),
     (1, ("model",)),
     (2, ("dynamics", "robot", "newton_euler", "sensing")),
     (3, ("observers", "control", "actuation")),
     (4, ("stack",)),
     (5, ("sim", "scenarios")),
     (6, ("live", "viz", "viz_html", "plots", "sweep", "runner")),
-    (7, ("console", "cli")),  # the console is a front end over live and viz, as the command line is
+    (7, ("console", "cli", "cli_input")),  # the console is a front end over live and viz, as the command line is
 )
 NEVER = {("observers", "control"), ("control", "observers")}
 
