@@ -107,7 +107,8 @@ def run_scenario(
 ) -> Outcome:
     """Simulate ``scenario``; write ``result.npz``, ``summary.json``, unless ``plots`` is
     False ``fig_*.png``, and with ``html`` a self-contained ``flight.html`` into ``out_dir``."""
-    from .inputs import check_events, check_out_dir, check_run_size
+    from .inputs import check_out_dir, check_run_size
+    from .sim.scenario import check_events
     from .sim.simulator import Simulator
     from .sim.summary import summarize
 

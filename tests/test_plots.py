@@ -424,7 +424,7 @@ def test_only_plots_imports_matplotlib():
                 [node.module or ""] if isinstance(node, ast.ImportFrom) else []
             if any(name.split(".")[0] in ("matplotlib", "mpl_toolkits") for name in names):
                 importers.append(source.relative_to(ROOT).as_posix())
-    assert sorted(set(importers)) == ["aerialmanip/plots.py", "aerialmanip/sweep/output.py"]
+    assert sorted(set(importers)) == ["aerialmanip/plots.py"]
 
 
 def test_plots_import_uses_no_pyplot():

@@ -174,7 +174,7 @@ BASE = 'name = "b"\nduration = 1.0\n[initial]\np_WB = [0.0, 0.0, 1.0]\n[referenc
     ('[plant]\ndrag_B = "lots"', "field 'plant': plant.drag_B must be a number"),
     ('[gains.se3]\nk_x = -1', "field 'gains': gains.se3.k_x"),
     ('[rotor_layout]\ntype = "octo"', "field 'rotor_layout': rotor_layout type 'octo'"),
-    ('[rotor_layout]\ntype = "x"\narm_length = "long"', "field 'rotor_layout': rotor_layout: layout_x: arm_length must be positive"),
+    ('[rotor_layout]\ntype = "x"\narm_length = "long"', "field 'rotor_layout': layout_x: arm_length must be positive"),
 ])
 def test_a_bad_new_field_is_refused_with_file_and_field(tmp_path, capsys, extra, message):
     path = tmp_path / "bad.toml"

@@ -181,21 +181,21 @@ def test_a_written_scenario_file_reads_back_as_the_same_scenario(tmp_path, name,
     from aerialmanip import scenarios
     from aerialmanip.scenarios.files import load_scenario_file, write_scenario_file
 
-    scenario = scenarios.get(name, literal=literal).replace(gain_overrides={"se3": {"k_x": [30.0, 30.0, 22.5]}})
+    scenario = scenarios.get(name, literal=literal).replace(gains={"set": "default", "se3": {"k_x": [30.0, 30.0, 22.5]}})
     assert load_scenario_file(write_scenario_file(scenario, tmp_path / "s.json")) == scenario
     with pytest.raises(ConfigError, match="written as .json"):
         write_scenario_file(scenario, tmp_path / "s.toml")
 
 
 def test_gain_overrides_reach_the_stack_and_are_checked(robot):
-    from aerialmanip.stack.gains import gain_set, with_overrides
+    from aerialmanip.stack.gains import gain_set
 
-    gains = with_overrides(gain_set("default", robot), {"force_observer": {"K_F": [16.0, 25.0, 36.0]}})
+    gains = gain_set({"set": "default", "force_observer": {"K_F": [16.0, 25.0, 36.0]}}, robot)
     assert gains.force_observer.K_F == (16.0, 25.0, 36.0) and gains.se3 == gain_set("default", robot).se3
-    with pytest.raises(ConfigError, match="unknown gain 'K_Q'"):
-        with_overrides(gains, {"force_observer": {"K_Q": 1.0}})
+    with pytest.raises(ConfigError, match="K_Q: unknown gain"):
+        gain_set({"force_observer": {"K_Q": 1.0}}, robot)
     with pytest.raises(ConfigError):
-        with_overrides(gains, {"force_observer": {"K_F": -1.0}})
+        gain_set({"force_observer": {"K_F": -1.0}}, robot)
 
 
 def test_large_sweeps_run_in_consecutive_batches(mixed, monkeypatch):

@@ -42,8 +42,8 @@ import re
 from pathlib import Path
 
 from ..errors import AerialManipError, ConfigError
-from ..inputs import check_event_times, check_tree, read_text_file, yaml_safe_load
-from ..sim.scenario import Gust, InitialState, Payload, References, Scenario, SimConfig
+from ..inputs import check_tree, read_text_file, yaml_safe_load
+from ..sim.scenario import Gust, InitialState, Payload, References, Scenario, SimConfig, check_event_times
 from ..timelines import JointTimelines
 from ..trajectories import profile_from_dict
 
@@ -70,11 +70,16 @@ def load_scenario_file(path: str | Path) -> Scenario:
         raise ConfigError(f"{path}: nested too deeply to be a scenario file") from None
     except ConfigError as error:
         raise ConfigError(error if str(error).startswith(str(path)) else f"{path}: {error}") from None
-    return scenario_from_dict(data, path, text)
+    return scenario_from_dict(data, path, text, events_within=True)
 
 
-def scenario_from_dict(data, path: str | Path = "<scenario>", text: str = "") -> Scenario:
-    """A checked scenario from a file's table of fields (``path`` and ``text`` name it in errors)."""
+def scenario_from_dict(data, path: str | Path = "<scenario>", text: str = "", events_within: bool = False) -> Scenario:
+    """A checked scenario from a file's table of fields (``path`` and ``text`` name it in errors).
+
+    events_within : refuse events after the table's own duration (a file's mistake);
+    off for tables made by shortening a scenario (a sweep's ``duration``), whose later
+    events simply do not happen, as with ``simulate --duration``.
+    """
     path = Path(path)
     locate = _Locator(path, text)
     if not isinstance(data, dict):
@@ -83,7 +88,7 @@ def scenario_from_dict(data, path: str | Path = "<scenario>", text: str = "") ->
     data = _relative_to_file(data, path.parent)
     try:
         _check_types(data, locate)
-        return _scenario(data, locate)
+        return _scenario(data, locate, events_within)
     except ConfigError as error:
         message = str(error)
         if message.startswith(str(path)):
@@ -173,7 +178,7 @@ def _check_types(data: dict, locate: "_Locator") -> None:
         if not isinstance(event, dict):
             continue
         for key, kind in EVENT_KINDS.items():
-            if key in event and not _is_kind(event[key], kind):
+            if key in event and event[key] is not None and not _is_kind(event[key], kind):  # None: the default
                 raise locate.fail("events", f"events[{index}].{key}: expected {kind}, got {_describe(event[key])}")
 
 
@@ -227,7 +232,7 @@ class _Locator:
         return ConfigError(f"{where}: field '{field}': {problem}")
 
 
-def _scenario(data: dict, locate: _Locator) -> Scenario:
+def _scenario(data: dict, locate: _Locator, events_within: bool = True) -> Scenario:
     unknown = sorted(set(data) - TOP_LEVEL_FIELDS)
     if unknown:
         raise locate.fail(unknown[0], f"unknown field; expected one of {', '.join(sorted(TOP_LEVEL_FIELDS))}")
@@ -247,7 +252,7 @@ def _scenario(data: dict, locate: _Locator) -> Scenario:
         fields["position_axes"] = tuple(bool(x) for x in fields["position_axes"])
     try:
         scenario = Scenario(**fields)
-        check_event_times(scenario, until=scenario.duration)
+        check_event_times(scenario, until=scenario.duration if events_within else None)
         return scenario
     except ConfigError as error:
         field = _field_named_in(str(error), data)

@@ -275,3 +275,33 @@ class Scenario:
                 "yaw": refs.yaw.to_dict(),
             },
         }
+
+
+# -- checks before a run (one line each, naming the event) -----------------------------------
+def check_event_times(scenario, until: float | None = None) -> None:
+    """Events at or after 0 and, with ``until`` (a scenario file's own duration), not after it.
+
+    A built-in scenario shortened with ``--duration`` keeps its later events (they do
+    not happen); a file that places an event after its own end is a mistake.
+    """
+    for index, event in enumerate(scenario.events):
+        field = f"events[{index}]"
+        if isinstance(event, Gust):
+            start, end, what = event.start, event.end, f"gust from {event.start:g} s to {event.end:g} s"
+        elif isinstance(event, Payload):
+            start, end, what = event.time, event.time, f"payload at {event.time:g} s"
+        else:
+            continue
+        if start < 0 or (until is not None and end > until):
+            span = f"0 to {until:g} s" if until is not None else "it starts at 0 s"
+            raise ConfigError(f"{field}: {what} is outside the run ({span})")
+
+
+def check_events(scenario, robot) -> None:
+    """Event times (see :func:`check_event_times`) and payload frames that exist, before the run."""
+    check_event_times(scenario)
+    for index, event in enumerate(scenario.events):
+        if isinstance(event, Payload):
+            frame = event.frame or robot.ee_frame_name
+            if frame is None or not robot.model.existFrame(frame):
+                raise ConfigError(f"events[{index}]: payload frame '{frame}' is not a frame of robot '{robot.name}'")
