@@ -131,3 +131,34 @@ def test_a_scenario_file_with_a_bad_sensing_field_names_file_and_field(tmp_path,
     message = capsys.readouterr().err.strip()
     assert message.startswith("aerialmanip simulate: error: ") and "s.toml" in message
     assert "sensing.fix.latncy: unknown field" in message and "\n" not in message
+
+
+def test_sweeps_and_live_sessions_fly_on_sensors_too(tmp_path):
+    """sensing is a scenario field: a sweep's batch engine and a live session honour it."""
+    import numpy as np
+
+    from aerialmanip.live.session import SessionCore
+    from aerialmanip.runner import load_scenario
+    from aerialmanip.sweep.engines import rows_equal, run_vehicles
+    from aerialmanip.sweep.spec import load_spec
+    from aerialmanip.sweep.vehicle import make_vehicles
+
+    spec_file = tmp_path / "s.toml"
+    spec_file.write_text('name = "s"\nscenario = "arm-sweep"\nvehicles = 2\nduration = 0.3\n'
+                         '[base.sim]\ncontrol_dt = 2e-3\njoint_control_dt = 1e-3\n'  # joint-only ticks read sensors too
+                         '[base.sensing]\npreset = "mocap"\nmode = "sensors"\n'
+                         '[[parameters]]\npath = "initial.p_WB[1]"\nvalues = [-0.05, 0.05]\n')
+    vehicles = make_vehicles(load_spec(str(spec_file)))
+    serial, batch = run_vehicles(vehicles, engine="serial"), run_vehicles(vehicles, engine="batch")
+    assert [row["status"] for row in batch] == ["completed"] * 2
+    assert rows_equal(serial, batch, 1e-9, 1e-12) is None  # joint ticks read the encoders in both
+
+    scenario = load_scenario("arm-sweep").replace(duration=60.0)
+    from aerialmanip.sensing.params import sensing_choice
+
+    core = SessionCore(scenario.replace(sensing=sensing_choice(scenario.sensing, "mocap")))
+    core.advance(0.3)
+    result = core.sim.result()
+    assert result.meta["sensing"] != "truth" and len(result.channels["imu_t"]) > 200  # 1 kHz IMU for 0.3 s
+    estimate, truth = result.channels["est_p_W"][-1], core.sim.q[:3]
+    assert 0.0 < np.linalg.norm(estimate - truth) < 0.01  # m: the stack flew on an estimate, not the plant

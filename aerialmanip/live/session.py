@@ -132,7 +132,8 @@ class SessionCore:
         sim = self.sim
         zero = np.zeros(self.robot.nv)
         F_hat_W, T_hat_B = self.robot.disturbance_terms(sim.q, zero, zero)
-        sim.stack.reset(sim.t, VehicleState(sim.q, sim.v), F_hat_W=F_hat_W, T_hat_B=T_hat_B)
+        # what the stack measures: the truth, or the sensors and estimator of the scenario's sensing
+        sim.stack.reset(sim.t, sim._stack_state(sim.t, sim.q, sim.v), F_hat_W=F_hat_W, T_hat_B=T_hat_B)
 
     # -- time --------------------------------------------------------------------------------
     @property

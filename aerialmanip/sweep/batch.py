@@ -167,7 +167,7 @@ class BatchRun:
                 if k % config.control_every == 0:
                     sim._control(t)
                 elif k % config.joint_control_every == 0:
-                    sim.tau = sim.stack.step_arm(t, VehicleState(sim.q, sim.v), sim._reference).tau
+                    sim.tau = sim.stack.step_arm(t, sim._stack_state(t, sim.q, sim.v), sim._reference).tau  # sensors too
                 if k >= sim._next_payload_step:
                     sim._apply_due_payloads(t)
                     lane.payloads = self._attached(sim)
