@@ -25,105 +25,7 @@ from aerialmanip import dynamics
 from aerialmanip.errors import ConfigError
 from aerialmanip.params import show as _show
 from aerialmanip.model import RobotModel
-
-
-
-
-def _gains(name: str, value) -> tuple[float, ...]:
-    """A positive finite scalar (1-tuple, broadcast later) or vector, as a tuple of floats."""
-    try:
-        array = np.atleast_1d(np.asarray(value, dtype=float))
-    except (TypeError, ValueError):
-        raise ConfigError(f"JointPDGains.{name} must be a number or a vector, got {_show(value)}") from None
-    if array.ndim != 1 or array.size == 0:
-        raise ConfigError(f"JointPDGains.{name} must be a number or a vector, got {_show(value)}")
-    if not (np.all(np.isfinite(array)) and np.all(array > 0.0)):
-        raise ConfigError(f"JointPDGains.{name} must be positive and finite, got {_show(value)}")
-    return tuple(float(x) for x in array)
-
-
-@dataclass(frozen=True)
-class JointPDGains:
-    """Diagonal joint gains of eq 3.65; a scalar applies to every joint.
-
-    The defaults are for the shipped vehicle (2 joints), from :meth:`for_payload`
-    (a 100 g payload sags less than 2 deg; critically damped per joint at q_arm = 0):
-    Kp = (6.32, 2.81) N m/rad, Kd = (0.305, 0.0614) N m s/rad.  Table 4.1's set
-    (:meth:`table_4_1`, Kp = 100, Kd = 20) needs dt <= 1e-5 s and asks 70 N m for a
-    40 deg step from servos rated 1-1.5 N m; see docs/observers.md.
-    """
-
-    Kp: float | tuple = (6.32, 2.81)
-    """Stiffness Kp per joint, N m/rad; > 0."""
-    Kd: float | tuple = (0.305, 0.0614)
-    """Damping Kd per joint, N m s/rad; > 0."""
-
-    def __post_init__(self):
-        object.__setattr__(self, "Kp", _gains("Kp", self.Kp))
-        object.__setattr__(self, "Kd", _gains("Kd", self.Kd))
-
-    @classmethod
-    def table_4_1(cls) -> JointPDGains:
-        """The thesis's values (Table 4.1): Kp = 100 N m/rad, Kd = 20 N m s/rad, every joint."""
-        return cls(Kp=100.0, Kd=20.0)
-
-    @classmethod
-    def default(cls) -> JointPDGains:
-        """aerialmanip's defaults for the shipped vehicle (the field defaults)."""
-        return cls()
-
-    @classmethod
-    def for_payload(cls, robot: RobotModel, payload_mass: float = 0.1, max_sag_deg: float = 2.0, damping: float = 1.0) -> JointPDGains:
-        """Gains stiff enough to hold a payload: ``Kp_i = m g L_i / max_sag``, ``Kd_i = 2 zeta sqrt(Kp_i M_ii)``.
-
-        PD with gravity compensation of the arm alone cannot know a payload the
-        controller is not told about (the thesis's 100 g pick-up): the joint sags until
-        the spring ``Kp`` carries it.  L_i is the distance from joint i to the end
-        effector (the stretched-out worst case), so the sag stays below ``max_sag_deg``
-        in any pose.  Kd gives each joint alone (M_ii at q_arm = 0) the damping ratio
-        ``damping``.  For the shipped vehicle: Kp = (6.32, 2.81) N m/rad,
-        Kd = (0.305, 0.0614) N m s/rad, natural frequencies 41 and 91 rad/s.
-        """
-        for name, value in (("payload_mass", payload_mass), ("max_sag_deg", max_sag_deg), ("damping", damping)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"JointPDGains.for_payload: {name} must be positive and finite, got {_show(value)}")
-        if robot.n_arm == 0 or robot.ee_frame_id is None:
-            raise ConfigError(f"JointPDGains.for_payload: robot '{robot.name}' has no arm with an end effector")
-        Kp = payload_mass * 9.81 * _payload_lever_arms(robot) / math.radians(max_sag_deg)
-        M = dynamics.mass_matrix(robot, robot.neutral())[robot.v_arm_slice, robot.v_arm_slice]
-        Kd = 2.0 * damping * np.sqrt(Kp * np.diag(M))
-        return cls(Kp=tuple(Kp), Kd=tuple(Kd))
-
-    @classmethod
-    def from_inertia(cls, robot: RobotModel, bandwidth: float = 15.0, damping: float = 1.0, q_arm=None) -> JointPDGains:
-        """Gains from the arm's inertia: ``Kp_i = M_ii w^2``, ``Kd_i = 2 zeta M_ii w``.
-
-        M_ii is the diagonal of the arm block of ``mass_matrix`` at ``q_arm`` (default
-        zero), base level: each joint alone (the others held) would have natural
-        frequency ``bandwidth`` (rad/s) and damping ``damping``.
-        """
-        for name, value in (("bandwidth", bandwidth), ("damping", damping)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ConfigError(f"JointPDGains.from_inertia: {name} must be positive and finite, got {_show(value)}")
-        if robot.n_arm == 0:
-            raise ConfigError(f"JointPDGains.from_inertia: robot '{robot.name}' has no arm joints")
-        q = robot.configuration(q_arm=np.zeros(robot.n_arm) if q_arm is None else q_arm)
-        M = dynamics.mass_matrix(robot, q)[robot.v_arm_slice, robot.v_arm_slice]
-        diagonal = np.diag(M)
-        return cls(Kp=tuple(diagonal * bandwidth**2), Kd=tuple(2.0 * damping * bandwidth * diagonal))
-
-
-def _payload_lever_arms(robot: RobotModel) -> np.ndarray:
-    """Distance (m) from each arm joint to the end effector with the arm at q_arm = 0.
-
-    With the arm stretched horizontally, a payload m at the end effector loads joint i
-    with m g times this distance: the worst static case for a straight arm.
-    """
-    data = robot.model.createData()
-    q = robot.neutral()
-    pin.framesForwardKinematics(robot.model, data, q)
-    tip = data.oMf[robot.ee_frame_id].translation
-    return np.array([np.linalg.norm(tip - data.oMi[j].translation) for j in robot.arm_joint_ids])
+from aerialmanip.control.joint import JointPDGains, _expand, _gains, _payload_lever_arms  # the parameters and helpers are the package's; only the laws are kept here
 
 
 class JointPDController:
@@ -174,9 +76,3 @@ class JointPDController:
         return u
 
 
-def _expand(name: str, values: tuple, n: int) -> np.ndarray:
-    if len(values) == 1:
-        return np.full(n, values[0])
-    if len(values) != n:
-        raise ConfigError(f"JointPDGains.{name} has {len(values)} entries, the arm has {n} joints")
-    return np.array(values)

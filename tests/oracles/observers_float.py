@@ -47,118 +47,13 @@ from aerialmanip.params import inertia_matrix as _inertia
 from aerialmanip.params import positive_number as _positive
 from aerialmanip.params import show as _show
 from aerialmanip.params import vector3 as _vector3
-
-
-
-
-INTEGRATORS = ("implicit", "explicit")
-"""``update``'s time stepping: backward Euler (default) or forward Euler (thesis literal)."""
+from aerialmanip.observers import ForceObserverGains, INTEGRATORS, TorqueObserverGains, _integrator, _state3, _step  # the parameters and helpers are the package's; only the laws are kept here
 
 
 # -- parameter validation (kept local: these modules import no sibling but frames/errors/model/dynamics)
 
 
-
-
-def _state3(owner: str, name: str, value) -> np.ndarray:
-    if value is None:
-        return np.zeros(3)
-    array = np.array(value, dtype=float).reshape(-1)
-    if array.shape != (3,) or not np.all(np.isfinite(array)):
-        raise ConfigError(f"{owner}.{name} must be a finite 3-vector, got {_show(value)}")
-    return array
-
-
-
-
-def _integrator(owner: str, integrator: str) -> str:
-    if integrator not in INTEGRATORS:
-        raise ConfigError(f"{owner}: integrator must be one of {INTEGRATORS}, got {integrator!r}")
-    return integrator
-
-
-def _step(owner: str, dt) -> float:
-    dt = float(dt)
-    if not (math.isfinite(dt) and dt >= 0.0):
-        raise ConfigError(f"{owner}.update: dt must be finite and >= 0 s, got {dt!r}")
-    return dt
-
-
 # -- gains ----------------------------------------------------------------------------
-@dataclass(frozen=True)
-class ForceObserverGains:
-    """Gains of the force observer, eqs 3.7-3.8 (diagonal matrices as 3-vectors, world axes).
-
-    Each axis's estimation error obeys ``s^2 + K_ve s + K_F = 0``: natural frequency
-    ``sqrt(K_F)``, damping ``K_ve / (2 sqrt(K_F))``.  Defaults: 5 rad/s, critically
-    damped (1 % settling ~1.3 s); Table 4.1's set is :meth:`table_4_1` (1.41 rad/s,
-    damping 0.71, ~4 s).  Scalars broadcast; values are stored as 3-tuples.
-    """
-
-    K_ve: float | tuple = 10.0
-    """Velocity-error injection gain K_ve (eq 3.7), 1/s; > 0."""
-    K_F: float | tuple = 25.0
-    """Disturbance adaptation gain K_F (eq 3.8), 1/s^2; > 0."""
-
-    def __post_init__(self):
-        object.__setattr__(self, "K_ve", _vector3("ForceObserverGains", "K_ve", self.K_ve))
-        object.__setattr__(self, "K_F", _vector3("ForceObserverGains", "K_F", self.K_F))
-
-    @classmethod
-    def table_4_1(cls) -> ForceObserverGains:
-        """The thesis's values (Table 4.1): K_ve = 2 1/s, K_F = 2 1/s^2."""
-        return cls(K_ve=2.0, K_F=2.0)
-
-    @classmethod
-    def default(cls) -> ForceObserverGains:
-        """aerialmanip's defaults: K_ve = 10 1/s, K_F = 25 1/s^2 (see docs/observers.md)."""
-        return cls()
-
-
-@dataclass(frozen=True)
-class TorqueObserverGains:
-    """Gains of the torque observer, eqs 3.9-3.10 (diagonal matrices as 3-vectors, body axes).
-
-    ``L1(e) = diag(l1 / (|e_i| + eps))``, ``L2 = diag(l2)``.  Properties that follow
-    (derived in docs/observers.md):
-
-    * ceiling: the steady estimate cannot exceed ``l1 / l2`` in magnitude, per axis;
-    * for ``|e| << eps`` the loop is linear: ``s^2 + (K2 + l2) s + K2 l2 + l1/eps = 0``;
-    * below the ceiling the steady estimate is ``T / (1 + K2 l2 eps / l1)``;
-    * for ``|e| >> eps`` the estimate slews at most at ``l1`` rad/s^3.
-
-    Defaults: K2 = 75 1/s, l1 = 500 rad/s^3, l2 = 0.25 1/s, eps = 0.2 rad/s: ceiling
-    2000 rad/s^2, linear loop 50 rad/s with damping 0.75, bias 0.75 %.  Table 4.1's set
-    (:meth:`table_4_1`) has a ceiling of 0.25 rad/s^2, below this arm's torques.
-    """
-
-    K2: float | tuple = 75.0
-    """Angular-velocity error injection gain K2 (eq 3.9), 1/s; > 0."""
-    l1: float | tuple = 500.0
-    """Numerator of L1(e) (eq 3.10), rad/s^3: the largest slew rate of T_hat; > 0."""
-    l2: float | tuple = 0.25
-    """Leakage gain L2 (eq 3.10), 1/s; > 0.  The ceiling is l1 / l2."""
-    eps: float | tuple = 0.2
-    """Boundary layer epsilon of L1(e) (eq 3.10), rad/s; > 0."""
-
-    def __post_init__(self):
-        for name in ("K2", "l1", "l2", "eps"):
-            object.__setattr__(self, name, _vector3("TorqueObserverGains", name, getattr(self, name)))
-
-    @classmethod
-    def table_4_1(cls) -> TorqueObserverGains:
-        """The thesis's values (Table 4.1): K2 = 1000, l1 = 500, l2 = 2000, eps = 1e-6."""
-        return cls(K2=1000.0, l1=500.0, l2=2000.0, eps=1e-6)
-
-    @classmethod
-    def default(cls) -> TorqueObserverGains:
-        """aerialmanip's defaults (see the class docstring and docs/observers.md)."""
-        return cls()
-
-    @property
-    def ceiling(self) -> np.ndarray:
-        """l1 / l2 per axis, rad/s^2: the largest steady |T_hat|."""
-        return np.array(self.l1) / np.array(self.l2)
 
 
 # -- force observer --------------------------------------------------------------------

@@ -39,100 +39,7 @@ from aerialmanip.params import floats3 as _floats3
 from aerialmanip.params import inertia_matrix as _inertia
 from aerialmanip.params import positive_number
 from aerialmanip.params import vector3 as _vector3
-
-GRAVITY = frames.GRAVITY
-
-HEADING_EPS = 1e-3
-"""|b3 x b1_c| below this (b3 within 0.06 deg of the heading) counts as singular."""
-THRUST_EPS = 1e-9
-"""|F_des_W| (N) or |t_ref| (m/s^2) below this: no thrust direction to follow."""
-
-SHIPPED_M_B = 2.5
-"""The shipped vehicle's body mass, kg (robot.base_mass)."""
-SHIPPED_J_B = ((0.028, 0.0, 0.0), (0.0, 0.053, 0.0), (0.0, 0.0, 0.029))
-"""The shipped vehicle's body inertia about its CoM, kg m^2 (robot.base_inertia_B)."""
-POSITION_BANDWIDTH = 3.0
-"""Default position-loop natural frequency, rad/s."""
-ATTITUDE_BANDWIDTH = 20.0
-"""Default attitude-loop natural frequency, rad/s (all three body axes)."""
-DAMPING = 1.0
-"""Default damping ratio of both loops (critical)."""
-
-
-
-
-
-
-
-def _pd_gains(mass, bandwidth, damping):
-    """(k_p, k_d) per axis for ``mass s^2 + k_d s + k_p`` with natural frequency ``bandwidth``."""
-    k_p = tuple(m * w * w for m, w in zip(mass, bandwidth))
-    k_d = tuple(2.0 * damping * m * w for m, w in zip(mass, bandwidth))
-    return k_p, k_d
-
-
-_POSITION_DEFAULTS = _pd_gains((SHIPPED_M_B,) * 3, (POSITION_BANDWIDTH,) * 3, DAMPING)
-_ATTITUDE_DEFAULTS = _pd_gains(tuple(SHIPPED_J_B[i][i] for i in range(3)), (ATTITUDE_BANDWIDTH,) * 3, DAMPING)
-
-
-@dataclass(frozen=True)
-class SE3Gains:
-    """Diagonal gains of the SE(3) controller: k_x, k_v on world axes; k_R, k_W on body axes.
-
-    Linearised at hover each world axis obeys ``m s^2 + k_v s + k_x = 0`` and each body
-    axis ``J_ii s^2 + k_W s + k_R = 0``.  The defaults are :meth:`for_vehicle` of the
-    shipped vehicle (2.5 kg, J = diag(0.028, 0.053, 0.029)): position 3 rad/s and
-    attitude 20 rad/s, both critically damped; the reasons are in docs/se3.md.
-    """
-
-    k_x: float | tuple = _POSITION_DEFAULTS[0]
-    """Position gain, N/m (22.5); > 0."""
-    k_v: float | tuple = _POSITION_DEFAULTS[1]
-    """Velocity gain, N s/m (15); > 0."""
-    k_R: float | tuple = _ATTITUDE_DEFAULTS[0]
-    """Attitude gain, N m/rad ((11.2, 21.2, 11.6)); > 0."""
-    k_W: float | tuple = _ATTITUDE_DEFAULTS[1]
-    """Angular-velocity gain, N m s/rad ((1.12, 2.12, 1.16)); > 0."""
-
-    def __post_init__(self):
-        for name in ("k_x", "k_v", "k_R", "k_W"):
-            object.__setattr__(self, name, _vector3("SE3Gains", name, getattr(self, name)))
-
-    @classmethod
-    def default(cls) -> SE3Gains:
-        """The field defaults: :meth:`for_vehicle` of the shipped vehicle."""
-        return cls()
-
-    @classmethod
-    def for_vehicle(
-        cls,
-        m_B: float,
-        J_B,
-        position_bandwidth=POSITION_BANDWIDTH,
-        attitude_bandwidth=ATTITUDE_BANDWIDTH,
-        damping: float = DAMPING,
-    ) -> SE3Gains:
-        """Gains placing the hover-linearised loops at the given natural frequencies (rad/s).
-
-        ``k_x = m w_p^2, k_v = 2 zeta m w_p`` per world axis; ``k_R = J_ii w_a^2,
-        k_W = 2 zeta J_ii w_a`` per body axis.  Bandwidths are scalars or 3-vectors.  An
-        isotropic attitude bandwidth makes ``J^-1 k_R`` and ``J^-1 k_W`` multiples of the
-        identity, which is the setting of Lee et al.'s almost-global stability proof.
-        """
-        owner = "SE3Gains.for_vehicle"
-        m = positive_number(owner, "m_B", m_B)
-        J = _inertia(owner, J_B)
-        w_p = _vector3(owner, "position_bandwidth", position_bandwidth)
-        w_a = _vector3(owner, "attitude_bandwidth", attitude_bandwidth)
-        zeta = positive_number(owner, "damping", damping)
-        k_x, k_v = _pd_gains((m,) * 3, w_p, zeta)
-        k_R, k_W = _pd_gains(tuple(np.diag(J).tolist()), w_a, zeta)
-        return cls(k_x=k_x, k_v=k_v, k_R=k_R, k_W=k_W)
-
-    @classmethod
-    def for_robot(cls, robot, **bandwidths) -> SE3Gains:
-        """:meth:`for_vehicle` with ``robot.base_mass`` and ``robot.base_inertia_B``."""
-        return cls.for_vehicle(robot.base_mass, robot.base_inertia_B, **bandwidths)
+from aerialmanip.control.se3 import ATTITUDE_BANDWIDTH, DAMPING, GRAVITY, HEADING_EPS, POSITION_BANDWIDTH, SE3Gains, SHIPPED_J_B, SHIPPED_M_B, THRUST_EPS, _ATTITUDE_DEFAULTS, _POSITION_DEFAULTS, _pd_gains, _rows5, _yaw3, attitude_error_deg  # the parameters and helpers are the package's; only the laws are kept here
 
 
 # -- geometry on Python floats (numpy's per-call cost dominates on 3-vectors) --------------
@@ -217,34 +124,6 @@ def _rows(axes, z):
     """The rotation [x y z] as a row-major 9-tuple."""
     xx, xy, xz, yx, yy, yz, _ = axes
     return (xx, yx, z[0], xy, yy, z[1], xz, yz, z[2])
-
-
-def _yaw3(yaw_ref):
-    """(yaw, yaw rate, yaw acceleration) from a (5,), (5, 1) or (3,) derivative array, or a number."""
-    if type(yaw_ref) is np.ndarray:
-        values = yaw_ref.ravel().tolist()  # (5, 1), as Profile.derivatives gives it, works too
-    elif isinstance(yaw_ref, (int, float)):
-        return float(yaw_ref), 0.0, 0.0
-    else:
-        values = [float(x) for x in yaw_ref]
-    if isinstance(values, float) or len(values) == 1:  # a 0-d or (1,) array: yaw only
-        return (values if isinstance(values, float) else values[0]), 0.0, 0.0
-    return values[0], values[1], values[2]
-
-
-def _rows5(p_ref):
-    """The position reference's (value, velocity, acceleration, jerk, snap) rows; missing rows are 0."""
-    rows = p_ref.tolist() if type(p_ref) is np.ndarray else np.asarray(p_ref, dtype=float).tolist()
-    if len(rows) < 5:
-        rows = rows + [[0.0, 0.0, 0.0]] * (5 - len(rows))
-    return rows
-
-
-def attitude_error_deg(R_WB, R_d) -> float:
-    """The angle (deg) of the rotation ``R_d^T R_WB`` between two attitudes, in [0, 180]."""
-    E = np.asarray(R_d, dtype=float).T @ np.asarray(R_WB, dtype=float)
-    sin = 0.5 * math.sqrt((E[2, 1] - E[1, 2]) ** 2 + (E[0, 2] - E[2, 0]) ** 2 + (E[1, 0] - E[0, 1]) ** 2)
-    return math.degrees(math.atan2(sin, 0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0)))  # atan2: exact near 0 and 180
 
 
 def reference_attitude(p_ref, yaw_ref, F_hat_W=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -25,74 +25,7 @@ from aerialmanip.params import positive_number
 from aerialmanip.params import floats3 as _floats3
 from aerialmanip.params import show as _show
 from aerialmanip.params import vector3 as _vector3
-
-
-
-
-THRUST_MODES = ("norm", "projection")
-"""How :class:`ThrustController` turns the desired force into a thrust magnitude."""
-
-
-
-
-
-
-
-
-@dataclass(frozen=True)
-class PositionGains:
-    """Gains of the position/thrust controller, eq 3.5 (diagonal, world axes).
-
-    Per controlled axis the error obeys ``s^2 + Kv s + Kp = 0``: natural frequency
-    ``sqrt(Kp)``, damping ``Kv / (2 sqrt(Kp))``.  Table 4.1 (Kp = 100, Kv = 5) gives
-    10 rad/s with damping 0.25 (44 % overshoot); the default keeps Kp and raises Kv to
-    20 for critical damping.
-    """
-
-    Kp: float | tuple = 100.0
-    """Position gain Kp, 1/s^2 (m/s^2 per m of error); > 0."""
-    Kv: float | tuple = 20.0
-    """Velocity gain Kv, 1/s (m/s^2 per m/s of error); > 0."""
-
-    def __post_init__(self):
-        object.__setattr__(self, "Kp", _vector3("PositionGains", "Kp", self.Kp))
-        object.__setattr__(self, "Kv", _vector3("PositionGains", "Kv", self.Kv))
-
-    @classmethod
-    def table_4_1(cls) -> PositionGains:
-        """The thesis's values (Table 4.1): Kp = 100 1/s^2, Kv = 5 1/s."""
-        return cls(Kp=100.0, Kv=5.0)
-
-    @classmethod
-    def default(cls) -> PositionGains:
-        """aerialmanip's defaults: Kp = 100 1/s^2, Kv = 20 1/s (critically damped)."""
-        return cls()
-
-
-@dataclass(frozen=True)
-class AngularVelocityGains:
-    """Gain of the angular-velocity controller, eq 3.6 (diagonal, body axes).
-
-    The closed loop (with T_hat = T) is ``d(w - w_ref)/dt = -K1 (w - w_ref)``: K1 is
-    the loop's bandwidth.  Table 4.1's 1000 1/s is far beyond what rotors deliver
-    (motor time constants of 20-50 ms); the default is 30 1/s.
-    """
-
-    K1: float | tuple = 30.0
-    """Angular-velocity gain K1, 1/s; > 0."""
-
-    def __post_init__(self):
-        object.__setattr__(self, "K1", _vector3("AngularVelocityGains", "K1", self.K1))
-
-    @classmethod
-    def table_4_1(cls) -> AngularVelocityGains:
-        """The thesis's value (Table 4.1): K1 = 1000 1/s."""
-        return cls(K1=1000.0)
-
-    @classmethod
-    def default(cls) -> AngularVelocityGains:
-        """aerialmanip's default: K1 = 30 1/s."""
-        return cls()
+from aerialmanip.control.thesis import AngularVelocityGains, PositionGains, THRUST_MODES, _axes_mask  # the parameters and helpers are the package's; only the laws are kept here
 
 
 class ThrustController:
@@ -240,17 +173,3 @@ class AngularVelocityController:
         )
 
 
-def _axes_mask(axes) -> tuple[bool, bool, bool]:
-    """Controlled axes: a 3-sequence of bools, or a string of letters from 'xyz'."""
-    if isinstance(axes, str):
-        letters = axes.lower()
-        if not letters or any(c not in "xyz" for c in letters):
-            raise ConfigError(f"ThrustController: axes must be letters from 'xyz' or three bools, got {axes!r}")
-        return tuple(c in letters for c in "xyz")
-    try:
-        mask = tuple(bool(a) for a in axes)
-    except TypeError:
-        raise ConfigError(f"ThrustController: axes must be letters from 'xyz' or three bools, got {axes!r}") from None
-    if len(mask) != 3 or not any(mask):
-        raise ConfigError(f"ThrustController: axes must select at least one of x, y, z, got {axes!r}")
-    return mask
