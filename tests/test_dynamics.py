@@ -173,3 +173,33 @@ def test_robot_without_arm_has_no_end_effector():
         iris.ee_placement(iris.neutral())
     f_arm_B, tau_arm_B = iris.arm_reaction(iris.neutral(), np.zeros(6), np.zeros(6))
     np.testing.assert_allclose(np.concatenate([f_arm_B, tau_arm_B]), np.zeros(6), rtol=0, atol=0)
+
+
+def test_arm_lagrangian_g_and_C_are_each_what_the_energies_say(any_robot, rng):
+    """g and C checked on their own, not as the remainder of RNEA: g = dU/dq_arm from
+    Pinocchio's potential energy, and C dq = dM/dt dq - 1/2 d(dq^T M dq)/dq (Lagrange's
+    equations with the base at rest), both by central differences."""
+    model, data, arm = any_robot.model, any_robot.model.createData(), any_robot.v_arm_slice
+    step = 1e-6
+    for _ in range(5):
+        q = any_robot.random_configuration(rng)
+        R_WB, q_arm = any_robot.R_WB(q), any_robot.q_arm(q)
+        dq = rng.normal(size=any_robot.n_arm)
+        terms = any_robot.arm_lagrangian(q_arm, dq, R_WB)
+
+        def at(joints):
+            return any_robot.configuration(R_WB=R_WB, q_arm=joints)
+
+        def kinetic(joints):
+            return 0.5 * dq @ any_robot.mass_matrix(at(joints))[arm, arm] @ dq
+
+        g_fd, grad_T = np.zeros(any_robot.n_arm), np.zeros(any_robot.n_arm)
+        for i in range(any_robot.n_arm):
+            e = np.zeros(any_robot.n_arm)
+            e[i] = step
+            g_fd[i] = (pin.computePotentialEnergy(model, data, at(q_arm + e))
+                       - pin.computePotentialEnergy(model, data, at(q_arm - e))) / (2 * step)
+            grad_T[i] = (kinetic(q_arm + e) - kinetic(q_arm - e)) / (2 * step)
+        dM = (any_robot.mass_matrix(at(q_arm + step * dq))[arm, arm] - any_robot.mass_matrix(at(q_arm - step * dq))[arm, arm]) / (2 * step)
+        np.testing.assert_allclose(terms.g, g_fd, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(terms.C @ dq, dM @ dq - grad_T, rtol=1e-6, atol=1e-7)
