@@ -31,15 +31,16 @@ def drain(gcs) -> None:
         pass
 
 
-def command(gcs, cmd: int, *params: float, timeout_s: float = 3.0) -> int:
-    """COMMAND_LONG; returns the COMMAND_ACK result."""
+def command(gcs, cmd: int, *params: float, timeout_s: float = 2.0, attempts: int = 3) -> int:
+    """COMMAND_LONG, re-sent on silence as MAVLink's command protocol says; the COMMAND_ACK result."""
     p = list(params) + [0.0] * (7 - len(params))
-    drain(gcs)  # a socket left unread overflows (50 Hz streams) and would drop the ACK
-    gcs.mav.command_long_send(gcs.target_system, gcs.target_component, cmd, 0, *p)
-    ack = gcs.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout_s)
-    if ack is None:
-        raise TimeoutError(f"no COMMAND_ACK for command {cmd}")
-    return ack.result
+    for confirmation in range(attempts):
+        drain(gcs)  # a socket left unread overflows (50 Hz streams) and would drop the ACK
+        gcs.mav.command_long_send(gcs.target_system, gcs.target_component, cmd, confirmation, *p)
+        ack = gcs.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout_s)
+        if ack is not None:
+            return ack.result
+    raise TimeoutError(f"no COMMAND_ACK for command {cmd}")
 
 
 def connect_like_qgc(gcs) -> dict:

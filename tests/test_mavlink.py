@@ -137,11 +137,16 @@ class GroundStation:
             self.conn.recv_match(blocking=True, timeout=0.1)
         assert self.conn.clients
 
-    def command(self, cmd: int, *params: float, timeout: float = 5.0):
+    def command(self, cmd: int, *params: float, timeout: float = 2.0, attempts: int = 3):
+        """COMMAND_LONG, re-sent on silence as the command protocol says (confirmation 0, 1, ...)."""
         p = list(params) + [0.0] * (7 - len(params))
-        self.drain()  # an unread socket overflows and would drop the ACK
-        self.conn.mav.command_long_send(1, 1, cmd, 0, *p)
-        return self.conn.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout)
+        for confirmation in range(attempts):
+            self.drain()  # an unread socket overflows and would drop the ACK
+            self.conn.mav.command_long_send(1, 1, cmd, confirmation, *p)
+            ack = self.conn.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout)
+            if ack is not None:
+                return ack
+        return None
 
     def drain(self) -> None:
         while self.conn.recv_match(blocking=False) is not None:
@@ -274,7 +279,7 @@ def _signed_link_checks(signed, ports):
     for key in (None, bytes(32)):  # unsigned, then signed with the wrong key
         gcs = GroundStation(ports[1], key=key)  # its telemetry (signed) still arrives
         try:
-            ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148, timeout=1.0)
+            ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148, timeout=1.0, attempts=2)
             assert ack is None
         finally:
             gcs.close()
@@ -305,6 +310,10 @@ def _random_message(rng: np.random.Generator, classes):
             draw = lambda: int(rng.integers(low, high, endpoint=True))  # noqa: E731
         values.append([draw() for _ in range(length)] if length else draw())
     return cls(*values)
+
+
+def machine_log(endpoint) -> list:
+    return [(round(e.wall, 2), e.mode, e.reason) for e in endpoint.machine.events[-5:]]
 
 
 def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_vehicle):
@@ -348,7 +357,9 @@ def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_ve
             return total() == before
         assert wait_until(settled, timeout=10.0)
         gcs.drain()
-        assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_AUTO, px4.SUB_LOITER).result == px4.ACCEPTED
+        ack = gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_AUTO, px4.SUB_LOITER)
+        assert ack is not None, (dict(endpoint.dropped), dict(endpoint.received), list(endpoint.errors), machine_log(endpoint))
+        assert ack.result == px4.ACCEPTED
         assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == px4.ACCEPTED
         amsl = PX4_SITL_ORIGIN[2] + endpoint.machine.ground_z + 3.0
         assert gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, amsl).result == px4.ACCEPTED
@@ -477,8 +488,10 @@ def test_headless_teleop_flies_from_a_ground_station_and_saves_on_ctrl_c(tmp_pat
             assert gcs.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
             # position telemetry starts once the session flies (the endpoint is up before it)
             assert gcs.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=30) is not None
+            z0 = gcs.latest("LOCAL_POSITION_NED").z
             ack = gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)
             assert ack is not None and ack.result == px4.ACCEPTED
+            assert wait_until(lambda: gcs.latest("LOCAL_POSITION_NED").z < z0 - 0.1, timeout=20.0)  # climbing (NED z up)
         finally:
             gcs.close()
         process.send_signal(signal.SIGINT)
