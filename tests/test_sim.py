@@ -314,3 +314,21 @@ def test_negative_gains_are_refused():
 
     with pytest.raises(ConfigError, match="Kp"):
         PositionGains(Kp=-1.0)
+
+
+@pytest.mark.parametrize("integrator, control_every", [("euler", 1), ("euler", 2), ("rk4", 2)])
+def test_the_compiled_loop_flies_exactly_as_the_contract_loop(integrator, control_every):
+    """The compiled hot loops (every-step Euler, scheduled Euler, RK4) against the generic
+    loop that drives the same stack through the ControlStack contract, tick by tick."""
+    dt = 2e-4
+    from aerialmanip import scenarios
+
+    scenario = scenarios.get("thesis-4.1").replace(
+        duration=0.6, sim=dict(dt=dt, control_dt=control_every * dt, joint_control_dt=dt, log_dt=10 * dt, integrator=integrator))
+    compiled, generic = Simulator(scenario), Simulator(scenario)
+    assert compiled._compiled
+    generic._compiled = False  # the same stack, driven through step()/step_arm() with VehicleState copies
+    a, b = compiled.run(), generic.run()
+    assert a.meta["steps"] == b.meta["steps"]
+    for key, value in b.channels.items():
+        np.testing.assert_allclose(a.channels[key], value, rtol=1e-12, atol=1e-12, err_msg=key)

@@ -36,6 +36,9 @@ class ScenarioReferences:
     (:class:`~aerialmanip.timelines.JointTimelines`) may use as keys.
     """
 
+    fixed = True
+    """The profiles are data: sampling ahead of time gives what sampling later would."""
+
     def __init__(self, references: References, n_arm: int, joint_names=None):
         from ..timelines import JointTimelines
 

@@ -32,7 +32,8 @@ import pinocchio as pin
 from .. import __version__, frames
 from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
-from ..stack.compiled import CompiledStack, arm_tick, euler_advance, stack_tick
+from ..jit import kernel
+from ..stack.compiled import CompiledStack, advance_one, arm_tick, arm_tick_one, euler_advance, stack_tick, tick_one
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
 from ..stack.layout import R_ARM, R_P, pack_reference, reference_size
 from ..stack.stacks import plant_rotors
@@ -98,6 +99,7 @@ class Simulator:
         self._next_payload_step = self._payload_step()
         self.step_index = 0
         self.total_steps = int(round(scenario.duration / self.config.dt))
+        self._rows_cache = None  # (first tick, packed reference rows) of a fixed reference source
         self.q, self.v = self._initial_state()
         self.tau = np.zeros(self.model.nv)
         self.sensing = _make_sensing(scenario, self.robot)  # None: the stack reads the truth
@@ -269,22 +271,26 @@ class Simulator:
 
     def _euler_chunk(self, k, end, rows, first_tick, gravity, gravity_args) -> int:
         """Steps k..end-1 with semi-implicit Euler, no gusts, no oracle: the tightest loop
-        (no per-step branches but the tick schedule; counters instead of modulo)."""
+        (no per-step branches but the tick schedule; counters instead of modulo; each
+        compiled call with the fewest arguments, since numba's dispatch costs per argument)."""
         config, stack = self.config, self.stack
         dt, control_every, joint_every, log_every = config.dt, config.control_every, config.joint_control_every, config.log_every
         W, q, v, tau = stack.W, stack.q, stack.v, stack.tau
         model, data, aba = self.model, self.data, pin.aba
         flat, width = rows.ravel(), rows.shape[1]
         to_joint, to_control, to_log = (-k) % joint_every, (-k) % control_every, (-k) % log_every
+        row = (k // control_every - first_tick) * width  # the current tick's reference row
         a = None
+        if control_every == 1:  # control at every physics step (the literal form's rates): no schedule
+            return self._euler_every_step(k, end, rows, first_tick, gravity, gravity_args)
         try:
             while k < end:
                 if to_joint == 0:
                     to_joint = joint_every
                     if to_control == 0:
-                        stack_tick(W, 0, flat, (k // control_every - first_tick) * width, k * dt, gravity(*gravity_args), 0)
+                        tick_one(W, flat, row, k * dt, gravity(*gravity_args))
                     else:
-                        arm_tick(W, 0, flat, (k // control_every - first_tick) * width, gravity(*gravity_args), 0)
+                        arm_tick_one(W, flat, row, gravity(*gravity_args))
                 if to_control == 0:
                     to_control = control_every
                 a = aba(model, data, q, v, tau)
@@ -293,16 +299,53 @@ class Simulator:
                     self._row = rows[k // control_every - first_tick]
                     self._record(k * dt, a)
                     before = q.copy(), v.copy()
-                    euler_advance(W, 0, a, 0, dt)
+                    advance_one(W, a, dt)
                     k += 1
                     if self._diverged(q, v, k * dt):
                         return self._undo_diverged_step(k, before)
                 else:
-                    euler_advance(W, 0, a, 0, dt)
+                    advance_one(W, a, dt)
                     k += 1
                 to_joint -= 1
                 to_control -= 1
                 to_log -= 1
+                if to_control == 0:
+                    row += width
+        finally:
+            if a is not None:
+                self._last_a = a
+        return k
+
+    def _euler_every_step(self, k, end, rows, first_tick, gravity, gravity_args) -> int:
+        """:meth:`_euler_chunk` when every physics step is a control tick."""
+        config, stack = self.config, self.stack
+        dt, log_every = config.dt, config.log_every
+        W, q, v, tau = stack.W, stack.q, stack.v, stack.tau
+        model, data, aba = self.model, self.data, pin.aba
+        flat, width = rows.ravel(), rows.shape[1]
+        row = (k - first_tick) * width
+        next_log = k + (-k) % log_every
+        a = None
+        if len(gravity_args) != 3:  # a robot without an arm: no gravity pass at all
+            gravity, gravity_args = (lambda _model, _data, _q, zeros=stack.gravity(): zeros), (None, None, None)
+        g_model, g_data, g_q = gravity_args  # unpacked once: the call below is the hot loop's
+        try:
+            while k < end:
+                tick_one(W, flat, row, k * dt, gravity(g_model, g_data, g_q))
+                a = aba(model, data, q, v, tau)
+                if k == next_log:
+                    next_log += log_every
+                    self._row = rows[k - first_tick]
+                    self._record(k * dt, a)
+                    before = q.copy(), v.copy()
+                    advance_one(W, a, dt)
+                    k += 1
+                    if self._diverged(q, v, k * dt):
+                        return self._undo_diverged_step(k, before)
+                else:
+                    advance_one(W, a, dt)
+                    k += 1
+                row += width
         finally:
             if a is not None:
                 self._last_a = a
@@ -316,12 +359,26 @@ class Simulator:
 
     def _reference_rows(self, start_step: int, end_step: int):
         """Packed reference rows for the control ticks from the one at or before
-        ``start_step`` up to ``end_step``; and the index of the first tick."""
+        ``start_step`` up to ``end_step``; and the index of the first tick.
+
+        A source that does not change while the run goes (``fixed``: a scenario's
+        profiles) is sampled a whole chunk ahead and the rows are kept across calls, so
+        that ``run()``'s progress chunks do not each sample their own; a live operator's
+        is sampled for exactly the steps asked, when they are asked.
+        """
         every, dt = self.config.control_every, self.config.dt
         first = start_step // every
         last = (end_step - 1) // every
+        cached = self._rows_cache
+        if cached is not None and cached[0] <= first and last < cached[0] + len(cached[1]):
+            return cached[1][first - cached[0]:], first
+        if getattr(self.references, "fixed", False):
+            last = max(last, min(first + REFERENCE_CHUNK, (self.total_steps - 1) // every + 1) - 1)
         times = np.arange(first, last + 1) * every * dt
-        return fill_references(self.references, times, self.robot.n_arm), first
+        rows = fill_references(self.references, times, self.robot.n_arm)
+        if getattr(self.references, "fixed", False):
+            self._rows_cache = (first, rows)
+        return rows, first
 
     # -- SENSING HOOK: the one place the stack's state is formed --------------------------------
     def _stack_state(self, t: float, q: np.ndarray, v: np.ndarray) -> VehicleState:
@@ -367,8 +424,8 @@ class Simulator:
         """The arm's reaction on the body and the thesis's F_a, T for the plant (payload included)."""
         pin.rnea(self.model, self.truth_data, q, v, a)
         f_arm_B, tau_arm_B = arm_reaction_from_rnea(self.robot, self.truth_data)
-        R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
-        return R_WB @ f_arm_B / self._m_B, self._J_B_inv @ tau_arm_B, f_arm_B, tau_arm_B
+        F_a_W, T_B = _per_unit_disturbances(q, f_arm_B, tau_arm_B, self._m_B, self._J_B_inv)
+        return F_a_W, T_B, f_arm_B, tau_arm_B
 
     def _true_disturbance(self, q, v):
         """The oracle of 'model' compensation: (F_a_W, T_B) at (q, v) with the last step's acceleration."""
@@ -397,6 +454,10 @@ class Simulator:
         self.status, self.message = status, message
 
     def _record_final_sample(self) -> None:
+        if self._compiled and self.step_index:  # the references of the last control tick, as the generic loop logs them
+            every = self.config.control_every
+            last_tick = (self.step_index - 1) // every * every * self.config.dt
+            self._row = fill_references(self.references, np.array([last_tick]), self.robot.n_arm)[0]
         f_ext = self._external_wrench(self.t, self.q)
         tau = self.tau if self.plant_effects is None or self.plant_effects.last_tau is None else self.plant_effects.last_tau
         args = (self.model, self.data, self.q, self.v, tau) + (() if f_ext is None else (f_ext,))
@@ -465,14 +526,46 @@ def _tick_counts(output) -> dict:
     return {name: int(getattr(output, name, 0)) for name in names}
 
 
+@kernel
+def _state_measures(q, v):
+    """(finite, |p_WB| m, |v_B| m/s, |w_B| rad/s, max |dq_arm| rad/s): what a runaway is judged by."""
+    finite = True
+    for x in q:
+        finite = finite and math.isfinite(x)
+    for x in v:
+        finite = finite and math.isfinite(x)
+    joint = 0.0
+    for i in range(6, v.size):
+        joint = max(joint, abs(v[i]))
+    return (finite, math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2]), math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2]),
+            math.sqrt(v[3] * v[3] + v[4] * v[4] + v[5] * v[5]), joint)
+
+
+@kernel
+def _per_unit_disturbances(q, f_arm_B, tau_arm_B, m_B, J_inv):
+    """The thesis's F_a_W = R_WB f_arm_B / m_B (m/s^2) and T_B = J_B^-1 tau_arm_B (rad/s^2)."""
+    x, y, z, w = q[3], q[4], q[5], q[6]
+    n = math.sqrt(x * x + y * y + z * z + w * w)  # the quaternion normalised, as frames does
+    x, y, z, w = x / n, y / n, z / n, w / n
+    R = ((1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)),
+         (2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)),
+         (2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)))
+    F, T = np.empty(3), np.empty(3)
+    for i in range(3):
+        F[i] = (R[i][0] * f_arm_B[0] + R[i][1] * f_arm_B[1] + R[i][2] * f_arm_B[2]) / m_B
+        T[i] = J_inv[i, 0] * tau_arm_B[0] + J_inv[i, 1] * tau_arm_B[1] + J_inv[i, 2] * tau_arm_B[2]
+    return F, T
+
+
 def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:
-    if not (np.all(np.isfinite(q)) and np.all(np.isfinite(v))):
+    finite, position, speed, angular_rate, joint_rate = _state_measures(q, v)
+    if not finite:
         return "the state is not finite (NaN or inf)"
     checks = (
-        (float(np.linalg.norm(q[:3])), limits.position, "distance from the origin", "m"),
-        (float(np.linalg.norm(v[:3])), limits.speed, "speed", "m/s"),
-        (float(np.linalg.norm(v[3:6])), limits.angular_rate, "angular rate", "rad/s"),
-        (float(np.max(np.abs(v[6:]), initial=0.0)), limits.joint_rate, "joint rate", "rad/s"),
+        (position, limits.position, "distance from the origin", "m"),
+        (speed, limits.speed, "speed", "m/s"),
+        (angular_rate, limits.angular_rate, "angular rate", "rad/s"),
+        (joint_rate, limits.joint_rate, "joint rate", "rad/s"),
     )
     for value, limit, what, unit in checks:
         if value > limit:

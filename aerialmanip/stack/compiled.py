@@ -209,6 +209,25 @@ def euler_advance(W, b, a, ao, dt):
     integrate_free_flyer(W, q, W, v, dt, nv)
 
 
+# -- one vehicle, the fewest arguments (numba's dispatch costs ~0.05-0.1 us per argument) -------
+@kernel
+def tick_one(W, ref, ro, t, g):
+    """:func:`stack_tick` of the workspace W alone."""
+    stack_tick(W, 0, ref, ro, t, g, 0)
+
+
+@kernel
+def arm_tick_one(W, ref, ro, g):
+    """:func:`arm_tick` of the workspace W alone."""
+    arm_tick(W, 0, ref, ro, g, 0)
+
+
+@kernel
+def advance_one(W, a, dt):
+    """:func:`euler_advance` of the workspace W alone."""
+    euler_advance(W, 0, a, 0, dt)
+
+
 # -- N vehicles: the same kernels over workspaces laid end to end (sweeps) ----------------------
 @kernel
 def batch_tick(W, stride, count, ref, ref_stride, t, G, nv):
