@@ -4,8 +4,8 @@ Every control law of the package is one ``@kernel`` function: a pure function of
 numbers (parameters, state, inputs -> outputs).  numba compiles it on first use and
 caches the machine code in the user's cache directory, so later runs start warm:
 
-* ``$AERIALMANIP_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/aerialmanip/numba``
-  (default ``~/.cache/aerialmanip/numba``);
+* ``$AERIALMANIP_CACHE_DIR/numba`` if set, else ``$XDG_CACHE_HOME/aerialmanip/numba``
+  (default ``~/.cache/aerialmanip/numba``; :mod:`aerialmanip.cache`);
 * where that is not writable, a folder in the system's temporary directory, with
   one notice line on stderr;
 * where nothing is writable, no cache (every run compiles, ~2 s), with one notice.
@@ -19,32 +19,21 @@ from __future__ import annotations
 
 import os
 import sys
-import tempfile
 from pathlib import Path
 
-
-def _writable(folder: Path) -> bool:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.NamedTemporaryFile(dir=folder):
-            pass
-        return True
-    except OSError:
-        return False
+from . import cache
 
 
 def _cache_dir() -> Path | None:
-    """The cache folder to use (module doc), or None when nothing is writable."""
-    explicit = os.environ.get("AERIALMANIP_CACHE_DIR")
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    preferred = Path(explicit) if explicit else base / "aerialmanip" / "numba"
-    if _writable(preferred):
-        return preferred
-    fallback = Path(tempfile.gettempdir()) / f"aerialmanip-numba-{os.getuid() if hasattr(os, 'getuid') else 'user'}"
-    if _writable(fallback):
-        print(f"aerialmanip: notice: {preferred} is not writable; caching compiled kernels in {fallback}", file=sys.stderr)
-        return fallback
-    print(f"aerialmanip: notice: no writable cache folder ({preferred}); kernels are compiled at every run", file=sys.stderr)
+    """The cache folder to use (module doc), with one notice line when it is not the preferred one."""
+    wanted = cache.preferred("numba")
+    if cache.writable(wanted):
+        return wanted
+    stand_in = cache.fallback("numba")
+    if cache.writable(stand_in):
+        print(f"aerialmanip: notice: {wanted} is not writable; caching compiled kernels in {stand_in}", file=sys.stderr)
+        return stand_in
+    print(f"aerialmanip: notice: no writable cache folder ({wanted}); kernels are compiled at every run", file=sys.stderr)
     return None
 
 

@@ -76,10 +76,49 @@ def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
     summary = UrdfSummary(path=path, robot_name=root.get("name", ""), root_link="")
     _read_links(root, where, summary)
     _read_joints(root, where, summary)
-    _take_from_yourdfpy(_yourdfpy_robot(text, where), where, summary)
+    _take_from_yourdfpy(_yourdfpy_reading(text, where), where, summary)
     summary.root_link = _find_single_root(where, summary)
     summary.rotors = _read_rotors(root, where, summary)
     return summary
+
+
+def _yourdfpy_reading(text: bytes, where: str) -> dict:
+    """What the package takes from yourdfpy's model of the file: link names, masses,
+    joints (type, parent, child) and mesh file names.
+
+    Importing yourdfpy costs about 0.5 s (it imports trimesh), more than a short
+    simulation: a successful reading is kept in the user's cache
+    (:mod:`aerialmanip.cache`, ``urdf/``), keyed by the file's bytes and yourdfpy's
+    version, so a URDF is read through yourdfpy once.  Failures are never cached.
+    """
+    import hashlib
+    import json
+    from importlib.metadata import version
+
+    from . import cache
+
+    folder = cache.folder("urdf")
+    key = hashlib.sha256(text + b"\0yourdfpy " + version("yourdfpy").encode()).hexdigest()
+    stored = None if folder is None else folder / f"{key}.json"
+    if stored is not None and stored.is_file():
+        try:
+            return json.loads(stored.read_text())
+        except (OSError, ValueError):
+            pass  # a damaged entry is read again below
+    robot = _yourdfpy_robot(text, where)
+    reading = {
+        "links": [link.name for link in robot.links],
+        "masses": {link.name: float(link.inertial.mass) if link.inertial is not None else 0.0 for link in robot.links},
+        "joints": {joint.name: [joint.type, joint.parent, joint.child] for joint in robot.joints},
+        "meshes": [visual.geometry.mesh.filename for link in robot.links for visual in link.visuals
+                   if visual.geometry is not None and visual.geometry.mesh is not None],
+    }
+    if stored is not None:
+        try:
+            stored.write_text(json.dumps(reading))
+        except OSError:
+            pass  # nothing lost: the next run reads the file through yourdfpy again
+    return reading
 
 
 def _yourdfpy_robot(text: bytes, where: str):
@@ -101,7 +140,7 @@ def _yourdfpy_robot(text: bytes, where: str):
         raise ModelError(f"{where}: yourdfpy cannot read the robot: {error.__class__.__name__}: {error}") from None
 
 
-def _take_from_yourdfpy(robot, where: str, summary: UrdfSummary) -> None:
+def _take_from_yourdfpy(reading: dict, where: str, summary: UrdfSummary) -> None:
     """Links, masses, joints and meshes from yourdfpy's model, checked against the raw checks.
 
     The checks in :func:`_read_links` and :func:`_read_joints` stay on the XML because
@@ -109,16 +148,12 @@ def _take_from_yourdfpy(robot, where: str, summary: UrdfSummary) -> None:
     missing mass value 0.0, a missing limit ``None``): only the text can tell a user
     which attribute they forgot.  What the rest of the package uses comes from here.
     """
-    names = [link.name for link in robot.links]
+    names = reading["links"]
     if names != summary.links:
         raise ModelError(f"{where}: yourdfpy reads the links {names}, the XML {summary.links}")
-    summary.masses = {link.name: float(link.inertial.mass) if link.inertial is not None else 0.0 for link in robot.links}
-    summary.joints = {joint.name: (joint.type, joint.parent, joint.child) for joint in robot.joints}
-    summary.meshes = [
-        visual.geometry.mesh.filename
-        for link in robot.links for visual in link.visuals
-        if visual.geometry is not None and visual.geometry.mesh is not None
-    ]
+    summary.masses = dict(reading["masses"])
+    summary.joints = {name: tuple(value) for name, value in reading["joints"].items()}
+    summary.meshes = list(reading["meshes"])
 
 
 MAX_URDF_BYTES = 64 * 2**20

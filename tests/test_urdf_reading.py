@@ -79,3 +79,31 @@ def test_visual_meshes_are_listed_from_yourdfpy(borinot):
     summary = validate_urdf(borinot.urdf_path)
     assert summary.meshes and all(name.endswith((".dae", ".stl", ".obj")) for name in summary.meshes)
     assert np.isclose(sum(summary.masses.values()), borinot.total_mass, rtol=1e-9)
+
+
+def test_a_urdf_is_read_through_yourdfpy_once_then_from_the_cache(tmp_path):
+    """yourdfpy costs ~0.5 s to import: its reading of a file is cached by the file's bytes."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import sys, aerialmanip; robot = aerialmanip.load(sys.argv[1]); "
+            "print('yourdfpy' in sys.modules, robot.nv)")
+    env = dict(os.environ, AERIALMANIP_CACHE_DIR=str(tmp_path / "cache"))
+    from aerialmanip.model import shipped_urdf
+
+    urdf = tmp_path / "vehicle.urdf"
+    urdf.write_bytes(shipped_urdf().read_bytes())
+
+    def load():
+        done = subprocess.run([sys.executable, "-c", code, str(urdf)], env=env, capture_output=True, text=True, timeout=120)
+        assert done.returncode == 0, done.stderr
+        return done.stdout.split()
+
+    assert load() == ["True", "8"]   # first reading: through yourdfpy
+    assert load() == ["False", "8"]  # then from the cache, yourdfpy not even imported
+    urdf.write_bytes(urdf.read_bytes().replace(b'mass value="2.5"', b'mass value="2.4"', 1))
+    assert load()[0] == "True"       # other bytes: read through yourdfpy again
+    for entry in (tmp_path / "cache" / "urdf").iterdir():
+        entry.write_text("{damaged")
+    assert load()[0] == "True"       # a damaged entry is not trusted
