@@ -162,3 +162,21 @@ def test_sweeps_and_live_sessions_fly_on_sensors_too(tmp_path):
     assert result.meta["sensing"] != "truth" and len(result.channels["imu_t"]) > 200  # 1 kHz IMU for 0.3 s
     estimate, truth = result.channels["est_p_W"][-1], core.sim.q[:3]
     assert 0.0 < np.linalg.norm(estimate - truth) < 0.01  # m: the stack flew on an estimate, not the plant
+
+
+def test_the_gyro_noise_sweep_runs_as_a_sweep_and_the_torque_observer_degrades():
+    """examples/sweeps/gyro-noise.toml through the sweep command's engine: a sensor
+    parameter is a sweep parameter like any other."""
+    from pathlib import Path
+
+    from aerialmanip.sweep.engines import run_vehicles
+    from aerialmanip.sweep.spec import load_spec
+    from aerialmanip.sweep.vehicle import make_vehicles
+
+    spec = load_spec(str(Path(__file__).resolve().parents[1] / "examples" / "sweeps" / "gyro-noise.toml"))
+    spec = spec.replace(duration=1.0)
+    quiet, loud = make_vehicles(spec, indices=[0, 7])
+    rows = run_vehicles([quiet, loud])
+    assert [row["status"] for row in rows] == ["completed", "completed"]
+    assert rows[1]["sensing.imu.gyro.noise_density"] == 200 * rows[0]["sensing.imu.gyro.noise_density"]
+    assert rows[1]["torque_observer_rmse_rad_s2"] > 2.0 * rows[0]["torque_observer_rmse_rad_s2"]
