@@ -296,13 +296,9 @@ class Simulator:
                 a = aba(model, data, q, v, tau)
                 if to_log == 0:
                     to_log = log_every
-                    self._row = rows[k // control_every - first_tick]
-                    self._record(k * dt, a)
-                    before = q.copy(), v.copy()
-                    advance_one(W, a, dt)
+                    if self._logged_euler_step(k, a, rows[k // control_every - first_tick]):
+                        return k
                     k += 1
-                    if self._diverged(q, v, k * dt):
-                        return self._undo_diverged_step(k, before)
                 else:
                     advance_one(W, a, dt)
                     k += 1
@@ -335,13 +331,9 @@ class Simulator:
                 a = aba(model, data, q, v, tau)
                 if k == next_log:
                     next_log += log_every
-                    self._row = rows[k - first_tick]
-                    self._record(k * dt, a)
-                    before = q.copy(), v.copy()
-                    advance_one(W, a, dt)
+                    if self._logged_euler_step(k, a, rows[k - first_tick]):
+                        return k
                     k += 1
-                    if self._diverged(q, v, k * dt):
-                        return self._undo_diverged_step(k, before)
                 else:
                     advance_one(W, a, dt)
                     k += 1
@@ -350,6 +342,22 @@ class Simulator:
             if a is not None:
                 self._last_a = a
         return k
+
+    def _logged_euler_step(self, k: int, a, row) -> bool:
+        """A log tick of the compiled Euler loops: record step k, take it, check the state.
+
+        Returns True when the run diverged; then the step is undone (the run stops at the
+        last finite state, as the generic loop, which never commits it) and k is kept.
+        """
+        self._row = row
+        self._record(k * self.config.dt, a)
+        q, v = self.stack.q, self.stack.v
+        before = q.copy(), v.copy()
+        advance_one(self.stack.W, a, self.config.dt)
+        if self._diverged(q, v, (k + 1) * self.config.dt):
+            q[:], v[:] = before
+            return True
+        return False
 
     def _undo_diverged_step(self, k: int, before) -> int:
         """A run stops at the last finite state: the step that diverged is not kept (as the
