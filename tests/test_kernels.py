@@ -11,7 +11,6 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-import aerialmanip
 from aerialmanip import actuation, control, observers
 from aerialmanip.stack import compiled
 
@@ -127,7 +126,7 @@ def test_rotation_kernels_agree_with_pinocchio(rng):
             w = scale * rng.normal(size=3)
             np.testing.assert_allclose(np.array(compiled.exp3_rows(*w)).reshape(3, 3), pin.exp3(w), rtol=0, atol=2e-16 * 8)
         A, B = pin.exp3(rng.normal(size=3)), pin.exp3(rng.normal(size=3))
-        angle = compiled.angle_between_deg(A.ravel(), 0, tuple(B.ravel()))
+        angle = control.se3.angle_between_deg(A.ravel(), 0, tuple(B.ravel()))
         assert angle == pytest.approx(np.degrees(np.linalg.norm(pin.log3(A.T @ B))), abs=1e-9)
 
 

@@ -327,11 +327,21 @@ def _rows5(p_ref):
     return rows
 
 
+@kernel
+def angle_between_deg(x, o, R):
+    """The angle (deg, in [0, 180]) of A^T B, A = x[o:o+9] (row-major), B = R (row-major 9-tuple)."""
+    E = [0.0] * 9
+    for i in range(3):
+        for j in range(3):
+            E[3 * i + j] = x[o + i] * R[j] + x[o + 3 + i] * R[3 + j] + x[o + 6 + i] * R[6 + j]
+    sin = 0.5 * math.sqrt((E[7] - E[5]) ** 2 + (E[2] - E[6]) ** 2 + (E[3] - E[1]) ** 2)
+    return math.degrees(math.atan2(sin, 0.5 * (E[0] + E[4] + E[8] - 1.0)))  # atan2: exact near 0 and 180
+
+
 def attitude_error_deg(R_WB, R_d) -> float:
     """The angle (deg) of the rotation ``R_d^T R_WB`` between two attitudes, in [0, 180]."""
-    E = np.asarray(R_d, dtype=float).T @ np.asarray(R_WB, dtype=float)
-    sin = 0.5 * math.sqrt((E[2, 1] - E[1, 2]) ** 2 + (E[0, 2] - E[2, 0]) ** 2 + (E[1, 0] - E[0, 1]) ** 2)
-    return math.degrees(math.atan2(sin, 0.5 * (E[0, 0] + E[1, 1] + E[2, 2] - 1.0)))  # atan2: exact near 0 and 180
+    R_d = np.ascontiguousarray(R_d, dtype=float).ravel()
+    return angle_between_deg(R_d, 0, tuple(np.asarray(R_WB, dtype=float).ravel().tolist()))
 
 
 def _reference_row(p_ref) -> np.ndarray:

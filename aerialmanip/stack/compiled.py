@@ -22,7 +22,7 @@ import pinocchio as pin
 from .. import frames
 from ..actuation import allocate_rotors, allocation_param_size, clip_joint_torques
 from ..control.joint import joint_pd_law, joint_pd_params
-from ..control.se3 import se3_law, se3_params
+from ..control.se3 import angle_between_deg, se3_law, se3_params
 from ..control.thesis import rate_law, rate_params, thrust_law, thrust_params
 from ..errors import ConfigError
 from ..jit import kernel
@@ -60,17 +60,6 @@ def exp3_rows(rx, ry, rz):
     return (1.0 - b * (ry * ry + rz * rz), b * rx * ry - a * rz, b * rx * rz + a * ry,
             b * rx * ry + a * rz, 1.0 - b * (rx * rx + rz * rz), b * ry * rz - a * rx,
             b * rx * rz - a * ry, b * ry * rz + a * rx, 1.0 - b * (rx * rx + ry * ry))
-
-
-@kernel
-def angle_between_deg(x, o, R):
-    """The angle (deg, in [0, 180]) of A^T B, A = x[o:o+9] (row-major), B = R (9-tuple)."""
-    E = [0.0] * 9
-    for i in range(3):
-        for j in range(3):
-            E[3 * i + j] = x[o + i] * R[j] + x[o + 3 + i] * R[3 + j] + x[o + 6 + i] * R[6 + j]
-    sin = 0.5 * math.sqrt((E[7] - E[5]) ** 2 + (E[2] - E[6]) ** 2 + (E[3] - E[1]) ** 2)
-    return math.degrees(math.atan2(sin, 0.5 * (E[0] + E[4] + E[8] - 1.0)))  # atan2: exact near 0 and 180
 
 
 # -- the fused tick ------------------------------------------------------------------------------
@@ -357,7 +346,7 @@ class CompiledStack:
 
             joint = JointPDController(robot, gains.joint)  # validates and expands the gains
             arm = [joint_pd_params(joint.Kp, joint.Kd), np.asarray(robot.arm_effort_limit, dtype=float)]
-        allocation = actuator.params() if actuator.n else np.zeros(0)
+        allocation = actuator.params()
         assert allocation.size == (allocation_param_size(actuator.n) if actuator.n else 0)
         signals = np.zeros(robot.nq + 2 * robot.nv + actuator.n + 6)  # q, v, tau, rotors, oracle
         return np.concatenate([np.zeros(L.STATE.size), fixed, *arm, allocation, signals])

@@ -60,15 +60,14 @@ class StackConfig:
 
 
 class IdealActuator:
-    """For robots without declared rotors: the body wrench is applied as requested.
-
-    Same interface as :class:`~aerialmanip.actuation.RotorAllocator`; no rotor thrusts.
-    """
+    """For robots without declared rotors: the body wrench is applied as requested
+    (the compiled tick does so when the allocation block is empty); no rotor thrusts."""
 
     n = 0
 
-    def allocate(self, thrust, torque_B):
-        return np.zeros(0), np.array((0.0, 0.0, float(thrust))), np.asarray(torque_B, dtype=float), False
+    def params(self) -> np.ndarray:
+        """An empty allocation block (:func:`~aerialmanip.actuation.allocate_rotors` is not called)."""
+        return np.zeros(0)
 
 
 def make_actuator(config: StackConfig, robot):
