@@ -8,7 +8,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..stack.contract import ReferenceSample
-from ..stack.layout import R_ARM, R_DW, R_P, R_W, R_YAW, pack_reference, reference_size
+from ..stack.layout import pack_reference, pack_rows, reference_size
 from .scenario import References
 
 
@@ -75,14 +75,10 @@ class ScenarioReferences:
     def fill(self, times: np.ndarray) -> np.ndarray:
         """Packed reference rows at each time (:mod:`aerialmanip.stack.layout`): the numbers
         of :meth:`sample`, computed a chunk of ticks at once."""
-        references, n = self.references, self.n_arm
-        rows = np.zeros((len(times), reference_size(n)))
-        rows[:, R_P:R_YAW] = references.position.derivatives_many(times).reshape(len(times), 15)
-        rows[:, R_YAW:R_W] = references.yaw.derivatives_many(times)[:, :, 0]
-        if references.angular_velocity is not None:
-            w = references.angular_velocity.derivatives_many(times)
-            rows[:, R_W:R_DW], rows[:, R_DW:R_ARM] = w[:, 0], w[:, 1]
-        if references.arm is not None and n:
-            arm = references.arm.derivatives_many(times)
-            rows[:, R_ARM:R_ARM + 3 * n] = arm[:, :3].reshape(len(times), 3 * n)
+        references, n, count = self.references, self.n_arm, len(times)
+        w = np.zeros((count, 5, 3)) if references.angular_velocity is None else references.angular_velocity.derivatives_many(times)
+        arm = np.zeros((count, 3, n)) if references.arm is None or not n else references.arm.derivatives_many(times)[:, :3]
+        rows = np.zeros((count, reference_size(n)))
+        pack_rows(rows, references.position.derivatives_many(times), references.yaw.derivatives_many(times)[:, :, 0],
+                  w[:, 0], w[:, 1], arm)
         return rows

@@ -33,7 +33,7 @@ from .. import __version__, frames
 from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
 from ..jit import kernel
-from ..stack.compiled import CompiledStack, advance_one, arm_tick, arm_tick_one, euler_advance, stack_tick, tick_one
+from ..stack.compiled import CompiledStack, advance_one, rotation_of_quaternion, arm_tick, arm_tick_one, euler_advance, stack_tick, tick_one
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
 from ..stack.layout import R_ARM, R_P, pack_reference, reference_size
 from ..stack.stacks import plant_rotors
@@ -552,15 +552,14 @@ def _state_measures(q, v):
 @kernel
 def _per_unit_disturbances(q, f_arm_B, tau_arm_B, m_B, J_inv):
     """The thesis's F_a_W = R_WB f_arm_B / m_B (m/s^2) and T_B = J_B^-1 tau_arm_B (rad/s^2)."""
-    x, y, z, w = q[3], q[4], q[5], q[6]
-    n = math.sqrt(x * x + y * y + z * z + w * w)  # the quaternion normalised, as frames does
-    x, y, z, w = x / n, y / n, z / n, w / n
-    R = ((1.0 - 2.0 * (y * y + z * z), 2.0 * (x * y - z * w), 2.0 * (x * z + y * w)),
-         (2.0 * (x * y + z * w), 1.0 - 2.0 * (x * x + z * z), 2.0 * (y * z - x * w)),
-         (2.0 * (x * z - y * w), 2.0 * (y * z + x * w), 1.0 - 2.0 * (x * x + y * y)))
+    n = math.sqrt(q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6])
+    unit = np.empty(4)  # the quaternion normalised, as frames.rotation_from_quat_xyzw does
+    for i in range(4):
+        unit[i] = q[3 + i] / n
+    R = rotation_of_quaternion(unit, 0)
     F, T = np.empty(3), np.empty(3)
     for i in range(3):
-        F[i] = (R[i][0] * f_arm_B[0] + R[i][1] * f_arm_B[1] + R[i][2] * f_arm_B[2]) / m_B
+        F[i] = (R[3 * i] * f_arm_B[0] + R[3 * i + 1] * f_arm_B[1] + R[3 * i + 2] * f_arm_B[2]) / m_B
         T[i] = J_inv[i, 0] * tau_arm_B[0] + J_inv[i, 1] * tau_arm_B[1] + J_inv[i, 2] * tau_arm_B[2]
     return F, T
 

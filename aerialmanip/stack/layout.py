@@ -11,6 +11,8 @@ them, and :func:`describe` prints them (docs/performance.md shows the result).
 
 from __future__ import annotations
 
+import numpy as np
+
 from ..control.se3 import SE3_OUT_SIZE, SE3_PARAM_SIZE
 from ..control.thesis import RATE_PARAM_SIZE, THRUST_PARAM_SIZE
 from ..observers import FORCE_PARAM_SIZE, FORCE_STATE_SIZE, TORQUE_PARAM_SIZE, TORQUE_STATE_SIZE
@@ -120,16 +122,22 @@ def reference_size(n_arm: int) -> int:
     return R_ARM + 3 * n_arm
 
 
+def pack_rows(rows, p_W, yaw, w_B, dw_B, arm) -> None:
+    """Write references into packed rows (N, reference_size): p_W (N, 5, 3), yaw (N, 5),
+    w_B and dw_B (N, 3), arm (N, 3, n_arm): q_arm, dq_arm, ddq_arm."""
+    count, n = len(rows), arm.shape[2]
+    rows[:, R_P:R_YAW] = p_W.reshape(count, 15)
+    rows[:, R_YAW:R_W] = yaw
+    rows[:, R_W:R_DW] = w_B
+    rows[:, R_DW:R_ARM] = dw_B
+    rows[:, R_ARM:R_ARM + 3 * n] = arm.reshape(count, 3 * n)
+
+
 def pack_reference(sample, row) -> None:
     """Write a :class:`~aerialmanip.stack.contract.ReferenceSample` into a packed row."""
-    n = len(sample.q_arm)
-    row[R_P:R_YAW] = sample.p_W.ravel()
-    row[R_YAW:R_W] = sample.yaw
-    row[R_W:R_DW] = sample.w_B
-    row[R_DW:R_ARM] = sample.dw_B
-    row[R_ARM:R_ARM + n] = sample.q_arm
-    row[R_ARM + n:R_ARM + 2 * n] = sample.dq_arm
-    row[R_ARM + 2 * n:R_ARM + 3 * n] = sample.ddq_arm
+    arm = np.stack([sample.q_arm, sample.dq_arm, sample.ddq_arm])
+    pack_rows(row[None, :], np.asarray(sample.p_W)[None], np.asarray(sample.yaw)[None], np.asarray(sample.w_B)[None],
+              np.asarray(sample.dw_B)[None], arm[None])
 
 
 def describe() -> str:
