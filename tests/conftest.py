@@ -40,3 +40,31 @@ def _random_state(robot, rng, moving_base: bool = True):
 def random_state():
     """``random_state(robot, rng, moving_base=True) -> (q, v, a)``."""
     return _random_state
+
+
+class ZeroInput:
+    """A stack that applies nothing: free motion of the plant (the ControlStack contract, by hand).
+
+    Shared by the plant tests (test_sim, test_named_bugs): ``from .conftest import ZeroInput``.
+    """
+
+    n_rotors = 0
+
+    def __init__(self, robot):
+        from aerialmanip.stack import zero_output
+
+        self._output = zero_output(robot.nv, robot.n_arm, 0)
+
+    def reset(self, t, state, F_hat_W=None, T_hat_B=None):
+        return self._output
+
+    def step(self, t, state, reference):
+        return self._output
+
+    step_arm = step
+
+    def output(self):
+        return self._output
+
+    def gains_dict(self):
+        return {}

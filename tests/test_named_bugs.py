@@ -18,11 +18,11 @@ import pytest
 
 import aerialmanip
 from aerialmanip import frames
-from aerialmanip.model import shipped_urdf
 from aerialmanip.observers import ForceObserver, TorqueObserver
 from aerialmanip.sim import InitialState, Payload, References, Scenario
 from aerialmanip.sim.simulator import Simulator
 from aerialmanip.trajectories import Constant, Waypoints
+from .conftest import ZeroInput
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -168,31 +168,6 @@ def test_shipped_urdf_is_found_in_an_installed_copy_not_the_checkout(tmp_path):
 
 
 # -- gusts -------------------------------------------------------------------------------------------
-
-
-class ZeroInput:
-    """A stack that applies nothing (the ControlStack contract by hand, as in test_sim)."""
-
-    n_rotors = 0
-
-    def __init__(self, robot):
-        from aerialmanip.stack import zero_output
-
-        self._output = zero_output(robot.nv, robot.n_arm, 0)
-
-    def reset(self, t, state, F_hat_W=None, T_hat_B=None):
-        return self._output
-
-    def step(self, t, state, reference):
-        return self._output
-
-    step_arm = step
-
-    def output(self):
-        return self._output
-
-    def gains_dict(self):
-        return {}
 
 
 def test_a_world_gust_on_a_pitched_body_pushes_along_the_world_axis():

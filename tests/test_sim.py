@@ -12,13 +12,14 @@ import pinocchio as pin
 import pytest
 
 import aerialmanip
-from aerialmanip.stack import ControlStack, zero_output
+from aerialmanip.stack import ControlStack
 from aerialmanip import frames, scenarios
 from aerialmanip.errors import ConfigError
 from aerialmanip.sim import ExitStatus, Gust, InitialState, Payload, References, Scenario, SimConfig, SimResult
 from aerialmanip.sim.simulator import Simulator
 from aerialmanip.sim.summary import summarize
 from aerialmanip.trajectories import Constant, Transition, Waypoints
+from .conftest import ZeroInput
 
 PAYLOAD_WEIGHT_PER_BODY_MASS = 0.1 * frames.GRAVITY / 2.5  # m/s^2: the 100 g pick-up seen by F_a
 
@@ -101,27 +102,6 @@ def test_hover_with_the_arm_sweeping_keeps_altitude():
 
 
 # -- physics of the plant -------------------------------------------------------------------------------
-class ZeroInput:
-    """A stack that applies nothing: free motion of the plant (the ControlStack contract, by hand)."""
-
-    n_rotors = 0
-
-    def __init__(self, robot):
-        self._output = zero_output(robot.nv, robot.n_arm, 0)
-
-    def reset(self, t, state, F_hat_W=None, T_hat_B=None):
-        return self._output
-
-    def step(self, t, state, reference):
-        return self._output
-
-    step_arm = step
-
-    def output(self):
-        return self._output
-
-    def gains_dict(self):
-        return {}
 
 
 def test_the_zero_input_stack_meets_the_contract(robot):

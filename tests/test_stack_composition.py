@@ -15,7 +15,6 @@ import pytest
 
 from aerialmanip import observers, scenarios
 from aerialmanip.stack import VehicleState, make_stack
-from aerialmanip.stack.layout import pack_reference
 from aerialmanip.sim.references import ScenarioReferences
 
 

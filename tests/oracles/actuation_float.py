@@ -17,13 +17,12 @@ Frames: body B (FLU), wrenches at the base origin, in B; thrust along each rotor
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from aerialmanip.errors import ConfigError
 from aerialmanip.model import Rotor
-from aerialmanip.actuation import ArmTorqueLimiter, STRATEGIES, layout_x, limit_arm_torque, rotor_wrench_matrix  # the parameters and helpers are the package's; only the laws are kept here
+from aerialmanip.actuation import STRATEGIES, rotor_wrench_matrix  # the parameters and helpers are the package's; only the laws are kept here
 
 
 class RotorAllocator:

@@ -15,17 +15,13 @@ in its own ``pin.Data``.
 
 from __future__ import annotations
 
-import math
-from dataclasses import dataclass
 
 import numpy as np
 import pinocchio as pin
 
-from aerialmanip import dynamics
 from aerialmanip.errors import ConfigError
-from aerialmanip.params import show as _show
 from aerialmanip.model import RobotModel
-from aerialmanip.control.joint import JointPDGains, _expand, _gains, _payload_lever_arms  # the parameters and helpers are the package's; only the laws are kept here
+from aerialmanip.control.joint import JointPDGains, _expand  # the parameters and helpers are the package's; only the laws are kept here
 
 
 class JointPDController:

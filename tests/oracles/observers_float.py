@@ -37,7 +37,6 @@ writes z down; each class states the ENU form next to the thesis's equation numb
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -45,9 +44,7 @@ from aerialmanip import frames
 from aerialmanip.errors import ConfigError
 from aerialmanip.params import inertia_matrix as _inertia
 from aerialmanip.params import positive_number as _positive
-from aerialmanip.params import show as _show
-from aerialmanip.params import vector3 as _vector3
-from aerialmanip.observers import ForceObserverGains, INTEGRATORS, TorqueObserverGains, _integrator, _state3, _step  # the parameters and helpers are the package's; only the laws are kept here
+from aerialmanip.observers import ForceObserverGains, TorqueObserverGains, _integrator, _state3, _step  # the parameters and helpers are the package's; only the laws are kept here
 
 
 # -- parameter validation (kept local: these modules import no sibling but frames/errors/model/dynamics)

@@ -28,18 +28,15 @@ allocates one array (M_B); the logged quantities are properties built on access.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
-from aerialmanip import frames
 from aerialmanip.errors import ConfigError
 from aerialmanip.params import ZERO3 as _ZERO3
 from aerialmanip.params import floats3 as _floats3
 from aerialmanip.params import inertia_matrix as _inertia
 from aerialmanip.params import positive_number
-from aerialmanip.params import vector3 as _vector3
-from aerialmanip.control.se3 import ATTITUDE_BANDWIDTH, DAMPING, GRAVITY, HEADING_EPS, POSITION_BANDWIDTH, SE3Gains, SHIPPED_J_B, SHIPPED_M_B, THRUST_EPS, _ATTITUDE_DEFAULTS, _POSITION_DEFAULTS, _pd_gains, _rows5, _yaw3, attitude_error_deg  # the parameters and helpers are the package's; only the laws are kept here
+from aerialmanip.control.se3 import GRAVITY, HEADING_EPS, SE3Gains, THRUST_EPS, _rows5, _yaw3  # the parameters and helpers are the package's; only the laws are kept here
 
 
 # -- geometry on Python floats (numpy's per-call cost dominates on 3-vectors) --------------

@@ -14,7 +14,6 @@ field defaults); the reasons for each default are in ``docs/observers.md``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -24,7 +23,6 @@ from aerialmanip.params import ZERO3 as _ZERO3
 from aerialmanip.params import positive_number
 from aerialmanip.params import floats3 as _floats3
 from aerialmanip.params import show as _show
-from aerialmanip.params import vector3 as _vector3
 from aerialmanip.control.thesis import AngularVelocityGains, PositionGains, THRUST_MODES, _axes_mask  # the parameters and helpers are the package's; only the laws are kept here
 
 
