@@ -16,7 +16,7 @@ ROOT = Path(__file__).resolve().parents[1] / "aerialmanip"
 
 # (layer rank, module prefixes): a module belongs to the first rank whose prefix matches.
 LAYERS = (
-    (0, ("errors", "params", "inputs", "cache", "jit", "frames", "trajectories", "timelines", "validation", "urdf")),
+    (0, ("errors", "params", "inputs", "cache", "jit", "frames", "lie", "trajectories", "timelines", "validation", "urdf")),
     (1, ("model",)),
     (2, ("dynamics", "robot", "newton_euler", "sensing")),
     (3, ("observers", "control", "actuation")),

@@ -1,4 +1,4 @@
-"""Fixed-step integrators on the configuration manifold (through ``pin.integrate``).
+"""Fixed-step integrators on the configuration manifold.
 
 Both take the generalized force ``tau`` (nv,) and the external forces as held over
 the step (the controller's zero-order hold) and return the next state and the
@@ -10,13 +10,16 @@ semi-implicit Euler
 RK4
     classical Runge-Kutta in the chart ``q(t) = q0 (+) theta(t)`` around the step's
     start, where ``dtheta/dt = Jexp(theta)^-1 v``.  The free-flyer block of
-    ``Jexp^-1`` is ``pin.Jlog6(pin.exp6(theta))``; arm joints are Euclidean.  Four
+    ``Jexp^-1`` is ``Jlog6(exp6(theta))``; arm joints are Euclidean.  Four
     ``pin.aba`` per step, fourth order on the manifold.
 
-The vector glue between the Pinocchio calls is compiled (:func:`rk4_stage`), in place
-on one scratch array: ~20 numpy operations a step become four kernel calls.  With a
-compiled stack the simulator's semi-implicit Euler runs compiled end to end
-(:func:`aerialmanip.stack.compiled.euler_advance`).
+Between the four ``pin.aba`` calls everything is compiled (:func:`rk4_stage`), in place on
+two scratch arrays, for one vehicle or N laid end to end (a sweep): the chart's rate and
+``q (+) theta`` are the float maps of :mod:`aerialmanip.lie`, held to Pinocchio's by the
+tests.  (``pin.Jlog6(pin.exp6(theta))``, used before, loses up to 2e-6 relative at the
+chart's typical angles, theta ~ 5e-4 rad; :func:`~aerialmanip.lie.chart_rate` is exact to
+rounding there.)  With a compiled stack the simulator's semi-implicit Euler runs compiled
+end to end (:func:`aerialmanip.stack.compiled.euler_advance`).
 """
 
 from __future__ import annotations
@@ -26,52 +29,63 @@ import pinocchio as pin
 
 from ..errors import ConfigError
 from ..jit import kernel
+from ..lie import chart_rate, integrate_free_flyer
 
 INTEGRATORS = ("rk4", "euler")
 
-# rows of the RK4 scratch array
-_V, _RATE_SUM, _A_SUM, _THETA, _V_STAGE = 0, 1, 2, 3, 4
+# rows of the RK4 scratch array B (rows x count * nv; vehicle j's entries at j * nv)
+_V, _RATE_SUM, _A_SUM, _THETA, _V_STAGE, _RATE = 0, 1, 2, 3, 4, 5
+RK4_ROWS = 6
+# rows of the configuration array Q (2 x count * nq): the step's start, the stage's configuration
+Q_START, Q_STAGE = 0, 1
 
 
 @kernel
-def rk4_stage(B, stage, a, J, dt):
-    """Fold stage ``stage`` (1-4) of classical RK4 in the exponential chart into B.
+def rk4_stage(B, Q, a, stage, count, dt):
+    """Fold stage ``stage`` (1-4) of classical RK4 in the exponential chart, for ``count``
+    vehicles laid end to end (one vehicle: count = 1).
 
     B rows: v (the step's start velocity), the weighted sums of the chart rates and of
-    the accelerations, then the next chart point theta and the next stage velocity
-    (both read by the caller).  a (nv,): the acceleration at this stage.  J (6, 6):
-    ``Jlog6(exp6(theta))`` at this stage's chart point (unused at stage 1, where the
-    rate is v).  At stage 4, theta and the stage velocity become the step's result.
+    the accelerations, the next chart point theta, the next stage velocity, scratch.
+    Q rows: the step's start configuration and, written here, the next stage's
+    configuration ``q0 (+) theta``.  a: this stage's accelerations (count * nv,).  The rate
+    at a chart point is ``Jlog6(exp6(theta)) v`` on the free-flyer block (:func:`~aerialmanip.lie.chart_rate`;
+    the first rate is v, Jexp(0) being the identity); arm joints are Euclidean.  At stage 4,
+    theta, the stage velocity and the stage configuration become the step's result.
     """
-    nv = B.shape[1]
+    nv = B.shape[1] // count
+    nq = Q.shape[1] // count
     weight = 1.0 if (stage == 1 or stage == 4) else 2.0
-    rates = np.empty(nv)  # all rates first: they read the stage velocity the loop below overwrites
-    for i in range(nv):
+    theta, v_stage, rate = B[_THETA], B[_V_STAGE], B[_RATE]
+    for j in range(count):
+        o = j * nv
+        # all rates first: they read the stage velocity the loop below overwrites
         if stage == 1:
-            rates[i] = B[_V, i]
-        elif i < 6:
-            rate = 0.0
-            for j in range(6):
-                rate += J[i, j] * B[_V_STAGE, j]
-            rates[i] = rate
+            for i in range(nv):
+                rate[o + i] = B[_V, o + i]
         else:
-            rates[i] = B[_V_STAGE, i]
-    for i in range(nv):
-        rate = rates[i]
-        if stage == 1:
-            B[_RATE_SUM, i] = rate
-            B[_A_SUM, i] = a[i]
-        else:
-            B[_RATE_SUM, i] = B[_RATE_SUM, i] + weight * rate
-            B[_A_SUM, i] = B[_A_SUM, i] + weight * a[i]
-        if stage == 4:
-            h = dt / 6.0
-            B[_THETA, i] = h * B[_RATE_SUM, i]
-            B[_V_STAGE, i] = B[_V, i] + h * B[_A_SUM, i]
-        else:
-            h = 0.5 * dt if stage < 3 else dt
-            B[_THETA, i] = h * rate
-            B[_V_STAGE, i] = B[_V, i] + h * a[i]
+            chart_rate(theta, o, v_stage, o, rate, o)
+            for i in range(6, nv):
+                rate[o + i] = v_stage[o + i]
+        for i in range(o, o + nv):
+            if stage == 1:
+                B[_RATE_SUM, i] = rate[i]
+                B[_A_SUM, i] = a[i]
+            else:
+                B[_RATE_SUM, i] = B[_RATE_SUM, i] + weight * rate[i]
+                B[_A_SUM, i] = B[_A_SUM, i] + weight * a[i]
+            if stage == 4:
+                h = dt / 6.0
+                theta[i] = h * B[_RATE_SUM, i]
+                v_stage[i] = B[_V, i] + h * B[_A_SUM, i]
+            else:
+                h = 0.5 * dt if stage < 3 else dt
+                theta[i] = h * rate[i]
+                v_stage[i] = B[_V, i] + h * a[i]
+        qo = j * nq
+        for i in range(qo, qo + nq):
+            Q[Q_STAGE, i] = Q[Q_START, i]
+        integrate_free_flyer(Q[Q_STAGE], qo, theta, o, 1.0, nv)
 
 
 class SemiImplicitEuler:
@@ -97,20 +111,18 @@ class RungeKutta4:
         if model.nq - 7 != model.nv - 6:
             raise ConfigError("the RK4 integrator supports arm joints with one coordinate each (revolute, prismatic)")
         self.model, self.data = model, data
-        self._scratch = np.zeros((5, model.nv))
-        self._theta, self._v_stage = self._scratch[_THETA], self._scratch[_V_STAGE]
-        self._no_J = np.zeros((6, 6))
+        self._B = np.zeros((RK4_ROWS, model.nv))
+        self._Q = np.zeros((2, model.nq))
+        self._v_stage, self._q_stage = self._B[_V_STAGE], self._Q[Q_STAGE]
 
     def step(self, q, v, tau, f_ext, dt):
-        model, data, B = self.model, self.data, self._scratch
-        theta, v_stage = self._theta, self._v_stage
-        B[_V] = v
+        model, data, B, Q = self.model, self.data, self._B, self._Q
+        B[_V], Q[Q_START] = v, q
         a1 = _acceleration(model, data, q, v, tau, f_ext)
-        rk4_stage(B, 1, a1, self._no_J, dt)  # Jexp(0) is the identity: the first rate is v
+        rk4_stage(B, Q, a1, 1, 1, dt)
         for stage in (2, 3, 4):
-            a = _acceleration(model, data, pin.integrate(model, q, theta), v_stage, tau, f_ext)
-            rk4_stage(B, stage, a, pin.Jlog6(pin.exp6(theta[:6])), dt)
-        return pin.integrate(model, q, theta), v_stage.copy(), a1
+            rk4_stage(B, Q, _acceleration(model, data, self._q_stage, self._v_stage, tau, f_ext), stage, 1, dt)
+        return self._q_stage.copy(), self._v_stage.copy(), a1
 
 
 def make_integrator(name: str, model: pin.Model, data: pin.Data):
