@@ -76,13 +76,17 @@ def allocate_rotors(p, po, n, thrust, tx, ty, tz, u, uo):
         for i in range(n):
             x, m = u[uo + i], p[F + i]
             u[uo + i] = 0.0 if x < 0.0 else (m if x > m else x)
-    w = [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
-    for r in range(6):
-        total = 0.0
-        for i in range(n):
-            total += p[W + r * n + i] * u[uo + i]
-        w[r] = total
-    return w[0], w[1], w[2], w[3], w[4], w[5], saturated
+    return (_achieved(p, W, n, u, uo, 0), _achieved(p, W, n, u, uo, 1), _achieved(p, W, n, u, uo, 2),
+            _achieved(p, W, n, u, uo, 3), _achieved(p, W, n, u, uo, 4), _achieved(p, W, n, u, uo, 5), saturated)
+
+
+@kernel
+def _achieved(p, W, n, u, uo, r):
+    """Row r of the achieved wrench: the allocation's wrench matrix (row-major at p[W:]) times u."""
+    total = 0.0
+    for i in range(n):
+        total += p[W + r * n + i] * u[uo + i]
+    return total
 
 
 @kernel

@@ -24,6 +24,7 @@ import pinocchio as pin
 
 from . import frames
 from .errors import ModelError
+from .jit import kernel
 from .model import RobotModel
 
 
@@ -104,13 +105,70 @@ def base_inertia_terms(robot: RobotModel, q, v, a) -> tuple[np.ndarray, np.ndarr
     What the rotors plus the arm's reaction must supply to move the body alone as
     (q, v, a) says, gravity included.  Returns (force (3,) N, torque (3,) N m).
     """
-    inertia = robot.model.inertias[1]
-    v_base = pin.Motion(np.asarray(v[:6], dtype=float))
-    a_base = pin.Motion(np.asarray(a[:6], dtype=float))
-    R_WB = robot.R_WB(q)
-    a_gravity_B = pin.Motion(R_WB.T @ frames.G_W, np.zeros(3))
-    wrench = inertia * (a_base - a_gravity_B) + v_base.cross(inertia * v_base)
-    return np.array(wrench.linear), np.array(wrench.angular)
+    wrench = np.empty(6)
+    base_wrench_terms(np.asarray(q, dtype=float), 0, np.asarray(v, dtype=float), 0, np.asarray(a, dtype=float), 0,
+                      inertia_params(robot.model.inertias[1]), 0, wrench, 0)
+    return wrench[:3], wrench[3:]
+
+
+INERTIA_PARAMS = 13
+"""Floats of a spatial inertia for :func:`base_wrench_terms`: mass (kg), centre of mass c
+(3,) m in the body frame, rotational inertia about c (3, 3) kg m^2, row-major."""
+
+
+def inertia_params(inertia: pin.Inertia) -> np.ndarray:
+    """(13,) floats of a ``pin.Inertia``, as :data:`INERTIA_PARAMS` lays them out."""
+    return np.concatenate([[inertia.mass], inertia.lever, np.asarray(inertia.inertia).ravel()])
+
+
+@kernel
+def base_wrench_terms(q, qo, v, vo, a, ao, inertia, io, out, oo):
+    """out[oo:oo+6] <- I (a - a_g) + v x* (I v) for the base's twist v[vo:vo+6] and
+    acceleration a[ao:ao+6] (body frame, linear first), I = inertia[io:io+13]
+    (:data:`INERTIA_PARAMS`), gravity G_W seen in B at the attitude q[qo+3:qo+7].
+
+    Pinocchio's spatial algebra on floats, for the sweeps' batched truth (rnea's
+    internal forces have no batched form); :func:`base_inertia_terms` is its facade and
+    tests hold both to ``pin.rnea``.
+    """
+    m = inertia[io]
+    c0, c1, c2 = inertia[io + 1], inertia[io + 2], inertia[io + 3]
+    # gravity in B: R_WB^T G_W = -g (third row of R_WB) for the normalised quaternion
+    x, y, z, w = q[qo + 3], q[qo + 4], q[qo + 5], q[qo + 6]
+    n2 = x * x + y * y + z * z + w * w
+    gB0 = -frames.GRAVITY * 2.0 * (x * z - w * y) / n2
+    gB1 = -frames.GRAVITY * 2.0 * (y * z + w * x) / n2
+    gB2 = -frames.GRAVITY * (1.0 - 2.0 * (x * x + y * y) / n2)
+    al0, al1, al2 = a[ao] - gB0, a[ao + 1] - gB1, a[ao + 2] - gB2
+    aw0, aw1, aw2 = a[ao + 3], a[ao + 4], a[ao + 5]
+    vl0, vl1, vl2 = v[vo], v[vo + 1], v[vo + 2]
+    vw0, vw1, vw2 = v[vo + 3], v[vo + 4], v[vo + 5]
+    # I * motion: f = m (lin - c x ang), n = I_c ang + c x f
+    f0 = m * (al0 - (c1 * aw2 - c2 * aw1))
+    f1 = m * (al1 - (c2 * aw0 - c0 * aw2))
+    f2 = m * (al2 - (c0 * aw1 - c1 * aw0))
+    n0, n1, n2_ = _inertia_times(inertia, io + 4, aw0, aw1, aw2)
+    n0, n1, n2_ = n0 + c1 * f2 - c2 * f1, n1 + c2 * f0 - c0 * f2, n2_ + c0 * f1 - c1 * f0
+    # h = I v (momentum), then v x* h = (w x h_f, w x h_n + v_lin x h_f)
+    h0 = m * (vl0 - (c1 * vw2 - c2 * vw1))
+    h1 = m * (vl1 - (c2 * vw0 - c0 * vw2))
+    h2 = m * (vl2 - (c0 * vw1 - c1 * vw0))
+    k0, k1, k2 = _inertia_times(inertia, io + 4, vw0, vw1, vw2)
+    k0, k1, k2 = k0 + c1 * h2 - c2 * h1, k1 + c2 * h0 - c0 * h2, k2 + c0 * h1 - c1 * h0
+    out[oo] = f0 + vw1 * h2 - vw2 * h1
+    out[oo + 1] = f1 + vw2 * h0 - vw0 * h2
+    out[oo + 2] = f2 + vw0 * h1 - vw1 * h0
+    out[oo + 3] = n0 + vw1 * k2 - vw2 * k1 + vl1 * h2 - vl2 * h1
+    out[oo + 4] = n1 + vw2 * k0 - vw0 * k2 + vl2 * h0 - vl0 * h2
+    out[oo + 5] = n2_ + vw0 * k1 - vw1 * k0 + vl0 * h1 - vl1 * h0
+
+
+@kernel
+def _inertia_times(inertia, o, x, y, z):
+    """The row-major 3x3 at inertia[o:o+9] times (x, y, z)."""
+    return (inertia[o] * x + inertia[o + 1] * y + inertia[o + 2] * z,
+            inertia[o + 3] * x + inertia[o + 4] * y + inertia[o + 5] * z,
+            inertia[o + 6] * x + inertia[o + 7] * y + inertia[o + 8] * z)
 
 
 def body_mass_and_inertia(robot: RobotModel) -> tuple[float, np.ndarray]:
