@@ -1,19 +1,23 @@
 """Cost per vehicle-step of the sweep's batch engine, against ``pin.abaInParallel`` alone.
 
 Both are measured in the same run, in interleaved rounds, on the same vehicles; the
-medians' ratio is what to read (absolute times move 2-3x with machine load):
+medians' ratios are what to read (absolute times move 2-3x with machine load):
 
-    python benchmarks/bench_sweep.py                 # N = 256 one thread, two threads, N = 1000 (~2-5 min)
-    python benchmarks/bench_sweep.py --quick         # N = 256 one thread only
+    python benchmarks/bench_sweep.py                 # N = 256 and 1000, one and two threads (~5 min)
+    python benchmarks/bench_sweep.py --quick         # N = 256, one thread (~1 min)
 
-The vehicles are payload-sweep's (arm-sweep under SE(3) + observers), stepped from
-t = 0 (before their pick-ups: one model, one ModelPool).  ``engine`` is the batch
-engine's full step (control stacks through the Python contract, references, the
-plant through abaInParallel, the integrator, logging); ``aba`` is one
-``pin.abaInParallel(threads, pool, Q, V, TAU)`` call over the N vehicles; ``serial``
-is a Simulator per vehicle (up to 16 of them), the serial engine.  The RK4
-form calls abaInParallel four times a step, Euler once.  The last line printed is
-one JSON object.
+The vehicles are payload-sweep's (arm-sweep under SE(3) + observers, control and joint
+PD at 1 kHz on a 2 kHz plant, logged at 200 Hz), flown from t = 0 for ``--steps``
+physics steps.  ``engine`` is the batch engine's whole loop as a sweep runs it (stack
+ticks, the joint PD's gravity pass, references, the plant through abaInParallel, the
+integrator, the log with its truth, runaway checks, each run's final sample; set-up not
+timed).  ``aba`` is one ``pin.abaInParallel(threads, pool, Q, V, TAU, A)`` call over the
+N vehicles, the target's unit: semi-implicit Euler needs one per step, RK4 four, so
+``euler_ratio`` is engine / aba and ``rk4_ratio`` is engine / (4 aba).  ``picked_up`` is
+the Euler engine once every vehicle carries its own payload (a distinct model each: N
+abaInParallel calls of one column instead of one of N), against the same aba.
+``serial`` is a Simulator per vehicle (up to 16 of them), the serial engine, RK4.
+The last line printed is one JSON object.
 """
 
 from __future__ import annotations
@@ -26,27 +30,31 @@ import time
 import numpy as np
 import pinocchio as pin
 
-from aerialmanip.sweep.batch import BatchRun, _Lane, cap_threads
+from aerialmanip.sim.simulator import Simulator
+from aerialmanip.sweep.batch import BatchRun, Lane, cap_threads
 from aerialmanip.sweep.spec import load_spec
 from aerialmanip.sweep.vehicle import make_vehicles
-from aerialmanip.sim.simulator import Simulator
 
 
-def lanes(n: int, integrator: str, steps: int) -> list[_Lane]:
+def lanes(n: int, integrator: str, steps: int, picked_up: bool = False) -> list[Lane]:
     spec = load_spec("payload-sweep")
-    spec = spec.replace(vehicles=n, base=dict(spec.base, sim={"integrator": integrator}))
+    base = dict(spec.base, sim={"integrator": integrator})
+    if picked_up:  # the payloads attach at the first step: one plant model per vehicle
+        base["events"] = [dict(base["events"][0], time=0.0)]
+        spec = spec.replace(parameters=spec.parameters[:1])
+    spec = spec.replace(vehicles=n, base=base)
     robots: dict = {}
     built = []
     for vehicle in make_vehicles(spec):
         scenario, robot = vehicle.build(robots=robots)
         scenario = scenario.replace(duration=steps * scenario.sim.dt)
-        built.append(_Lane(vehicle, Simulator(scenario, robot=robot), robot_key=scenario.robot))
+        built.append(Lane(vehicle, Simulator(scenario, robot=robot), robot_key=scenario.robot))
     return built
 
 
-def engine_us(n: int, threads: int, integrator: str, steps: int) -> float:
-    """Microseconds per vehicle-step of the batch engine's loop (setup not timed)."""
-    batch = BatchRun(lanes(n, integrator, steps), threads)
+def engine_us(n: int, threads: int, integrator: str, steps: int, picked_up: bool = False) -> float:
+    """Microseconds per vehicle-step of the batch engine's loop (set-up not timed)."""
+    batch = BatchRun(lanes(n, integrator, steps, picked_up), threads)
     started = time.perf_counter()
     batch.run()
     return (time.perf_counter() - started) / (n * steps) * 1e6
@@ -69,19 +77,21 @@ def aba_us(n: int, threads: int, steps: int) -> float:
     V = np.asfortranarray(np.column_stack([s.v for s in simulators]))
     TAU = np.zeros_like(V, order="F")
     TAU[2] = 2.7 * 9.81  # hover thrust
+    A = np.zeros_like(V, order="F")
     started = time.perf_counter()
     for _ in range(steps):
-        pin.abaInParallel(threads, pool, Q, V, TAU)
+        pin.abaInParallel(threads, pool, Q, V, TAU, A)
     return (time.perf_counter() - started) / (n * steps) * 1e6
 
 
 def measure(n: int, threads: int, rounds: int, steps: int) -> dict:
     cap_threads(threads)
-    samples = {"aba": [], "engine_euler": [], "engine_rk4": [], "serial_rk4": []}
-    for _ in range(rounds):  # interleaved: load changes hit all three alike
-        samples["aba"].append(aba_us(n, threads, 20 * steps))
+    samples = {"aba": [], "engine_euler": [], "engine_rk4": [], "engine_picked_up": [], "serial_rk4": []}
+    for _ in range(rounds):  # interleaved: load changes hit all alike
+        samples["aba"].append(aba_us(n, threads, steps))
         samples["engine_euler"].append(engine_us(n, threads, "euler", steps))
         samples["engine_rk4"].append(engine_us(n, threads, "rk4", steps))
+        samples["engine_picked_up"].append(engine_us(n, threads, "euler", steps, picked_up=True))
         samples["serial_rk4"].append(serial_us(n, steps))
     median = {key: statistics.median(values) for key, values in samples.items()}
     return {
@@ -89,10 +99,12 @@ def measure(n: int, threads: int, rounds: int, steps: int) -> dict:
         "aba_us_per_vehicle_step": median["aba"],
         "engine_euler_us_per_vehicle_step": median["engine_euler"],
         "engine_rk4_us_per_vehicle_step": median["engine_rk4"],
-        "euler_ratio_to_aba": median["engine_euler"] / median["aba"],
-        "rk4_ratio_to_aba": median["engine_rk4"] / median["aba"],
+        "engine_picked_up_us_per_vehicle_step": median["engine_picked_up"],
+        "euler_ratio": median["engine_euler"] / median["aba"],
+        "rk4_ratio": median["engine_rk4"] / (4.0 * median["aba"]),
+        "picked_up_ratio": median["engine_picked_up"] / median["aba"],
         "serial_rk4_us_per_vehicle_step": median["serial_rk4"],
-        "rk4_ratio_to_serial": median["engine_rk4"] / median["serial_rk4"],
+        "rk4_speedup_over_serial": median["serial_rk4"] / median["engine_rk4"],
     }
 
 
@@ -100,18 +112,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="N = 256, one thread only")
     parser.add_argument("--rounds", type=int, default=5)
-    parser.add_argument("--steps", type=int, default=10, help="physics steps of the engine per round")
+    parser.add_argument("--steps", type=int, default=2000, help="physics steps per vehicle per round (1 s of flight)")
     args = parser.parse_args()
     cases = [(256, 1)] if args.quick else [(256, 1), (256, 2), (1000, 1), (1000, 2)]
     results = []
     for n, threads in cases:
         result = measure(n, threads, args.rounds, args.steps)
         results.append(result)
-        print(f"N = {n:4d}, {threads} thread(s): abaInParallel {result['aba_us_per_vehicle_step']:.2f} us, "
-              f"engine euler {result['engine_euler_us_per_vehicle_step']:.1f} us ({result['euler_ratio_to_aba']:.1f}x), "
-              f"rk4 {result['engine_rk4_us_per_vehicle_step']:.1f} us ({result['rk4_ratio_to_aba']:.1f}x); "
-              f"a Simulator per vehicle (rk4) {result['serial_rk4_us_per_vehicle_step']:.1f} us per vehicle-step",
-              flush=True)
+        print(f"N = {n:4d}, {threads} thread(s): abaInParallel {result['aba_us_per_vehicle_step']:.2f} us; "
+              f"engine euler {result['engine_euler_us_per_vehicle_step']:.2f} us ({result['euler_ratio']:.2f}x one aba), "
+              f"rk4 {result['engine_rk4_us_per_vehicle_step']:.2f} us ({result['rk4_ratio']:.2f}x four), "
+              f"euler after the pick-ups {result['engine_picked_up_us_per_vehicle_step']:.2f} us "
+              f"({result['picked_up_ratio']:.2f}x); a Simulator per vehicle (rk4) "
+              f"{result['serial_rk4_us_per_vehicle_step']:.1f} us", flush=True)
     print(json.dumps({"benchmark": "bench_sweep", "results": results}))
 
 

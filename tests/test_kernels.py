@@ -142,24 +142,109 @@ def test_free_flyer_integrate_kernel_agrees_with_pin_integrate(robot, rng):
 
 
 def test_the_batch_kernels_equal_one_vehicle_at_a_time(robot, rng):
-    """Vehicles laid end to end in one vector tick exactly as each alone (what sweeps loop over)."""
+    """Vehicles laid end to end in one vector tick exactly as each alone (what sweeps loop over),
+    in any column order, with shared reference rows."""
     from aerialmanip import scenarios
     from aerialmanip.stack import VehicleState, make_stack
     from aerialmanip.stack.layout import reference_size
 
     config = scenarios.get("arm-sweep").stack_config()
     stacks = [make_stack(config, robot) for _ in range(3)]
-    rows = rng.normal(size=(3, reference_size(robot.n_arm)))
+    rows = rng.normal(size=(2, reference_size(robot.n_arm)))
+    source = np.array([1, 0, 1])  # vehicles 0 and 2 fly the same references
     for stack in stacks:
-        q = robot.random_configuration(rng)
-        stack.reset(0.0, VehicleState(q, rng.normal(size=robot.nv)))
+        stack.reset(0.0, VehicleState(robot.random_configuration(rng), rng.normal(size=robot.nv)))
     stride = stacks[0].W.size
     W = np.concatenate([stack.W for stack in stacks])
-    G = np.concatenate([stack.gravity() for stack in stacks])
-    compiled.batch_tick(W, stride, 3, rows.ravel(), rows.shape[1], 1e-3, G, robot.nv)
+    lanes = np.array([2, 0, 1])  # column j belongs to vehicle lanes[j]
+    G = np.concatenate([stacks[i].gravity() for i in lanes])
+    width = rows.shape[1]
+    compiled.batch_tick(W, stride, lanes, rows.ravel(), source * width, 0, 1e-3, G, robot.nv)
     A = rng.normal(size=3 * robot.nv)
-    compiled.batch_euler_advance(W, stride, 3, A, robot.nv, 1e-3)
-    for i, stack in enumerate(stacks):
-        stack.tick(1e-3, rows[i], 0)
-        compiled.euler_advance(stack.W, 0, A[i * robot.nv:(i + 1) * robot.nv], 0, 1e-3)
+    Q, V = np.zeros(3 * robot.nq), np.zeros(3 * robot.nv)
+    compiled.batch_euler_advance(W, stride, lanes, A, robot.nv, 1e-3, Q, V)
+    for j, i in enumerate(lanes):
+        stack = stacks[i]
+        stack.tick(1e-3, rows[source[i]], 0)
+        compiled.euler_advance(stack.W, 0, A[j * robot.nv:(j + 1) * robot.nv], 0, 1e-3)
         np.testing.assert_array_equal(W[i * stride:(i + 1) * stride], stack.W)
+        np.testing.assert_array_equal(Q[j * robot.nq:(j + 1) * robot.nq], stack.q)
+        np.testing.assert_array_equal(V[j * robot.nv:(j + 1) * robot.nv], stack.v)
+
+
+def test_chart_rate_is_pinocchio_jlog6_of_exp6(rng):
+    """Jlog6(exp6(theta)) v, at angles where Pinocchio's closed forms are exact to rounding."""
+    from aerialmanip.lie import chart_rate
+
+    for angle in (1e-7, 1e-5, 0.05, 0.3, 0.99, 1.01, 2.0, 3.0):
+        for _ in range(20):
+            theta, v = rng.normal(size=6), rng.normal(size=6)
+            theta[3:] *= angle / np.linalg.norm(theta[3:])
+            out = np.zeros(6)
+            chart_rate(theta, 0, v, 0, out, 0)
+            np.testing.assert_allclose(out, pin.Jlog6(pin.exp6(theta)) @ v, rtol=0, atol=1e-12 * np.abs(v).max())
+
+
+def test_chart_rate_is_the_rate_of_the_exponential_chart(rng):
+    """The defining identity by central differences on SE(3) (Richardson-extrapolated, O(h^4)):
+    exp6(theta + h rate) = exp6(theta) exp6(h v) to first order in h.
+
+    At the RK4 chart's own angles (1e-4 to 1e-2 rad) Pinocchio's Jlog6(exp6(theta)) misses
+    this by up to 2e-6 relative (its 1 - cos t cancels); the kernel's series do not.
+    """
+    from aerialmanip.lie import chart_rate
+
+    def central(theta, rate, h):
+        M_inv = pin.exp6(theta).inverse()
+        forward = pin.log6(M_inv * pin.exp6(theta + h * rate)).vector
+        backward = pin.log6(M_inv * pin.exp6(theta - h * rate)).vector
+        return (forward - backward) / (2 * h)
+
+    h = 1e-3
+    for angle in (1e-4, 5e-4, 1e-3, 1e-2, 0.5):
+        for _ in range(10):
+            theta, v = rng.normal(size=6), rng.normal(size=6)
+            theta[3:] *= angle / np.linalg.norm(theta[3:])
+            rate = np.zeros(6)
+            chart_rate(theta, 0, v, 0, rate, 0)
+            derivative = (4.0 * central(theta, rate, h / 2) - central(theta, rate, h)) / 3.0
+            np.testing.assert_allclose(derivative, v, rtol=0, atol=1e-8 * np.abs(v).max())  # pin: 2e-6
+
+
+def test_rk4_stages_of_n_vehicles_equal_each_alone(robot, rng):
+    """The batched RK4 glue, laid end to end, equals the one-vehicle integrator column by column."""
+    from aerialmanip.sim.integrators import Q_STAGE, Q_START, RK4_ROWS, RungeKutta4, rk4_stage
+
+    model, data, n, dt = robot.model, robot.model.createData(), 3, 1e-3
+    qs = [robot.random_configuration(rng) for _ in range(n)]
+    vs = [rng.normal(size=robot.nv) for _ in range(n)]
+    taus = [rng.normal(size=robot.nv) + np.r_[0, 0, 27.0, np.zeros(robot.nv - 3)] for _ in range(n)]
+    B, Q = np.zeros((RK4_ROWS, n * robot.nv)), np.zeros((2, n * robot.nq))
+    B[0], Q[Q_START] = np.concatenate(vs), np.concatenate(qs)
+
+    def accelerations(row_q, row_v):
+        return np.concatenate([pin.aba(model, data, Q[row_q, j * robot.nq:(j + 1) * robot.nq],
+                                       B[row_v, j * robot.nv:(j + 1) * robot.nv], taus[j]) for j in range(n)])
+    rk4_stage(B, Q, accelerations(Q_START, 0), 1, n, dt)
+    for stage in (2, 3, 4):
+        rk4_stage(B, Q, accelerations(Q_STAGE, 4), stage, n, dt)
+    for j in range(n):
+        q_next, v_next, _ = RungeKutta4(model, data).step(qs[j], vs[j], taus[j], None, dt)
+        np.testing.assert_array_equal(Q[Q_STAGE, j * robot.nq:(j + 1) * robot.nq], q_next)
+        np.testing.assert_array_equal(B[4, j * robot.nv:(j + 1) * robot.nv], v_next)
+
+
+def test_base_wrench_kernel_is_pinocchio_spatial_algebra(robot, rng):
+    """I (a - a_g) + v x* I v on floats against pin.Inertia and pin.Motion, for random inertias."""
+    from aerialmanip.dynamics import base_wrench_terms, inertia_params
+
+    for _ in range(CASES):
+        inertia = pin.Inertia.Random()
+        q = robot.random_configuration(rng)
+        v, a = rng.normal(size=6), rng.normal(size=6)
+        out = np.zeros(6)
+        base_wrench_terms(q, 0, v, 0, a, 0, inertia_params(inertia), 0, out, 0)
+        R_WB = robot.R_WB(q)
+        a_g = pin.Motion(R_WB.T @ np.array([0.0, 0.0, -9.81]), np.zeros(3))
+        expected = inertia * (pin.Motion(a) - a_g) + pin.Motion(v).cross(inertia * pin.Motion(v))
+        np.testing.assert_allclose(out, expected.vector, rtol=1e-12, atol=1e-12)

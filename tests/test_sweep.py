@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from aerialmanip.cli import main
@@ -205,3 +206,48 @@ def test_large_sweeps_run_in_consecutive_batches(mixed, monkeypatch):
     whole = run_vehicles(vehicles)
     monkeypatch.setattr(batch, "MAX_LANES", 2)
     assert rows_equal(whole, run_vehicles(vehicles), 0.0) is None
+
+
+def _lanes(vehicles):
+    from aerialmanip.sim.simulator import Simulator
+    from aerialmanip.sweep.batch import Lane
+
+    built, robots = [], {}
+    for vehicle in vehicles:
+        scenario, robot = vehicle.build(robots=robots)
+        built.append(Lane(vehicle, Simulator(scenario, robot=robot), robot_key=scenario.robot))
+    return built
+
+
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_every_logged_channel_of_a_batch_equals_its_simulator(mixed, integrator):
+    """Not only the summary rows: the compiled log (state, references, stack output, and the
+    truth from the base's Newton-Euler balance) equals the Simulator's rnea-based log, sample
+    by sample, through a pick-up (a lane changes model group) and a gust."""
+    from aerialmanip.sim.simulator import Simulator
+    from aerialmanip.sweep.batch import BatchRun
+
+    spec = mixed.replace(base=dict(mixed.base, sim={"integrator": integrator}))
+    lanes = _lanes(make_vehicles(spec))
+    assert all(lane.sim.batchable for lane in lanes)
+    BatchRun(lanes, threads=1).run()
+    for lane in lanes:
+        batch = lane.sim.result()
+        scenario, robot = lane.vehicle.build()
+        alone = Simulator(scenario, robot=robot).run()
+        assert batch.meta["status"] == alone.meta["status"] == "completed"
+        assert batch.meta["steps"] == alone.meta["steps"]
+        assert batch.channels.keys() == alone.channels.keys()
+        for key, expected in alone.channels.items():
+            actual = batch.channels[key]
+            assert actual.dtype == expected.dtype and actual.shape == expected.shape, key
+            scale = max(float(np.max(np.abs(expected), initial=0.0)), 1e-12)
+            np.testing.assert_allclose(actual, expected, rtol=1e-9, atol=1e-9 * scale, err_msg=key)
+
+
+def test_runs_a_batch_cannot_step_run_alone_and_equal_their_simulator(mixed):
+    """A lane with motor lag (or sensors) is not batched: it flies alone, with the same rows."""
+    spec = mixed.replace(vehicles=2, duration=0.2, base=dict(mixed.base, plant={"motor_time_constant": 0.02}))
+    vehicles = make_vehicles(spec)
+    assert not any(lane.sim.batchable for lane in _lanes(vehicles))
+    assert rows_equal(run_vehicles(vehicles, engine="serial"), run_vehicles(vehicles), RTOL, ATOL) is None

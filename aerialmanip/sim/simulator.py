@@ -33,7 +33,8 @@ from .. import __version__, frames
 from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
 from ..jit import kernel
-from ..stack.compiled import CompiledStack, advance_one, rotation_of_quaternion, arm_tick, arm_tick_one, euler_advance, stack_tick, tick_one
+from ..lie import rotation_of_normalised_quaternion
+from ..stack.compiled import CompiledStack, advance_one, arm_tick, arm_tick_one, euler_advance, stack_tick, tick_one
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
 from ..stack.layout import R_ARM, R_P, pack_reference, reference_size
 from ..stack.stacks import plant_rotors
@@ -432,7 +433,7 @@ class Simulator:
         """The arm's reaction on the body and the thesis's F_a, T for the plant (payload included)."""
         pin.rnea(self.model, self.truth_data, q, v, a)
         f_arm_B, tau_arm_B = arm_reaction_from_rnea(self.robot, self.truth_data)
-        F_a_W, T_B = _per_unit_disturbances(q, f_arm_B, tau_arm_B, self._m_B, self._J_B_inv)
+        F_a_W, T_B = per_unit_disturbances(q, f_arm_B, tau_arm_B, self._m_B, self._J_B_inv)
         return F_a_W, T_B, f_arm_B, tau_arm_B
 
     def _true_disturbance(self, q, v):
@@ -470,6 +471,61 @@ class Simulator:
         tau = self.tau if self.plant_effects is None or self.plant_effects.last_tau is None else self.plant_effects.last_tau
         args = (self.model, self.data, self.q, self.v, tau) + (() if f_ext is None else (f_ext,))
         self._record(self.t, pin.aba(*args))
+
+    # -- a lane of a batch engine (aerialmanip.sweep.batch) ---------------------------------------
+    # The engine steps the stacks and plants of many runs at once; each run's Simulator keeps
+    # everything else (initial state, references, payloads, gusts, the log, the result).
+    @property
+    def batchable(self) -> bool:
+        """True when a batch engine can step this run: the compiled stack reads the truth,
+        the plant has no lag or drag, and no 'model' oracle is needed between ticks."""
+        return self._compiled and not self.stack.needs_oracle
+
+    def share_workspace(self, buffer: np.ndarray) -> None:
+        """Move the stack's workspace (and so the plant's q, v, tau) into ``buffer``, a view
+        of the engine's vector of all workspaces."""
+        self.stack.move_workspace(buffer)
+        self.q, self.v, self.tau = self.stack.q, self.stack.v, self.stack.tau
+
+    def share_log(self, arrays: dict[str, np.ndarray], size: int = 0) -> None:
+        """Log into ``arrays`` (views of the engine's log block, channels as
+        :func:`log_channel_shapes`), of which ``size`` samples are written."""
+        self._log.use_storage(arrays, size)
+
+    def set_log_size(self, size: int) -> None:
+        """The engine has written ``size`` samples into the shared log."""
+        self._log.size = size
+
+    @property
+    def log_capacity(self) -> int:
+        """Samples the log holds before it grows (enough for a run to its end)."""
+        return len(self._log._arrays["t"])
+
+    @property
+    def next_payload_step(self) -> float:
+        """Index of the physics step at which the next payload attaches (inf: none left)."""
+        return self._next_payload_step
+
+    def attach_due_payloads(self, t: float) -> None:
+        """Attach the payloads due at t to the plant's model (the engine regroups the lane)."""
+        self._apply_due_payloads(t)
+
+    @property
+    def payload_mass(self) -> float:
+        """kg attached to the plant so far."""
+        return self._payload_mass
+
+    @property
+    def gusts(self) -> list:
+        return list(self._gusts)
+
+    def finish(self, status: ExitStatus, message: str) -> None:
+        """End the run with ``status`` (a completed run logs its final sample)."""
+        self._finish(status, message)
+
+    def check_divergence(self, t: float) -> bool:
+        """True (and the run ends, diverged, with the reason) when the state is a runaway."""
+        return self._diverged(self.q, self.v, t)
 
     # -- results --------------------------------------------------------------------------------
     def result(self) -> SimResult:
@@ -535,7 +591,7 @@ def _tick_counts(output) -> dict:
 
 
 @kernel
-def _state_measures(q, v):
+def state_measures(q, v):
     """(finite, |p_WB| m, |v_B| m/s, |w_B| rad/s, max |dq_arm| rad/s): what a runaway is judged by."""
     finite = True
     for x in q:
@@ -550,22 +606,30 @@ def _state_measures(q, v):
 
 
 @kernel
-def _per_unit_disturbances(q, f_arm_B, tau_arm_B, m_B, J_inv):
+def per_unit_disturbances(q, f_arm_B, tau_arm_B, m_B, J_inv):
     """The thesis's F_a_W = R_WB f_arm_B / m_B (m/s^2) and T_B = J_B^-1 tau_arm_B (rad/s^2)."""
-    n = math.sqrt(q[3] * q[3] + q[4] * q[4] + q[5] * q[5] + q[6] * q[6])
-    unit = np.empty(4)  # the quaternion normalised, as frames.rotation_from_quat_xyzw does
-    for i in range(4):
-        unit[i] = q[3 + i] / n
-    R = rotation_of_quaternion(unit, 0)
-    F, T = np.empty(3), np.empty(3)
+    wrench = np.empty(6)
     for i in range(3):
-        F[i] = (R[3 * i] * f_arm_B[0] + R[3 * i + 1] * f_arm_B[1] + R[3 * i + 2] * f_arm_B[2]) / m_B
-        T[i] = J_inv[i, 0] * tau_arm_B[0] + J_inv[i, 1] * tau_arm_B[1] + J_inv[i, 2] * tau_arm_B[2]
-    return F, T
+        wrench[i], wrench[3 + i] = f_arm_B[i], tau_arm_B[i]
+    F0, F1, F2, T0, T1, T2 = per_unit_terms(q, 0, wrench, 0, m_B, J_inv)
+    return np.array((F0, F1, F2)), np.array((T0, T1, T2))
+
+
+@kernel
+def per_unit_terms(q, qo, wrench, wo, m_B, J_inv):
+    """(F_a_W, T_B) as 6 floats for the attitude q[qo+3:qo+7] and the arm's reaction
+    wrench[wo:wo+6] = (f_arm_B N, tau_arm_B N m): :func:`per_unit_disturbances` without arrays."""
+    R = rotation_of_normalised_quaternion(q, qo + 3)  # as frames.rotation_from_quat_xyzw
+    f0, f1, f2, t0, t1, t2 = wrench[wo], wrench[wo + 1], wrench[wo + 2], wrench[wo + 3], wrench[wo + 4], wrench[wo + 5]
+    return ((R[0] * f0 + R[1] * f1 + R[2] * f2) / m_B, (R[3] * f0 + R[4] * f1 + R[5] * f2) / m_B,
+            (R[6] * f0 + R[7] * f1 + R[8] * f2) / m_B,
+            J_inv[0, 0] * t0 + J_inv[0, 1] * t1 + J_inv[0, 2] * t2,
+            J_inv[1, 0] * t0 + J_inv[1, 1] * t1 + J_inv[1, 2] * t2,
+            J_inv[2, 0] * t0 + J_inv[2, 1] * t1 + J_inv[2, 2] * t2)
 
 
 def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | None:
-    finite, position, speed, angular_rate, joint_rate = _state_measures(q, v)
+    finite, position, speed, angular_rate, joint_rate = state_measures(q, v)
     if not finite:
         return "the state is not finite (NaN or inf)"
     checks = (
@@ -580,23 +644,38 @@ def _runaway(q: np.ndarray, v: np.ndarray, limits: DivergenceLimits) -> str | No
     return None
 
 
+LOG_BOOLEANS = ("rotor_saturated", "arm_saturated")
+"""Log channels that hold flags (stored as 0.0 / 1.0 where a batch engine writes them)."""
+
+
+def log_channel_shapes(n_arm: int, nq: int, nv: int, n_rotors: int) -> dict[str, tuple]:
+    """The log's channels and the shape of one sample of each, in storage order (the one
+    schema of a log row: the batch engine's compiled writer follows it)."""
+    n = n_arm
+    return {
+        "t": (), "q": (nq,), "v": (nv,), "p_ref_W": (3,), "q_arm_ref": (n,), "w_ref_B": (3,),
+        "thrust": (), "torque_B": (3,), "tau_arm": (n,), "rotor_thrusts": (n_rotors,),
+        "F_hat_W": (3,), "F_true_W": (3,), "T_hat_B": (3,), "T_true_B": (3,), "v_hat_W": (3,), "w_hat_B": (3,),
+        "f_arm_B": (3,), "tau_arm_B": (3,), "payload_mass": (), "rotor_saturated": (), "arm_saturated": (),
+        "attitude_error_deg": (),
+    }
+
+
 class _Log:
     """Preallocated time-first arrays: memory grows with duration x log rate only."""
 
     def __init__(self, robot, capacity: int, n_rotors: int):
-        n, nq, nv = robot.n_arm, robot.nq, robot.nv
-        shapes = {
-            "t": (), "q": (nq,), "v": (nv,), "p_ref_W": (3,), "q_arm_ref": (n,), "w_ref_B": (3,),
-            "thrust": (), "torque_B": (3,), "tau_arm": (n,), "rotor_thrusts": (n_rotors,),
-            "F_hat_W": (3,), "F_true_W": (3,), "T_hat_B": (3,), "T_true_B": (3,), "v_hat_W": (3,), "w_hat_B": (3,),
-            "f_arm_B": (3,), "tau_arm_B": (3,), "payload_mass": (), "rotor_saturated": (), "arm_saturated": (),
-            "attitude_error_deg": (),
-        }
-        self._arrays = {key: np.zeros((capacity,) + shape) for key, shape in shapes.items()}
-        self._arrays["rotor_saturated"] = np.zeros(capacity, dtype=bool)
-        self._arrays["arm_saturated"] = np.zeros(capacity, dtype=bool)
-        self._n_arm = n
+        shapes = log_channel_shapes(robot.n_arm, robot.nq, robot.nv, n_rotors)
+        self._arrays = {key: np.zeros((capacity,) + shape, dtype=bool if key in LOG_BOOLEANS else float)
+                        for key, shape in shapes.items()}
+        self._n_arm = robot.n_arm
         self.size = 0
+
+    def use_storage(self, arrays: dict[str, np.ndarray], size: int) -> None:
+        """Log into ``arrays`` (one per channel, e.g. views of a batch engine's block), of
+        which the first ``size`` samples are already written."""
+        assert arrays.keys() == self._arrays.keys()
+        self._arrays, self.size = dict(arrays), size
 
     @property
     def last_time(self) -> float:
@@ -634,4 +713,5 @@ class _Log:
         self.size += 1
 
     def channels(self) -> dict[str, np.ndarray]:
-        return {key: array[: self.size].copy() for key, array in self._arrays.items()}
+        return {key: np.array(array[: self.size], dtype=bool if key in LOG_BOOLEANS else float)
+                for key, array in self._arrays.items()}

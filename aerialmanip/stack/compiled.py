@@ -20,6 +20,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import frames
+from ..lie import exp3_rows, integrate_free_flyer, rotation_of_quaternion  # noqa: F401  (re-exported)
 from ..actuation import allocate_rotors, allocation_param_size, clip_joint_torques
 from ..control.joint import joint_pd_law, joint_pd_params
 from ..control.se3 import angle_between_deg, se3_law, se3_params
@@ -30,36 +31,6 @@ from ..observers import force_observer_params, force_observer_step, torque_obser
 from . import layout as L
 from .contract import ReferenceSample, StackOutput, VehicleState
 from .gains import gain_set
-
-
-# -- rotations on floats (the kernel cannot call Pinocchio; tests hold these to pin's) --------------
-@kernel
-def rotation_of_quaternion(q, o):
-    """R_WB (row-major 9-tuple) of the quaternion q[o:o+4] = (x, y, z, w): Eigen's formula."""
-    x, y, z, w = q[o], q[o + 1], q[o + 2], q[o + 3]
-    tx, ty, tz = 2.0 * x, 2.0 * y, 2.0 * z
-    twx, twy, twz = tx * w, ty * w, tz * w
-    txx, txy, txz = tx * x, ty * x, tz * x
-    tyy, tyz, tzz = ty * y, tz * y, tz * z
-    return (1.0 - (tyy + tzz), txy - twz, txz + twy,
-            txy + twz, 1.0 - (txx + tzz), tyz - twx,
-            txz - twy, tyz + twx, 1.0 - (txx + tyy))
-
-
-@kernel
-def exp3_rows(rx, ry, rz):
-    """exp of the rotation vector (rx, ry, rz) rad (Rodrigues), row-major 9-tuple."""
-    angle2 = rx * rx + ry * ry + rz * rz
-    angle = math.sqrt(angle2)
-    if angle < 1e-4:  # Taylor: sin(a)/a and (1 - cos a)/a^2 to O(a^4)
-        a = 1.0 - angle2 / 6.0
-        b = 0.5 - angle2 / 24.0
-    else:
-        a = math.sin(angle) / angle
-        b = (1.0 - math.cos(angle)) / angle2
-    return (1.0 - b * (ry * ry + rz * rz), b * rx * ry - a * rz, b * rx * rz + a * ry,
-            b * rx * ry + a * rz, 1.0 - b * (rx * rx + rz * rz), b * ry * rz - a * rx,
-            b * rx * rz - a * ry, b * ry * rz + a * rx, 1.0 - b * (rx * rx + ry * ry))
 
 
 # -- the fused tick ------------------------------------------------------------------------------
@@ -218,71 +189,77 @@ def advance_one(W, a, dt):
 
 
 # -- N vehicles: the same kernels over workspaces laid end to end (sweeps) ----------------------
+# Vehicle i's workspace starts at W[i * stride]; ``lanes`` lists the vehicles to step, in the
+# order of the columns of the plant's arrays (vehicle lanes[j] is column j: its gravity at
+# G[j * nv]); its reference row at ref[ref_base[i] + ref_offset] (vehicles flying the same
+# references share their rows).
 @kernel
-def batch_tick(W, stride, count, ref, ref_stride, t, G, nv):
-    """:func:`stack_tick` for ``count`` vehicles: vehicle i's workspace starts at
-    W[i * stride], its reference row at ref[i * ref_stride], its gravity at G[i * nv]."""
-    for i in range(count):
-        stack_tick(W, i * stride, ref, i * ref_stride, t, G, i * nv)
-
-
-@kernel
-def batch_arm_tick(W, stride, count, ref, ref_stride, G, nv):
-    """:func:`arm_tick` for ``count`` vehicles laid out as in :func:`batch_tick`."""
-    for i in range(count):
-        arm_tick(W, i * stride, ref, i * ref_stride, G, i * nv)
+def batch_tick(W, stride, lanes, ref, ref_base, ref_offset, t, G, nv):
+    """:func:`stack_tick` for the vehicles ``lanes`` (layout above)."""
+    for j in range(lanes.size):
+        i = lanes[j]
+        stack_tick(W, i * stride, ref, ref_base[i] + ref_offset, t, G, j * nv)
 
 
 @kernel
-def batch_euler_advance(W, stride, count, A, nv, dt):
-    """:func:`euler_advance` for ``count`` vehicles; vehicle i's acceleration at A[i * nv]."""
-    for i in range(count):
-        euler_advance(W, i * stride, A, i * nv, dt)
+def batch_arm_tick(W, stride, lanes, ref, ref_base, ref_offset, G, nv):
+    """:func:`arm_tick` for the vehicles ``lanes`` (layout of :func:`batch_tick`)."""
+    for j in range(lanes.size):
+        i = lanes[j]
+        arm_tick(W, i * stride, ref, ref_base[i] + ref_offset, G, j * nv)
 
 
 @kernel
-def integrate_free_flyer(Q, qo, V, vo, dt, nv):
-    """q <- q (+) v dt in place for a free flyer followed by 1-DoF joints (Pinocchio's map).
+def batch_euler_advance(W, stride, lanes, A, nv, dt, Q, V):
+    """:func:`euler_advance` for the vehicles ``lanes`` (column j's acceleration at A[j * nv]);
+    the new (q, v) are copied to columns j of the flat column-major Q (nq, n) and V (nv, n)
+    too, where the next step's plant reads them."""
+    nq = nv + 1
+    for j in range(lanes.size):
+        b = lanes[j] * stride
+        euler_advance(W, b, A, j * nv, dt)
+        _, _, _, q, v, _, _, _ = workspace_offsets(W, b)
+        for k in range(nq):
+            Q[j * nq + k] = W[q + k]
+        for k in range(nv):
+            V[j * nv + k] = W[v + k]
 
-    The base moves by the SE(3) exponential of the body twist (v_B, w_B) dt:
-    ``p += R (V(w) v)``, ``quat = quat * exp(w dt / 2)``, renormalised to first order as
-    Pinocchio does; arm joints add ``dq dt``.  Tests hold it to ``pin.integrate``.
-    """
-    vx, vy, vz = V[vo] * dt, V[vo + 1] * dt, V[vo + 2] * dt
-    wx, wy, wz = V[vo + 3] * dt, V[vo + 4] * dt, V[vo + 5] * dt
-    angle2 = wx * wx + wy * wy + wz * wz
-    angle = math.sqrt(angle2)
-    if angle < 1e-4:  # Taylor expansions to O(angle^4)
-        a1 = 0.5 - angle2 / 24.0
-        a2 = 1.0 / 6.0 - angle2 / 120.0
-        half_sin = 0.5 - angle2 / 48.0  # sin(angle/2) / angle
-        half_cos = 1.0 - angle2 / 8.0
-    else:
-        a1 = (1.0 - math.cos(angle)) / angle2
-        a2 = (angle - math.sin(angle)) / (angle2 * angle)
-        half_sin = math.sin(0.5 * angle) / angle
-        half_cos = math.cos(0.5 * angle)
-    # translation in B: V(w) v = v + a1 w x v + a2 w x (w x v)
-    cx, cy, cz = wy * vz - wz * vy, wz * vx - wx * vz, wx * vy - wy * vx
-    ccx, ccy, ccz = wy * cz - wz * cy, wz * cx - wx * cz, wx * cy - wy * cx
-    tx, ty, tz = vx + a1 * cx + a2 * ccx, vy + a1 * cy + a2 * ccy, vz + a1 * cz + a2 * ccz
-    r00, r01, r02, r10, r11, r12, r20, r21, r22 = rotation_of_quaternion(Q, qo + 3)
-    Q[qo] += r00 * tx + r01 * ty + r02 * tz
-    Q[qo + 1] += r10 * tx + r11 * ty + r12 * tz
-    Q[qo + 2] += r20 * tx + r21 * ty + r22 * tz
-    # rotation: quat * (half_cos, half_sin w), Hamilton product, (x, y, z, w) storage
-    x, y, z, w = Q[qo + 3], Q[qo + 4], Q[qo + 5], Q[qo + 6]
-    ex, ey, ez, ew = half_sin * wx, half_sin * wy, half_sin * wz, half_cos
-    nx = w * ex + x * ew + y * ez - z * ey
-    ny = w * ey - x * ez + y * ew + z * ex
-    nz = w * ez + x * ey - y * ex + z * ew
-    nw = w * ew - x * ex - y * ey - z * ez
-    scale = (3.0 - (nx * nx + ny * ny + nz * nz + nw * nw)) / 2.0  # first-order renormalisation
-    if nx * x + ny * y + nz * z + nw * w < 0.0:
-        scale = -scale  # stay in the hemisphere of the start, as Pinocchio does
-    Q[qo + 3], Q[qo + 4], Q[qo + 5], Q[qo + 6] = nx * scale, ny * scale, nz * scale, nw * scale
-    for i in range(6, nv):
-        Q[qo + 1 + i] += V[vo + i] * dt
+
+@kernel
+def batch_gather_tau(W, stride, lanes, TAU, nv):
+    """Columns j of the flat column-major TAU (nv, n) <- the tau of vehicle lanes[j]'s workspace."""
+    for j in range(lanes.size):
+        _, _, _, _, _, tau, _, _ = workspace_offsets(W, lanes[j] * stride)
+        for k in range(nv):
+            TAU[j * nv + k] = W[tau + k]
+
+
+@kernel
+def batch_gather(W, stride, lanes, Q, V, TAU):
+    """Columns j of the plant's flat column-major arrays Q (nq, n), V and TAU (nv, n) <- the
+    (q, v, tau) of vehicle lanes[j]'s workspace."""
+    for j in range(lanes.size):
+        _, _, _, q, v, tau, _, _ = workspace_offsets(W, lanes[j] * stride)
+        nv = 6 + int(W[lanes[j] * stride + L.P0 + L.P_N_ARM])
+        nq = nv + 1
+        for k in range(nq):
+            Q[j * nq + k] = W[q + k]
+        for k in range(nv):
+            V[j * nv + k] = W[v + k]
+            TAU[j * nv + k] = W[tau + k]
+
+
+@kernel
+def batch_scatter(W, stride, lanes, Q, V):
+    """The (q, v) of vehicle lanes[j]'s workspace <- columns j of Q (nq, n) and V (nv, n)."""
+    for j in range(lanes.size):
+        _, _, _, q, v, _, _, _ = workspace_offsets(W, lanes[j] * stride)
+        nv = 6 + int(W[lanes[j] * stride + L.P0 + L.P_N_ARM])
+        nq = nv + 1
+        for k in range(nq):
+            W[q + k] = Q[j * nq + k]
+        for k in range(nv):
+            W[v + k] = V[j * nv + k]
 
 
 # -- the stack object --------------------------------------------------------------------------
@@ -310,12 +287,7 @@ class CompiledStack:
         actuator = make_actuator(config, robot)
         self.n_rotors = actuator.n
         self.W = self._workspace(config, robot, actuator)
-        _, _, _, q, v, tau, rotors, oracle_at = workspace_offsets(self.W, 0)
-        self.q = self.W[q:q + robot.nq]
-        self.v = self.W[v:v + robot.nv]
-        self.tau = self.W[tau:tau + robot.nv]
-        self.rotors = self.W[rotors:rotors + self.n_rotors]
-        self._oracle_slot = self.W[oracle_at:oracle_at + 6]
+        self._bind_views()
         self.reference_row = np.zeros(L.reference_size(robot.n_arm))
         self._model_compensation = config.compensation == "model"
         self._gravity_data = robot.model.createData()
@@ -350,6 +322,23 @@ class CompiledStack:
         assert allocation.size == (allocation_param_size(actuator.n) if actuator.n else 0)
         signals = np.zeros(robot.nq + 2 * robot.nv + actuator.n + 6)  # q, v, tau, rotors, oracle
         return np.concatenate([np.zeros(L.STATE.size), fixed, *arm, allocation, signals])
+
+    def move_workspace(self, buffer: np.ndarray) -> None:
+        """Continue in ``buffer`` (a float view of W's size, e.g. a batch engine's slice of
+        many workspaces): W is copied there and q, v, tau, rotors become views of it."""
+        if buffer.shape != self.W.shape:
+            raise ValueError(f"a workspace of {self.W.size} floats cannot move into {buffer.shape}")
+        buffer[:] = self.W
+        self.W = buffer
+        self._bind_views()
+
+    def _bind_views(self) -> None:
+        _, _, _, q, v, tau, rotors, oracle_at = workspace_offsets(self.W, 0)
+        self.q = self.W[q:q + self.robot.nq]
+        self.v = self.W[v:v + self.robot.nv]
+        self.tau = self.W[tau:tau + self.robot.nv]
+        self.rotors = self.W[rotors:rotors + self.n_rotors]
+        self._oracle_slot = self.W[oracle_at:oracle_at + 6]
 
     def gains_dict(self) -> dict:
         return self.gains.to_dict()

@@ -1,57 +1,70 @@
-"""The batch engine: N vehicles in lock-step, the plant through ``pin.abaInParallel``.
+"""The batch engine: N vehicles in lock-step, compiled, the plant through ``pin.abaInParallel``.
 
-Each vehicle is a lane: its own :class:`~aerialmanip.sim.simulator.Simulator` supplies
-everything but the plant step (control stack and references, payload events, the
-log, divergence checks, the result), driven tick by tick exactly as the Simulator's
-own loop drives it.  The plant step is done for all lanes at once:
+Each vehicle is a lane: its own :class:`~aerialmanip.sim.simulator.Simulator` is built
+(initial state, the stack's reset and observer start, references, payloads, gusts) and
+keeps its log and result; the engine steps all lanes together:
 
+- the lanes' stack workspaces lie end to end in one vector and one compiled call ticks
+  them all (:func:`~aerialmanip.stack.compiled.batch_tick`), on reference rows sampled a
+  chunk of ticks at a time and shared by lanes flying the same references;
+- the joint PD's gravity g(q) by ``pin.rneaInParallel`` at v = a = 0 on the robot's
+  nominal model (what the controllers know; payloads are not told);
 - the accelerations by ``pin.abaInParallel(threads, pool, Q, V, TAU)`` with one
-  :class:`pin.ModelPool` per distinct model: lanes are grouped by robot and by the
+  :class:`pin.ModelPool` per distinct plant model: lanes are grouped by robot and by the
   payloads attached so far (a pick-up moves a lane to another group);
-- the gusts folded into ``tau[:6]`` as a body wrench (exact for the free flyer,
-  whose motion subspace is the identity in the body frame);
-- the integrator (RK4 in the exponential chart, or semi-implicit Euler, as
-  :mod:`aerialmanip.sim.integrators`) with its linear algebra vectorised over the
-  lanes' columns; ``pin.integrate`` and the chart's ``Jlog6`` per column.
+- the gusts folded into ``tau[:6]`` as a body wrench (exact for the free flyer, whose
+  motion subspace is the identity in the body frame);
+- the integrator's glue (semi-implicit Euler, or RK4 in the exponential chart) compiled
+  over the lanes' columns, with the same kernels as the Simulator's;
+- the log compiled too, the truth from the base's Newton-Euler balance
+  (:mod:`.kernels`), and runaways checked at log ticks.
 
-The control stacks are stepped per lane through the contract (``stack.step``): the
-loop in :meth:`BatchRun._control_all` is where compiled batch kernels plug in.
-Results equal the per-vehicle Simulator to rounding (tested to 1e-9).
+Lanes whose run a batch cannot step (sensors, motor lag or drag, 'model' compensation,
+a stack that is not compiled) run alone, each on its Simulator.  Results equal a
+Simulator per vehicle to rounding (tested to 1e-9).
 """
 
 from __future__ import annotations
 
+import math
 import sys
+import time
 from collections import defaultdict
 
 import numpy as np
 import pinocchio as pin
 
+from ..dynamics import INERTIA_PARAMS, inertia_params
 from ..errors import AerialManipError
+from ..sim.integrators import Q_STAGE, Q_START, RK4_ROWS, rk4_stage
+from ..sim.references import fill_references
 from ..sim.result import ExitStatus
 from ..sim.scenario import Payload
-from ..sim.simulator import Simulator, gust_wrench_B
+from ..sim.simulator import Simulator, log_channel_shapes
 from ..sim.summary import summarize
-from ..stack.contract import VehicleState
+from ..stack.compiled import batch_arm_tick, batch_euler_advance, batch_gather, batch_gather_tau, batch_scatter, batch_tick
+from . import kernels
 from .engines import failed_row, row_from_summary
 
 MIN_COLUMNS_PER_THREAD = 16
 """A group of lanes uses a second thread from this many lanes per thread on: below it the
 threads' start-up costs more than they save (2 threads are slower than 1 at N = 1)."""
 
+MAX_LANES = 256
+"""Vehicles in lock-step at once: each keeps its whole log (about 1.3 MB for a 12 s
+flight logged at 5 ms), so larger sweeps run in consecutive batches of this many."""
+
+REFERENCE_TICKS = 1024
+"""Control ticks whose reference rows are sampled together."""
+
 
 def cap_threads(threads: int) -> int:
     """Threads for pin's OpenMP pool and numba's together (at least 1); returns the cap."""
     threads = max(1, int(threads))
     numba = sys.modules.get("numba")
-    if numba is not None:  # the compiled control kernels share the same cores
+    if numba is not None:  # the compiled kernels share the same cores
         numba.set_num_threads(min(threads, numba.config.NUMBA_NUM_THREADS))
     return threads
-
-
-MAX_LANES = 256
-"""Vehicles in lock-step at once: each keeps its whole log (about 1.3 MB for a 12 s
-flight logged at 5 ms), so larger sweeps run in consecutive batches of this many."""
 
 
 def run_batch(vehicles, threads: int = 1, progress=None) -> list[dict]:
@@ -66,10 +79,11 @@ def run_batch(vehicles, threads: int = 1, progress=None) -> list[dict]:
 
 
 def _run_lanes(vehicles, threads: int, progress) -> list[dict]:
-    """Rows of ``vehicles`` (in order); vehicles sharing dt and integrator run as one batch."""
+    """Rows of ``vehicles`` (in order); lanes sharing their clocks and shapes run as one batch."""
     threads = cap_threads(threads)
     rows: dict[int, dict] = {}
-    lanes_by_clock = defaultdict(list)
+    batches = defaultdict(list)
+    alone = []
     robots: dict = {}
     for vehicle in vehicles:
         try:
@@ -78,188 +92,331 @@ def _run_lanes(vehicles, threads: int, progress) -> list[dict]:
         except AerialManipError as error:
             rows[vehicle.index] = failed_row(vehicle, str(error))
             continue
-        key = (simulator.config.dt, simulator.config.integrator)
-        lanes_by_clock[key].append(_Lane(vehicle, simulator, robot_key=scenario.robot or vehicle.urdf))
-    for lanes in lanes_by_clock.values():
+        lane = Lane(vehicle, simulator, robot_key=scenario.robot or vehicle.urdf)
+        (batches[lane.batch_key] if simulator.batchable else alone).append(lane)
+    for lanes in batches.values():
         BatchRun(lanes, threads).run(progress)
+    for lane in alone:
+        lane.sim.run()
+    for lanes in (*batches.values(), alone):
         for lane in lanes:
             rows[lane.vehicle.index] = lane.row()
     return [rows[vehicle.index] for vehicle in vehicles]
 
 
-class _Lane:
-    """One vehicle: its Simulator (pieces of a step, log, result) and its state."""
+class Lane:
+    """One vehicle: its Simulator (the run's pieces, log and result) and its plant's identity."""
 
     def __init__(self, vehicle, simulator: Simulator, robot_key):
         self.vehicle, self.sim = vehicle, simulator
         self.robot_key = robot_key
         self.payloads: tuple = ()
-        self.failure: str | None = None
+
+    @property
+    def batch_key(self):
+        """Lanes with equal keys step together: the same clocks, robot and workspace layout."""
+        config, stack = self.sim.config, self.sim.stack
+        return (config.dt, config.integrator, config.control_every, config.joint_control_every, config.log_every,
+                self.robot_key, stack.W.size, stack.n_rotors)
 
     @property
     def model_key(self):
         return (self.robot_key, self.payloads)
 
-    @property
-    def active(self) -> bool:
-        return self.sim.status is None and self.failure is None
-
     def row(self) -> dict:
-        if self.failure is not None:
-            return failed_row(self.vehicle, self.failure)
         return row_from_summary(self.vehicle, summarize(self.sim.result()))
 
 
 class BatchRun:
-    """Lanes sharing dt and integrator, stepped together (see the module doc)."""
+    """Lanes sharing a batch key, stepped together (see the module doc)."""
 
-    def __init__(self, lanes: list[_Lane], threads: int):
+    def __init__(self, lanes: list[Lane], threads: int):
         self.lanes, self.threads = lanes, threads
-        config = lanes[0].sim.config
-        self.dt, self.integrator = config.dt, config.integrator
-        self.model = lanes[0].sim.model.copy()  # for pin.integrate: the Lie group does not depend on inertias
+        first = lanes[0].sim
+        config = first.config
+        self.dt, self.euler = config.dt, config.integrator == "euler"
+        self.control_every, self.joint_every, self.log_every = config.control_every, config.joint_control_every, config.log_every
+        self.robot = first.robot
+        self.nq, self.nv, self.n = self.robot.nq, self.robot.nv, len(lanes)
+        self._share_workspaces()
+        self._share_logs()
+        self._references_by_lane()
+        self.gusts = kernels.gust_table([lane.sim.gusts for lane in lanes])
+        self._gust_window = _window(self.gusts)
+        self.inertias = np.concatenate([inertia_params(lane.sim.model.inertias[1]) for lane in lanes])
+        self.masses = np.array([lane.sim.robot.base_mass for lane in lanes])
+        self.J_inv = np.linalg.inv(self.robot.base_inertia_B)
+        self.payload_mass = np.zeros(self.n)
+        limits = first.limits
+        self.limits = (limits.position, limits.speed, limits.angular_rate, limits.joint_rate)
+        self._gravity_pool = pin.ModelPool(self.robot.model, threads) if self.robot.n_arm else None
         self._pools: dict = {}
+        self.active = list(range(self.n))
+        self._regroup()
 
-    # -- the loop (mirrors Simulator._advance, one physics step for every lane) ---------------------
+    # -- set-up ---------------------------------------------------------------------------------------
+    def _share_workspaces(self) -> None:
+        self.stride = self.lanes[0].sim.stack.W.size
+        self.W = np.zeros(self.n * self.stride)
+        for i, lane in enumerate(self.lanes):
+            lane.sim.share_workspace(self.W[i * self.stride:(i + 1) * self.stride])
+
+    def _share_logs(self) -> None:
+        """One block LOG (lanes, samples, row) that every lane's log views (log_channel_shapes)."""
+        sim = self.lanes[0].sim
+        shapes = log_channel_shapes(self.robot.n_arm, self.nq, self.nv, sim.stack.n_rotors)
+        width = sum(int(np.prod(shape)) for shape in shapes.values())
+        capacity = max(lane.sim.log_capacity for lane in self.lanes)
+        self.LOG = np.zeros((self.n, capacity, width))
+        for i, lane in enumerate(self.lanes):
+            views, column = {}, 0
+            for key, shape in shapes.items():
+                size = int(np.prod(shape))
+                views[key] = self.LOG[i, :, column] if shape == () else self.LOG[i, :, column:column + size]
+                column += size
+            lane.sim.share_log(views)
+        self.samples = 0
+
+    def _references_by_lane(self) -> None:
+        """Lanes flying equal references share one source (and its sampled rows)."""
+        self.sources, index = [], []
+        for lane in self.lanes:
+            spec = lane.sim.scenario.references
+            for u, (other, _) in enumerate(self.sources):
+                if other == spec:
+                    index.append(u)
+                    break
+            else:
+                self.sources.append((spec, lane.sim.references))
+                index.append(len(self.sources) - 1)
+        self.source_of_lane = np.array(index, dtype=np.int64)
+        self._rows_first, self._rows = 0, None
+
+    def _reference_rows(self, tick: int):
+        """(flat rows, row offset of ``tick``) with every source's rows for ``tick``."""
+        if self._rows is None or not self._rows_first <= tick < self._rows_first + self._rows.shape[1]:
+            every, dt = self.control_every, self.dt
+            last = max(lane.sim.total_steps for lane in self.lanes) // every + 1
+            ticks = np.arange(tick, min(tick + REFERENCE_TICKS, last + 1))
+            self._rows = np.stack([fill_references(source, ticks * every * dt, self.robot.n_arm)
+                                   for _, source in self.sources])
+            self._rows_first = tick
+            self._flat_rows = self._rows.ravel()
+            self._row_base = self.source_of_lane * (self._rows.shape[1] * self._rows.shape[2])
+        return self._flat_rows, (tick - self._rows_first) * self._rows.shape[2]
+
+    def _regroup(self) -> None:
+        """Order the active lanes by plant model: each group's columns are contiguous, so a
+        slice of the column-major arrays is what its abaInParallel reads."""
+        by_model = defaultdict(list)
+        for i in self.active:
+            by_model[self.lanes[i].model_key].append(i)
+        order, self.groups = [], []
+        for key, members in by_model.items():
+            start = len(order)
+            order += members
+            self.groups.append((start, len(order), self._plant(key, self.lanes[members[0]])))
+        self.order = np.array(order, dtype=np.int64)
+        count = len(order)
+        self.Q = np.zeros((2, count * self.nq))  # the step's start and a stage's configuration
+        self.B = np.zeros((RK4_ROWS, count * self.nv))
+        self.TAU = np.zeros(count * self.nv)
+        self.TAU_GUST = np.zeros(count * self.nv)
+        self.A = np.zeros(count * self.nv)
+        self.stage_A = np.zeros(count * self.nv)
+        self.G = np.zeros(count * self.nv)
+        self._zeros = np.zeros((self.nv, count), order="F")
+        self._flags = np.zeros(count, dtype=np.bool_)
+        self._wrench = np.zeros(6)
+        self._q_before, self._v_before = np.zeros(count * self.nq), np.zeros(count * self.nv)
+        self._aba_calls = self._plant_calls()
+        batch_gather(self.W, self.stride, self.order, self.Q[Q_START], self.B[0], self.TAU)
+        self._next_payload = min((self.lanes[i].sim.next_payload_step for i in self.active), default=math.inf)
+        self._next_end = min((self.lanes[i].sim.total_steps for i in self.active), default=math.inf)
+
+    def _plant(self, key, lane: Lane) -> pin.ModelPool:
+        """The ModelPool of a plant model (a lone lane's too: ``pin.aba`` rounds differently
+        from abaInParallel, and a lane's numbers must not depend on its company)."""
+        if key not in self._pools:
+            self._pools[key] = pin.ModelPool(lane.sim.model, self.threads)  # a model per thread
+        return self._pools[key]
+
+    # -- the loop (the Simulator's compiled loop, one physics step for every lane) ---------------------
     def run(self, progress=None) -> None:
         k, total = 0, max(lane.sim.total_steps for lane in self.lanes)
         report_every = max(1, total // 100)
+        started = time.perf_counter()
         try:
-            while True:
-                lanes = [lane for lane in self.lanes if lane.active and self._continues(lane, k)]
-                if not lanes:
-                    break
-                self._step(lanes, k)
+            while self.active:
+                if k >= self._next_end:
+                    self._complete(k)
+                    continue
+                self._step(k)
                 k += 1
                 if progress is not None and k % report_every == 0:
                     progress(k, total)
         except KeyboardInterrupt:  # Ctrl-C: every vehicle keeps what it flew, the rows are written
+            for i in self.active:
+                self._set_steps(i, k)
+                self.lanes[i].sim.finish(ExitStatus.INTERRUPTED, f"interrupted at t = {k * self.dt:.4g} s")
+            self.active = []
+        finally:
+            elapsed = time.perf_counter() - started
             for lane in self.lanes:
-                if lane.active:
-                    lane.sim._finish(ExitStatus.INTERRUPTED, f"interrupted at t = {lane.sim.t:.4g} s")
+                lane.sim.wall_time += elapsed
 
-    def _continues(self, lane: _Lane, k: int) -> bool:
-        sim = lane.sim
-        if k < sim.total_steps:
-            return True
-        sim._finish(ExitStatus.COMPLETED, f"completed {sim.scenario.duration:g} s")
-        return False
+    def _step(self, k: int) -> None:
+        """One physics step of every active lane.  Between steps Q[Q_START], B[0] and TAU hold
+        the lanes' (q, v, tau) as columns (the plant's inputs): kept there by the integrator
+        and the ticks, gathered afresh from the workspaces when the lanes are regrouped."""
+        t, order = k * self.dt, self.order
+        if k % self.joint_every == 0:
+            self._control(k, t)
+        if k >= self._next_payload:
+            self._attach_payloads(k, t)
+            order = self.order
+        tau, force = self.TAU, "held"
+        if self._gust_window[0] <= t < self._gust_window[1]:
+            tau, force = self.TAU_GUST, "gust"
+            tau[:] = self.TAU
+            kernels.add_gusts(tau, self.nv, self.Q[Q_START], self.nq, order, self.gusts, t)
+        logged = k % self.log_every == 0
+        if logged:  # kept to undo the step of a lane that runs away
+            self._q_before[:], self._v_before[:] = self.Q[Q_START], self.B[0]
+        if self.euler:
+            self._accelerations("start", force)
+            if logged:
+                self._log(k, t, tau)
+            batch_euler_advance(self.W, self.stride, order, self.A, self.nv, self.dt, self.Q[Q_START], self.B[0])
+        else:
+            self._rk4(logged, k, t, tau, force)
+        if logged and kernels.runaways(self.W, self.stride, order, *self.limits, self._flags):
+            self._stop_runaways(k)
 
-    def _step(self, lanes: list[_Lane], k: int) -> None:
-        t = k * self.dt
-        lanes = self._control_all(lanes, k, t)
-        if not lanes:
-            return
-        Q = np.column_stack([lane.sim.q for lane in lanes])
-        V = np.column_stack([lane.sim.v for lane in lanes])
-        TAU = np.column_stack([self._generalized_force(lane, t) for lane in lanes])
-        Q_next, V_next, A = self._integrate(lanes, Q, V, TAU)
-        for i, lane in enumerate(lanes):
-            self._finish_step(lane, k, t, Q_next[:, i].copy(), V_next[:, i].copy(), A[:, i].copy())
+    def _control(self, k: int, t: float) -> None:
+        """A joint tick (and on control ticks the whole stack) for every active lane."""
+        order, G = self.order, self.G
+        if self._gravity_pool is not None:
+            pin.rneaInParallel(self.threads_for(len(order)), self._gravity_pool, self._columns(self.Q[Q_START], self.nq),
+                               self._zeros, self._zeros, self._columns(G, self.nv))
+        rows, offset = self._reference_rows(k // self.control_every)
+        if k % self.control_every == 0:
+            batch_tick(self.W, self.stride, order, rows, self._row_base, offset, t, G, self.nv)
+        else:
+            batch_arm_tick(self.W, self.stride, order, rows, self._row_base, offset, G, self.nv)
+        batch_gather_tau(self.W, self.stride, order, self.TAU, self.nv)
 
-    def _control_all(self, lanes: list[_Lane], k: int, t: float) -> list[_Lane]:
-        """Control and joint ticks and due payloads, per lane through the stack contract."""
-        stepped = []
-        for lane in lanes:
-            sim = lane.sim
-            config = sim.config
-            try:
-                if k % config.control_every == 0:
-                    sim._control(t)
-                elif k % config.joint_control_every == 0:
-                    sim.tau = sim.stack.step_arm(t, sim._stack_state(t, sim.q, sim.v), sim._reference).tau  # sensors too
-                if k >= sim._next_payload_step:
-                    sim._apply_due_payloads(t)
-                    lane.payloads = self._attached(sim)
-            except AerialManipError as error:
-                lane.failure = str(error)
-                continue
-            stepped.append(lane)
-        return stepped
+    def _rk4(self, logged: bool, k: int, t: float, tau, force: str) -> None:
+        """RungeKutta4.step over the columns: four accelerations, the chart glue compiled."""
+        Q, B, count, dt = self.Q, self.B, len(self.order), self.dt
+        self._accelerations("start", force)
+        if logged:
+            self._log(k, t, tau)  # the truth at the step's start needs a1
+        rk4_stage(B, Q, self.A, 1, count, dt)
+        for stage in (2, 3, 4):
+            self._accelerations("stage", force)
+            rk4_stage(B, Q, self.stage_A, stage, count, dt)
+        batch_scatter(self.W, self.stride, self.order, Q[Q_STAGE], B[4])
+        Q[Q_START], B[0] = Q[Q_STAGE], B[4]  # the next step starts where this one ended
 
-    @staticmethod
-    def _attached(sim: Simulator):
-        """The payloads attached to a lane's plant so far (its model's identity)."""
-        payloads = sorted((e for e in sim.scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
-        attached = payloads[: len(payloads) - len(sim._payloads)]
-        return tuple((p.mass, p.radius, p.frame) for p in attached)
+    def _plant_calls(self) -> dict:
+        """The abaInParallel arguments of each group, for each (configuration, velocity,
+        force, result) the loop passes, made once per grouping (slicing costs per call)."""
+        nq, nv, columns = self.nq, self.nv, self._columns
+        arrays = {"start": (columns(self.Q[Q_START], nq), columns(self.B[0], nv)),
+                  "stage": (columns(self.Q[Q_STAGE], nq), columns(self.B[4], nv))}
+        forces = {"held": columns(self.TAU, nv), "gust": columns(self.TAU_GUST, nv)}
+        results = {"start": columns(self.A, nv), "stage": columns(self.stage_A, nv)}
+        calls = {}
+        for point, (Q, V) in arrays.items():
+            for force, TAU in forces.items():
+                A = results[point]
+                calls[point, force] = [(self.threads_for(end - start), pool, Q[:, start:end], V[:, start:end],
+                                        TAU[:, start:end], A[:, start:end]) for start, end, pool in self.groups]
+        return calls
 
-    def _generalized_force(self, lane: _Lane, t: float) -> np.ndarray:
-        """The held tau with the active gusts folded into the base's wrench."""
-        sim = lane.sim
-        wrench = gust_wrench_B(sim._gusts, t, sim.q) if sim._gusts else None
-        if wrench is None:
-            return sim.tau
-        tau = sim.tau.copy()
-        tau[:3] += wrench[0]
-        tau[3:6] += wrench[1]
-        return tau
+    def _accelerations(self, point: str, force: str) -> None:
+        """ddq of every column at the step's start or a stage's point ('start', 'stage'), with
+        the held or the gusty force: one abaInParallel per group of lanes sharing a model."""
+        aba = pin.abaInParallel
+        for arguments in self._aba_calls[point, force]:
+            aba(*arguments)
 
-    def _finish_step(self, lane: _Lane, k: int, t: float, q_next, v_next, a) -> None:
-        sim = lane.sim
-        sim._last_a = a
-        if k % sim.config.log_every == 0:
-            sim._record(t, a)
-            if sim._diverged(q_next, v_next, t + self.dt):
-                return
-        sim.q, sim.v, sim.step_index = q_next, v_next, k + 1
-
-    # -- the plant, batched -------------------------------------------------------------------------------
-    def _accelerations(self, lanes: list[_Lane], Q, V, TAU) -> np.ndarray:
-        """ddq (nv, n) of every lane: one abaInParallel per group of lanes sharing a model."""
-        A = np.empty_like(V)
-        groups = defaultdict(list)
-        for i, lane in enumerate(lanes):
-            groups[lane.model_key].append(i)
-        for key, columns in groups.items():
-            pool = self._pool(key, lanes[columns[0]].sim.model)
-            columns = np.array(columns)
-            threads = min(self.threads, max(1, len(columns) // MIN_COLUMNS_PER_THREAD))
-            a = pin.abaInParallel(threads, pool, np.asfortranarray(Q[:, columns]), np.asfortranarray(V[:, columns]),
-                                  np.asfortranarray(TAU[:, columns]))
-            A[:, columns] = np.reshape(a, (V.shape[0], len(columns)), order="F")
-        return A
-
-    def _pool(self, key, model: pin.Model) -> pin.ModelPool:
-        if key not in self._pools:
-            self._pools[key] = pin.ModelPool(model, self.threads)  # the pool needs a model per thread
-        return self._pools[key]
-
-    def _integrate(self, lanes, Q, V, TAU):
-        if self.integrator == "euler":
-            A = self._accelerations(lanes, Q, V, TAU)
-            V_next = V + A * self.dt
-            return self._configurations(Q, V_next * self.dt), V_next, A
-        return self._rk4(lanes, Q, V, TAU)
-
-    def _rk4(self, lanes, Q, V, TAU):
-        """RungeKutta4.step of aerialmanip.sim.integrators over the lanes' columns."""
-        dt = self.dt
-        a1 = self._accelerations(lanes, Q, V, TAU)
-        theta2 = 0.5 * dt * V
-        v2 = V + 0.5 * dt * a1
-        a2 = self._accelerations(lanes, self._configurations(Q, theta2), v2, TAU)
-        rate2 = self._chart_rates(theta2, v2)
-        theta3 = 0.5 * dt * rate2
-        v3 = V + 0.5 * dt * a2
-        a3 = self._accelerations(lanes, self._configurations(Q, theta3), v3, TAU)
-        rate3 = self._chart_rates(theta3, v3)
-        theta4 = dt * rate3
-        v4 = V + dt * a3
-        a4 = self._accelerations(lanes, self._configurations(Q, theta4), v4, TAU)
-        rate4 = self._chart_rates(theta4, v4)
-        theta = dt / 6.0 * (V + 2.0 * rate2 + 2.0 * rate3 + rate4)
-        V_next = V + dt / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        return self._configurations(Q, theta), V_next, a1
-
-    def _configurations(self, Q, DQ) -> np.ndarray:
-        """q (+) dq per column (``pin.integrate``)."""
-        return np.column_stack([pin.integrate(self.model, Q[:, i], DQ[:, i]) for i in range(Q.shape[1])])
+    def threads_for(self, columns: int) -> int:
+        return min(self.threads, max(1, columns // MIN_COLUMNS_PER_THREAD))
 
     @staticmethod
-    def _chart_rates(theta, V) -> np.ndarray:
-        """d theta / dt = Jexp(theta)^-1 v per column: ``Jlog6(exp6(theta))`` on the free-flyer block."""
-        rate = V.copy()
-        for i in range(V.shape[1]):
-            rate[:6, i] = pin.Jlog6(pin.exp6(theta[:6, i])) @ V[:6, i]
-        return rate
+    def _columns(flat: np.ndarray, rows: int) -> np.ndarray:
+        """The column-major (rows, n) view of a flat array (no copy)."""
+        return flat.reshape((rows, -1), order="F")
+
+    # -- events ---------------------------------------------------------------------------------------
+    def _attach_payloads(self, k: int, t: float) -> None:
+        for i in self.active:
+            sim = self.lanes[i].sim
+            if k >= sim.next_payload_step:
+                try:
+                    sim.attach_due_payloads(t)
+                except AerialManipError as error:  # checked before the run; kept for a crafted model
+                    self._set_steps(i, k)
+                    sim.finish(ExitStatus.DIVERGED, str(error))
+                    continue
+                self.lanes[i].payloads = _attached(sim, t)
+                self.payload_mass[i] = sim.payload_mass
+                o = i * INERTIA_PARAMS
+                self.inertias[o:o + INERTIA_PARAMS] = inertia_params(sim.model.inertias[1])
+        self.active = [i for i in self.active if self.lanes[i].sim.status is None]
+        self._regroup()
+
+    def _log(self, k: int, t: float, tau) -> None:
+        rows, offset = self._reference_rows(k // self.control_every)  # the last control tick's
+        kernels.log_sample(self.W, self.stride, self.order, rows, self._row_base, offset, self.A, tau,
+                           self.inertias, self.masses, self.J_inv, self.payload_mass, self.LOG, self.samples, t,
+                           self._wrench)
+        self.samples += 1
+
+    def _stop_runaways(self, k: int) -> None:
+        """Lanes whose state ran away end diverged at the last finite state (the step undone)."""
+        stopped = []
+        for j in np.flatnonzero(self._flags):
+            i = int(self.order[j])
+            sim = self.lanes[i].sim
+            self._set_steps(i, k)
+            if sim.check_divergence((k + 1) * self.dt):  # the message, from the state that ran away
+                sim.q[:] = self._q_before[j * self.nq:(j + 1) * self.nq]
+                sim.v[:] = self._v_before[j * self.nv:(j + 1) * self.nv]
+                stopped.append(i)
+        if stopped:
+            self.active = [i for i in self.active if i not in stopped]
+            self._regroup()
+
+    def _complete(self, k: int) -> None:
+        """Lanes whose run ends at step k complete (logging their final sample)."""
+        for i in self.active:
+            sim = self.lanes[i].sim
+            if sim.total_steps <= k:
+                self._set_steps(i, k)
+                sim.finish(ExitStatus.COMPLETED, f"completed {sim.scenario.duration:g} s")
+        self.active = [i for i in self.active if self.lanes[i].sim.status is None]
+        self._regroup()
+
+    def _set_steps(self, i: int, k: int) -> None:
+        """Lane i's Simulator: k steps taken and the batch's samples in its log."""
+        sim = self.lanes[i].sim
+        sim.step_index = k
+        sim.set_log_size(self.samples)
+
+
+def _window(gusts: np.ndarray) -> tuple[float, float]:
+    """[first start, last end) of all gusts: outside it no lane needs the gust kernel."""
+    starts, ends = gusts[:, :, 0], gusts[:, :, 1]
+    real = np.isfinite(starts)
+    if not real.any():
+        return math.inf, -math.inf
+    return float(starts[real].min()), float(ends[real].max())
+
+
+def _attached(sim: Simulator, t: float):
+    """The payloads attached to a lane's plant by time t (its model's identity)."""
+    payloads = sorted((e for e in sim.scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
+    return tuple((p.mass, p.radius, p.frame) for p in payloads if p.time <= t + 1e-12)
