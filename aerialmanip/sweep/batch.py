@@ -26,6 +26,7 @@ Simulator per vehicle to rounding (tested to 1e-9).
 
 from __future__ import annotations
 
+import json
 import math
 import sys
 import time
@@ -178,17 +179,15 @@ class BatchRun:
         self.samples = 0
 
     def _references_by_lane(self) -> None:
-        """Lanes flying equal references share one source (and its sampled rows)."""
-        self.sources, index = [], []
+        """Lanes flying equal references share one source (and its sampled rows); equal as
+        the scenario files write them (plain data), so that any profile compares."""
+        self.sources, index, known = [], [], {}
         for lane in self.lanes:
-            spec = lane.sim.scenario.references
-            for u, (other, _) in enumerate(self.sources):
-                if other == spec:
-                    index.append(u)
-                    break
-            else:
-                self.sources.append((spec, lane.sim.references))
-                index.append(len(self.sources) - 1)
+            key = json.dumps(lane.sim.scenario.to_dict().get("references"), sort_keys=True, default=repr)
+            if key not in known:
+                known[key] = len(self.sources)
+                self.sources.append(lane.sim.references)
+            index.append(known[key])
         self.source_of_lane = np.array(index, dtype=np.int64)
         self._rows_first, self._rows = 0, None
 
@@ -199,7 +198,7 @@ class BatchRun:
             last = max(lane.sim.total_steps for lane in self.lanes) // every + 1
             ticks = np.arange(tick, min(tick + REFERENCE_TICKS, last + 1))
             self._rows = np.stack([fill_references(source, ticks * every * dt, self.robot.n_arm)
-                                   for _, source in self.sources])
+                                   for source in self.sources])
             self._rows_first = tick
             self._flat_rows = self._rows.ravel()
             self._row_base = self.source_of_lane * (self._rows.shape[1] * self._rows.shape[2])
