@@ -129,6 +129,7 @@ def _run_scenarios(args) -> int:
 def _run_simulate(args) -> int:
     from pathlib import Path
 
+    from .cli_input import naming_the_input
     from .runner import run_scenario, scenario_from_arguments
 
     scenario = scenario_from_arguments(
@@ -139,12 +140,8 @@ def _run_simulate(args) -> int:
 
     out = Path(args.out) if args.out else Path("results") / safe_name(scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)
-    try:
+    with naming_the_input(args.scenario, args.gains):  # errors found once the robot is loaded
         outcome = run_scenario(scenario, out, plots=not args.no_plots, html=args.html, progress=progress)
-    except AerialManipError as error:  # found once the robot is loaded: name the file it came from
-        if Path(args.scenario).suffix and not str(error).startswith(args.scenario):
-            raise type(error)(f"{args.scenario}: {error}") from None
-        raise
     if progress is not None:
         progress.close()
     print(format_summary(outcome.summary))

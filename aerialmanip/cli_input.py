@@ -40,6 +40,31 @@ def _parsers(parser):
                 yield from _parsers(child)
 
 
+@contextlib.contextmanager
+def naming_the_input(scenario: str | None, gains: str | None = None):
+    """Errors found once the robot is loaded (a joint, a joint gain or a time constant per
+    rotor that the robot does not have) name the file they came from: the ``--gains``
+    file for a ``gains.`` field it gave, otherwise the scenario file (a built-in
+    scenario's name is not a file, and errors about it name none).  The robot's URDF is
+    named by the error itself (:attr:`~aerialmanip.model.RobotModel.label`)."""
+    from .errors import AerialManipError
+    from .runner import is_file_argument
+
+    try:
+        yield
+    except AerialManipError as error:
+        message = str(error)
+        if gains is not None and is_file_argument(gains) and message.startswith("gains."):
+            source = gains
+        elif scenario is not None and is_file_argument(scenario):
+            source = scenario
+        else:
+            raise
+        if message.startswith(source):
+            raise
+        raise type(error)(f"{source}: {message}") from None
+
+
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
 

@@ -149,6 +149,12 @@ class RobotModel:
         self.base_frame_id = self.model.getFrameId(self.base_link)
         self.rotors = tuple(self._make_rotor(spec) for spec in summary.rotors)
 
+    @property
+    def label(self) -> str:
+        """``robot 'NAME' from PATH``: how an error about a robot-sized input names the
+        robot and the URDF it came from."""
+        return f"robot '{self.name}' from {self.urdf_path}"
+
     # -- sizes and slices ------------------------------------------------------
     @property
     def nq(self) -> int:

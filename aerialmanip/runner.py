@@ -31,12 +31,18 @@ class Outcome:
     interrupted: str | None = None  # what Ctrl-C stopped after the data was saved (e.g. the figures)
 
 
+def is_file_argument(text: str | os.PathLike) -> bool:
+    """Whether a scenario or gains argument names a file (a suffix or a folder), not a built-in."""
+    text = os.fspath(text)
+    return text.endswith(SCENARIO_FILE_SUFFIXES) or os.sep in text
+
+
 def load_scenario(source: str | os.PathLike, literal: bool = False) -> Scenario:
     """A built-in scenario by name, or a scenario file (.toml, .yaml, .json)."""
     from . import scenarios
 
     text = os.fspath(source)
-    if text.endswith(SCENARIO_FILE_SUFFIXES) or os.sep in text:
+    if is_file_argument(text):
         from .scenarios.files import load_scenario_file
 
         if literal:
@@ -73,7 +79,7 @@ def scenario_from_arguments(
 def gains_from_argument(gains: str):
     """``--gains``: a gain-set name, or a TOML/YAML/JSON file holding a gains table
     (at its top level or under ``[gains]``; see :mod:`aerialmanip.stack.gains`)."""
-    if not (gains.endswith(SCENARIO_FILE_SUFFIXES) or os.sep in gains):
+    if not is_file_argument(gains):
         return registry.check("gain set", registry.GAIN_SETS, gains)
     from .scenarios.files import read_table_file
     from .stack.gains import check_gains

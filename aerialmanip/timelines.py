@@ -162,12 +162,15 @@ class JointTimelines:
             if profile.dim != 1:
                 raise ConfigError(f"references.arm: joint '{key}': its profile has {profile.dim} components, expected 1")
 
-    def bind(self, joint_names) -> "BoundJointTimelines":
-        """The per-joint profiles as one profile over the robot's arm joints ``joint_names``."""
+    def bind(self, joint_names, robot: str = "the robot") -> "BoundJointTimelines":
+        """The per-joint profiles as one profile over the robot's arm joints ``joint_names``.
+
+        robot : how errors name the robot (e.g. :attr:`RobotModel.label
+        <aerialmanip.model.RobotModel.label>`, which names its URDF)."""
         names = list(joint_names)
         slots: dict[int, Profile] = {}
         for key, profile in self.joints:
-            index = _joint_index(key, names)
+            index = _joint_index(key, names, robot)
             if index in slots:
                 raise ConfigError(f"references.arm: joint '{key}' has two timelines (joint {index} = '{names[index]}')")
             slots[index] = profile
@@ -177,16 +180,18 @@ class JointTimelines:
         return {str(key): profile.to_dict() for key, profile in self.joints}
 
 
-def _joint_index(key, names: list[str]) -> int:
+def _joint_index(key, names: list[str], robot: str) -> int:
     if isinstance(key, str) and key in names:
         return names.index(key)
     text = str(key)
+    listed = ", ".join(names) or "none"
     if text.lstrip("-").isdigit():
         index = int(text)
         if 0 <= index < len(names):
             return index
-        raise ConfigError(f"references.arm: joint index {index} is out of range: the robot has {len(names)} arm joints ({', '.join(names)})")
-    raise ConfigError(f"references.arm: joint '{key}' is not an arm joint of the robot: use one of {', '.join(names) or '(none)'} or an index")
+        raise ConfigError(f"references.arm.{text}: joint index {index} is out of range "
+                          f"({robot} has {len(names)} arm joints: {listed})")
+    raise ConfigError(f"references.arm.{text}: unknown joint '{key}' ({robot} has joints {listed}; or give an index)")
 
 
 @dataclass(frozen=True)

@@ -283,6 +283,55 @@ def test_runs_that_cannot_fit_or_finish_are_refused_up_front(argv, needles, tmp_
     assert not (tmp_path / "out").exists()
 
 
+# -- robot-dependent fields: the scenario (or gains) file and the robot's URDF, named ------------
+
+_POSITION = {"type": "constant", "values": [0.0, 0.0, 1.0]}
+ROBOT_CASES = [
+    ("unknown-joint-name", {"references": {"position": _POSITION, "arm": {"elbow": {"type": "constant", "values": [0.1]}}}},
+     ("references.arm.elbow", "unknown joint 'elbow'", "arm_joint_1, arm_joint_2")),
+    ("joint-index-out-of-range", {"references": {"position": _POSITION, "arm": {"5": {"type": "constant", "values": [0.1]}}}},
+     ("references.arm.5", "joint index 5 is out of range", "2 arm joints")),
+    ("joint-gains-3-for-2", {"gains": {"joint": {"Kp": [1.0, 2.0, 3.0]}}}, ("gains.joint.Kp has 3 entries", "2 arm joints")),
+    ("initial-q-arm-3-for-2", {"initial.q_arm": [0.0, 0.0, 0.0]}, ("q_arm has 3 entries", "2 arm joints")),
+]
+
+
+@pytest.fixture
+def own_urdf(tmp_path):
+    """The shipped vehicle under another file name, so that the message must name this one."""
+    from aerialmanip.model import shipped_urdf
+
+    path = tmp_path / "my_vehicle.urdf"
+    path.write_text(shipped_urdf().read_text())
+    return path
+
+
+@pytest.mark.parametrize("changes, needles", [case[1:] for case in ROBOT_CASES], ids=[case[0] for case in ROBOT_CASES])
+def test_a_robot_sized_field_names_the_file_and_the_urdf(changes, needles, own_urdf, tmp_path, capsys):
+    path = _scenario_file(tmp_path, {"robot": str(own_urdf), **changes})
+    line = _run(["simulate", path, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate", *needles)
+    assert line.startswith(f"aerialmanip simulate: error: {path}: "), line
+    assert f"robot 'aerial_manipulator' from {own_urdf}" in line, line
+    assert not (tmp_path / "out").exists()
+
+
+def test_joint_gains_from_a_gains_file_name_that_file_and_the_urdf(own_urdf, tmp_path, capsys):
+    gains = tmp_path / "my_gains.toml"
+    gains.write_text("[joint]\nKd = [0.1, 0.2, 0.3]\n")
+    path = _scenario_file(tmp_path, {"robot": str(own_urdf)})
+    line = _run(["simulate", path, "--gains", gains, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate",
+                "gains.joint.Kd has 3 entries", f"robot 'aerial_manipulator' from {own_urdf}")
+    assert line.startswith(f"aerialmanip simulate: error: {gains}: "), line  # the gains file, not the scenario
+
+
+def test_a_built_in_scenario_on_another_robot_names_its_urdf(own_urdf, tmp_path, capsys):
+    gains = tmp_path / "gains.json"
+    gains.write_text(json.dumps({"gains": {"joint": {"Kp": [1.0, 2.0, 3.0]}}}))
+    line = _run(["simulate", "arm-sweep", "--robot", own_urdf, "--gains", gains, "--out", tmp_path / "out", "--no-plots",
+                 "--quiet"], capsys, "simulate", str(gains), str(own_urdf))
+    assert "arm-sweep:" not in line  # a built-in's name is not a file
+
+
 # -- output ------------------------------------------------------------------------------------
 
 

@@ -68,7 +68,7 @@ def test_a_bad_gain_table_is_refused_in_one_line(table, message):
 
 
 def test_joint_gains_sized_differently_from_the_arm_are_refused_before_the_run(robot):
-    with pytest.raises(ConfigError, match="gains.joint.Kp has 3 entries, robot .aerial_manipulator. has 2 arm joints"):
+    with pytest.raises(ConfigError, match="gains.joint.Kp has 3 entries, robot .aerial_manipulator. from .*aerial_manipulator.urdf has 2 arm joints"):
         Simulator(load_scenario("arm-sweep").replace(gains={"joint": {"Kp": [1.0, 2.0, 3.0]}}), robot=robot)
 
 

@@ -92,7 +92,8 @@ def test_an_unknown_joint_name_is_refused_before_the_run(vehicle_folder, capsys)
     path.write_text(JOINTS.format(robot="vehicle.urdf", blend="cosine").replace("arm_joint_2]", "wrist]"))
     assert main(["simulate", str(path), "--out", str(vehicle_folder / "out"), "--no-plots", "--quiet"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "joint 'wrist' is not an arm joint" in err[0] and "arm_joint_1, arm_joint_2" in err[0]
+    assert len(err) == 1 and "references.arm.wrist: unknown joint 'wrist'" in err[0] and "arm_joint_1, arm_joint_2" in err[0]
+    assert str(path) in err[0] and f"from {vehicle_folder / 'vehicle.urdf'}" in err[0]  # the file and the robot's URDF
     assert not (vehicle_folder / "out").exists()
 
 

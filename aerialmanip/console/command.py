@@ -94,7 +94,10 @@ def run_teleop(args) -> int:
     scenario = _scenario(args)
     overrides = {} if scenario is not None else {"controller": args.controller, "compensation": args.compensation,
                                                   "gains": args.gains, "robot": args.robot}
-    session = LiveSession(scenario, record=args.record, **overrides)
+    from ..cli_input import naming_the_input
+
+    with naming_the_input(args.scenario):  # errors found once the robot is loaded name the scenario file
+        session = LiveSession(scenario, record=args.record, **overrides)
     robot = load(session.scenario.robot)
     front_ends = _front_ends(args, session, robot)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)

@@ -165,8 +165,8 @@ class JointPDController:
         if not isinstance(self.gains, JointPDGains):
             raise ConfigError(f"JointPDController: gains must be JointPDGains, got {type(gains).__name__}")
         n = robot.n_arm
-        self.Kp = _expand("Kp", self.gains.Kp, n)
-        self.Kd = _expand("Kd", self.gains.Kd, n)
+        self.Kp = _expand("Kp", self.gains.Kp, n, robot.label)
+        self.Kd = _expand("Kd", self.gains.Kd, n, robot.label)
         self.model = robot.model
         self.data = robot.model.createData()
         self._params = joint_pd_params(self.Kp, self.Kd)
@@ -195,9 +195,9 @@ class JointPDController:
         return u
 
 
-def _expand(name: str, values: tuple, n: int) -> np.ndarray:
+def _expand(name: str, values: tuple, n: int, robot: str) -> np.ndarray:
     if len(values) == 1:
         return np.full(n, values[0])
     if len(values) != n:
-        raise ConfigError(f"JointPDGains.{name} has {len(values)} entries, the arm has {n} joints")
+        raise ConfigError(f"JointPDGains.{name} has {len(values)} entries, {robot} has {n} arm joints")
     return np.array(values)

@@ -33,20 +33,21 @@ class ScenarioReferences:
     references : :class:`~aerialmanip.sim.scenario.References`; n_arm : the robot's
     number of arm joints (a missing arm profile holds zero).  joint_names : the arm
     joints' URDF names, which per-joint timelines
-    (:class:`~aerialmanip.timelines.JointTimelines`) may use as keys.
+    (:class:`~aerialmanip.timelines.JointTimelines`) may use as keys.  robot : how
+    errors name the robot (:attr:`~aerialmanip.model.RobotModel.label`).
     """
 
     fixed = True
     """The profiles are data: sampling ahead of time gives what sampling later would."""
 
-    def __init__(self, references: References, n_arm: int, joint_names=None):
+    def __init__(self, references: References, n_arm: int, joint_names=None, robot: str = "the robot"):
         from ..timelines import JointTimelines
 
         if isinstance(references.arm, JointTimelines):
             names = list(joint_names) if joint_names is not None else [str(i) for i in range(n_arm)]
-            references = dataclasses.replace(references, arm=references.arm.bind(names))
+            references = dataclasses.replace(references, arm=references.arm.bind(names, robot))
         if references.arm is not None and references.arm.dim != n_arm:
-            raise ConfigError(f"the arm reference has {references.arm.dim} components, the robot has {n_arm} arm joints")
+            raise ConfigError(f"the arm reference has {references.arm.dim} components, {robot} has {n_arm} arm joints")
         self.references = references
         self.n_arm = n_arm
 

@@ -92,7 +92,7 @@ class Simulator:
             scenario, self.robot, plant_rotors(scenario.rotor_layout, self.robot), n_commands=self.stack.n_rotors)
         self._rotor_command = np.zeros(self.stack.n_rotors)
         self.references = references if references is not None else ScenarioReferences(
-            scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names)
+            scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names, robot=self.robot.label)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
         self._gusts = [e for e in scenario.events if isinstance(e, Gust)]
         self._payload_mass = 0.0
@@ -133,7 +133,7 @@ class Simulator:
         init = self.scenario.initial
         q_arm = init.q_arm if init.q_arm is not None else np.zeros(self.robot.n_arm)
         if len(q_arm) != self.robot.n_arm:
-            raise ConfigError(f"initial q_arm has {len(q_arm)} entries, robot '{self.robot.name}' has {self.robot.n_arm} arm joints")
+            raise ConfigError(f"initial q_arm has {len(q_arm)} entries, {self.robot.label} has {self.robot.n_arm} arm joints")
         R_WB = pin.rpy.rpyToMatrix(*init.rpy)
         q = self.robot.configuration(p_WB=init.p_WB, R_WB=R_WB, q_arm=q_arm)
         v = self.robot.velocity(v_B=R_WB.T @ np.array(init.v_W), w_B=init.w_B)

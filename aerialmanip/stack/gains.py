@@ -162,6 +162,6 @@ def _with_overrides(table: dict, robot) -> GainSet:
     for key in table.get("joint", {}):
         count = len(getattr(changes["joint"], key))
         if count not in (1, robot.n_arm):
-            raise ConfigError(f"gains.joint.{key} has {count} entries, robot '{robot.name}' has {robot.n_arm} arm joints")
+            raise ConfigError(f"gains.joint.{key} has {count} entries, {robot.label} has {robot.n_arm} arm joints")
     label = table["set"] + ("+overrides" if len(table) > 1 else "")
     return dataclasses.replace(base, name=label, **changes)
