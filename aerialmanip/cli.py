@@ -262,6 +262,7 @@ def describe(robot) -> dict:
         "end_effector_frame": robot.ee_frame_name,
         "frames": [frame.name for frame in robot.model.frames if frame.name != "universe"],
         "rotors": [_rotor_entry(rotor) for rotor in robot.rotors],
+        "drag_B": None if robot.drag_B is None else list(robot.drag_B),
     }
 
 
@@ -288,6 +289,8 @@ def _rotor_entry(rotor) -> dict:
         "spin": "ccw" if rotor.spin > 0 else "cw",
         "max_thrust": rotor.max_thrust,
         "moment_coefficient": rotor.moment_coefficient,
+        "time_constant_up": rotor.time_constant_up,
+        "time_constant_down": rotor.time_constant_down or rotor.time_constant_up,
     }
 
 
@@ -310,9 +313,13 @@ def _format_description(d: dict) -> str:
         lines.append(
             f"  rotor {rotor['name']}: at {_vec(rotor['p_B'])} m, {rotor['spin']}, "
             f"max thrust {rotor['max_thrust']:.4g} N, moment coefficient {rotor['moment_coefficient']:.4g} m"
+            + ("" if rotor["time_constant_up"] is None else
+               f", motor lag {rotor['time_constant_up']:.4g} s up / {rotor['time_constant_down']:.4g} s down")
         )
     if not d["rotors"]:
         lines.append("  rotors: none declared in the URDF")
+    if d["drag_B"] is not None:
+        lines.append(f"  linear body drag: {_vec(d['drag_B'])} N s/m (B)")
     lines.append(f"  frames: {', '.join(d['frames'])}")
     return "\n".join(lines)
 

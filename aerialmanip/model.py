@@ -102,6 +102,8 @@ class Rotor:
     thrust_coefficient: float  # N / (rad/s)^2
     moment_coefficient: float  # m
     max_rotor_speed: float  # rad/s
+    time_constant_up: float | None = None  # s, motor lag declared in the URDF (None: ideal rotor)
+    time_constant_down: float | None = None  # s (None: as time_constant_up)
 
     @property
     def max_thrust(self) -> float:
@@ -123,6 +125,8 @@ class RobotModel:
         End-effector frame (``ee`` for the shipped vehicle), None without an arm.
     rotors : tuple of Rotor
         Empty when the URDF declares none.
+    drag_B : tuple of 3 floats or None
+        Linear body drag declared in the URDF, N s/m (:mod:`aerialmanip.sim.plant_effects`).
     base_mass : float
         Mass of the UAV body alone (the base link and what is fixed to it), kg.
     base_inertia_B : ndarray (3, 3)
@@ -148,6 +152,7 @@ class RobotModel:
         self.ee_frame_id = self.model.getFrameId(self.ee_frame_name) if self.ee_frame_name else None
         self.base_frame_id = self.model.getFrameId(self.base_link)
         self.rotors = tuple(self._make_rotor(spec) for spec in summary.rotors)
+        self.drag_B = summary.drag_B  # N s/m, the linear body drag the URDF declares (None: none)
 
     @property
     def label(self) -> str:
@@ -315,6 +320,8 @@ class RobotModel:
             thrust_coefficient=spec.thrust_coefficient,
             moment_coefficient=spec.moment_coefficient,
             max_rotor_speed=spec.max_rotor_speed,
+            time_constant_up=spec.time_constant_up,
+            time_constant_down=spec.time_constant_down,
         )
 
     def __repr__(self) -> str:

@@ -44,6 +44,8 @@ class RotorSpec:
     moment_coefficient: float  # m: yaw reaction torque per newton of thrust
     max_rotor_speed: float  # rad/s
     number: int
+    time_constant_up: float | None = None  # s, first-order motor lag speeding up (RotorS timeConstantUp)
+    time_constant_down: float | None = None  # s, slowing down (RotorS timeConstantDown)
 
 
 @dataclass
@@ -58,6 +60,7 @@ class UrdfSummary:
     masses: dict[str, float] = field(default_factory=dict)
     rotors: list[RotorSpec] = field(default_factory=list)
     meshes: list[str] = field(default_factory=list)  # visual mesh file names, as written
+    drag_B: tuple[float, float, float] | None = None  # N s/m, linear body drag (a body-drag <gazebo> block)
 
 
 def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
@@ -68,7 +71,9 @@ def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
     parent and child links exist; each link has at most one parent; there is exactly
     one root link and every link is reachable from it; masses are finite and
     positive; inertias are physically consistent; revolute and prismatic joints carry
-    a ``<limit>`` with effort and velocity; rotor blocks name existing links.
+    a ``<limit>`` with effort and velocity; rotor blocks name existing links, and their
+    motor time constants (optional) are positive and given for every rotor or none; a
+    body-drag block (optional) sits on the root link with three non-negative numbers.
     """
     path = Path(path)
     text, root = _parse_xml(path)
@@ -79,6 +84,7 @@ def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
     _take_from_yourdfpy(_yourdfpy_reading(text, where), where, summary)
     summary.root_link = _find_single_root(where, summary)
     summary.rotors = _read_rotors(root, where, summary)
+    summary.drag_B = _read_body_drag(root, where, summary)
     return summary
 
 
@@ -393,14 +399,60 @@ def _read_rotors(root: ET.Element, where: str, summary: UrdfSummary) -> list[Rot
                 moment_coefficient=_positive(plugin, "momentConstant", at),
                 max_rotor_speed=_positive(plugin, "maxRotVelocity", at),
                 number=int(_float(plugin.findtext("motorNumber", str(len(rotors))), f"{at}: motorNumber")),
+                time_constant_up=_positive(plugin, "timeConstantUp", at, optional=True),
+                time_constant_down=_positive(plugin, "timeConstantDown", at, optional=True),
             )
         )
+    _check_motor_lag(rotors, where)
     return sorted(rotors, key=lambda rotor: rotor.number)
 
 
-def _positive(plugin: ET.Element, tag: str, at: str) -> float:
+def _check_motor_lag(rotors: list[RotorSpec], where: str) -> None:
+    """Motor lag is a property of the vehicle: every rotor block declares its time
+    constants or none does (a lag on some rotors only is a forgotten line, not a model)."""
+    for tag, attribute in (("timeConstantUp", "time_constant_up"), ("timeConstantDown", "time_constant_down")):
+        declared = [rotor.link for rotor in rotors if getattr(rotor, attribute) is not None]
+        if declared and len(declared) != len(rotors):
+            missing = next(rotor.link for rotor in rotors if getattr(rotor, attribute) is None)
+            raise ModelError(f"{where}: rotor '{declared[0]}' declares <{tag}> but rotor '{missing}' does not "
+                             f"({len(declared)} of {len(rotors)} rotors): declare it in every rotor block or in none")
+    if rotors and rotors[0].time_constant_down is not None and rotors[0].time_constant_up is None:
+        raise ModelError(f"{where}: rotor '{rotors[0].link}' declares <timeConstantDown> without <timeConstantUp>")
+
+
+BODY_DRAG_TAG = "linearDragCoefficients"
+"""The element that makes a ``<gazebo><plugin>`` a body-drag block: three numbers, the
+linear drag D (N s/m) along the base link's x, y, z axes; the plant adds ``-D v_B``."""
+
+
+def _read_body_drag(root: ET.Element, where: str, summary: UrdfSummary) -> tuple[float, float, float] | None:
+    # The package's own block (no Gazebo plugin models linear body drag): read from the
+    # XML tree for the same reason as the rotor blocks.
+    blocks = [plugin for plugin in root.iter("plugin") if plugin.find(BODY_DRAG_TAG) is not None]
+    if not blocks:
+        return None
+    at = f"{where}: body drag plugin '{blocks[0].get('name', '?')}'"
+    if len(blocks) > 1:
+        raise ModelError(f"{at}: {len(blocks)} plugins declare <{BODY_DRAG_TAG}>; the body has one drag")
+    link = (blocks[0].findtext("linkName") or "").strip()
+    if link != summary.root_link:
+        raise ModelError(f"{at}: linkName '{link}' is not the base link '{summary.root_link}' (drag acts on the body)")
+    text = blocks[0].findtext(BODY_DRAG_TAG) or ""
+    parts = text.split()
+    if len(parts) != 3:
+        raise ModelError(f"{at}: {BODY_DRAG_TAG} '{text.strip()}' needs three numbers (N s/m along x, y, z of the body)")
+    drag = tuple(_float(part, f"{at}: {BODY_DRAG_TAG}") for part in parts)
+    negative = [value for value in drag if value < 0.0]
+    if negative:
+        raise ModelError(f"{at}: {BODY_DRAG_TAG} {negative[0]:g} is negative (a drag takes energy out)")
+    return drag
+
+
+def _positive(plugin: ET.Element, tag: str, at: str, optional: bool = False) -> float | None:
     text = plugin.findtext(tag)
     if text is None:
+        if optional:
+            return None
         raise ModelError(f"{at}: no <{tag}>")
     value = _float(text, f"{at}: {tag}")
     if value <= 0.0:

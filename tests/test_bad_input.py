@@ -291,6 +291,8 @@ ROBOT_CASES = [
      ("references.arm.elbow", "unknown joint 'elbow'", "arm_joint_1, arm_joint_2")),
     ("joint-index-out-of-range", {"references": {"position": _POSITION, "arm": {"5": {"type": "constant", "values": [0.1]}}}},
      ("references.arm.5", "joint index 5 is out of range", "2 arm joints")),
+    ("time-constants-per-rotor-3-for-4", {"plant": {"motor_time_constant": [0.02, 0.02, 0.02]}},
+     ("plant.motor_time_constant has 3 entries", "has 4 rotors")),
     ("joint-gains-3-for-2", {"gains": {"joint": {"Kp": [1.0, 2.0, 3.0]}}}, ("gains.joint.Kp has 3 entries", "2 arm joints")),
     ("initial-q-arm-3-for-2", {"initial.q_arm": [0.0, 0.0, 0.0]}, ("q_arm has 3 entries", "2 arm joints")),
 ]
@@ -544,3 +546,48 @@ def test_a_bad_urdf_is_one_line(text, needle, tmp_path, capsys):
     _run(["check", path], capsys, "check", str(path), needle)
     scenario = _scenario_file(tmp_path, {"robot": str(path)})
     _run(["simulate", scenario, "--no-plots", "--out", tmp_path / "out"], capsys, "simulate", needle)
+
+
+def _shipped_with(up=None, down=None, drag=None) -> str:
+    """The shipped URDF with rotor time constants (a value for every rotor, or a list) and a drag block."""
+    from aerialmanip.model import shipped_urdf
+
+    text = shipped_urdf().read_text()
+    for i in range(4):
+        lag = ""
+        for tag, values in (("timeConstantUp", up), ("timeConstantDown", down)):
+            value = values[i] if isinstance(values, list) else values
+            lag += "" if value is None else f"<{tag}>{value}</{tag}>"
+        text = text.replace(f"<motorNumber>{i}</motorNumber>", f"{lag}<motorNumber>{i}</motorNumber>")
+    return text.replace("</robot>", (drag or "") + "</robot>")
+
+
+def _drag_block(values="0.3 0.3 0.5", link="base_link", name="body_drag") -> str:
+    return (f'<gazebo><plugin name="{name}" filename="aerialmanip_body_drag"><linkName>{link}</linkName>'
+            f'<linearDragCoefficients>{values}</linearDragCoefficients></plugin></gazebo>')
+
+
+@pytest.mark.parametrize("text, needles", [
+    (_shipped_with(up=-0.02), ("rotor plugin 'rotor_0_model'", "timeConstantUp -0.02 is not positive")),
+    (_shipped_with(up=0), ("rotor plugin 'rotor_0_model'", "timeConstantUp 0 is not positive")),
+    (_shipped_with(up="nan"), ("rotor plugin 'rotor_0_model'", "timeConstantUp", "'nan' is not finite")),
+    (_shipped_with(up="fast"), ("rotor plugin 'rotor_0_model'", "timeConstantUp", "'fast' is not a number")),
+    (_shipped_with(up=0.02, down=[0.04, 0.04, "inf", 0.04]), ("rotor plugin 'rotor_2_model'", "timeConstantDown", "'inf'")),
+    (_shipped_with(up=[0.02, None, 0.02, 0.02]), ("rotor 'rotor_0' declares <timeConstantUp>", "rotor 'rotor_1' does not",
+                                                   "3 of 4")),
+    (_shipped_with(up=0.02, down=[0.04, 0.04, 0.04, None]), ("<timeConstantDown>", "rotor 'rotor_3' does not")),
+    (_shipped_with(down=0.04), ("rotor 'rotor_0' declares <timeConstantDown> without <timeConstantUp>",)),
+    (_shipped_with(drag=_drag_block("0.3 -0.3 0.5")), ("body drag plugin 'body_drag'", "linearDragCoefficients -0.3 is negative")),
+    (_shipped_with(drag=_drag_block("0.3 0.3")), ("body drag plugin 'body_drag'", "'0.3 0.3' needs three numbers")),
+    (_shipped_with(drag=_drag_block("0.3 inf 0.5")), ("body drag plugin 'body_drag'", "'inf' is not finite")),
+    (_shipped_with(drag=_drag_block(link="rotor_0")), ("linkName 'rotor_0' is not the base link 'base_link'",)),
+    (_shipped_with(drag=_drag_block() + _drag_block(name="second")), ("2 plugins declare <linearDragCoefficients>",)),
+], ids=["up-negative", "up-zero", "up-nan", "up-text", "down-inf", "up-on-3-of-4", "down-on-3-of-4", "down-without-up",
+        "drag-negative", "drag-two-numbers", "drag-inf", "drag-on-a-rotor", "drag-twice"])
+def test_bad_plant_effects_in_the_urdf_are_one_line(text, needles, tmp_path, capsys):
+    path = tmp_path / "lagged.urdf"
+    path.write_text(text)
+    _run(["check", path], capsys, "check", f"{path}: ", *needles)
+    scenario = _scenario_file(tmp_path, {"robot": str(path)})
+    _run(["simulate", scenario, "--no-plots", "--out", tmp_path / "out"], capsys, "simulate", str(path), *needles)
+    assert not (tmp_path / "out").exists()

@@ -4,7 +4,6 @@ stack and the plant; off by default."""
 from __future__ import annotations
 
 import math
-import shutil
 
 import numpy as np
 import pytest
@@ -111,29 +110,83 @@ def test_a_vehicle_flies_with_motor_lag_and_the_observers_absorb_it(robot):
     assert np.max(np.linalg.norm(result.q[:, :3] - result.p_ref_W, axis=1)) < 0.02
 
 
-def test_time_constants_come_from_the_urdf_rotor_blocks(tmp_path, robot):
-    text = shipped_urdf().read_text().replace(
-        "<motorNumber>", "<timeConstantUp>0.02</timeConstantUp><timeConstantDown>0.04</timeConstantDown><motorNumber>")
-    urdf = tmp_path / "lagged.urdf"
-    urdf.write_text(text)
-    for mesh_dir in ("meshes",):
-        if (shipped_urdf().parent / mesh_dir).exists():
-            shutil.copytree(shipped_urdf().parent / mesh_dir, tmp_path / mesh_dir)
-    simulator = Simulator(load_scenario("arm-sweep").replace(robot=str(urdf), duration=0.1))
-    effects = simulator.plant_effects
+UP, DOWN, DRAG = (0.02, 0.025, 0.03, 0.035), (0.04, 0.045, 0.05, 0.055), (0.3, 0.4, 0.5)
+
+
+def _urdf_with(tmp_path, up=UP, down=DOWN, drag=DRAG, name="declared.urdf"):
+    """The shipped URDF with per-rotor time constants and a body-drag block added (None: left out)."""
+    text = shipped_urdf().read_text()
+    for i in range(4):
+        lag = "" if up is None else f"<timeConstantUp>{up[i]}</timeConstantUp>"
+        lag += "" if down is None else f"<timeConstantDown>{down[i]}</timeConstantDown>"
+        text = text.replace(f"<motorNumber>{i}</motorNumber>", f"{lag}<motorNumber>{i}</motorNumber>")
+    if drag is not None:
+        block = ('<gazebo><plugin name="body_drag" filename="aerialmanip_body_drag"><linkName>base_link</linkName>'
+                 f'<linearDragCoefficients>{" ".join(map(str, drag))}</linearDragCoefficients></plugin></gazebo>')
+        text = text.replace("</robot>", block + "</robot>")
+    path = tmp_path / name
+    path.write_text(text)
+    return path
+
+
+def test_time_constants_and_drag_come_from_the_urdf(tmp_path):
+    effects = Simulator(load_scenario("arm-sweep").replace(robot=str(_urdf_with(tmp_path)), duration=0.1)).plant_effects
     assert effects.motors
-    np.testing.assert_array_equal(effects.time_up, 0.02)
-    np.testing.assert_array_equal(effects.time_down, 0.04)
-    # the scenario's value takes precedence
-    override = Simulator(load_scenario("arm-sweep").replace(robot=str(urdf), plant={"motor_time_constant": 0.05}))
-    np.testing.assert_array_equal(override.plant_effects.time_up, 0.05)
+    np.testing.assert_array_equal(effects.time_up, UP)
+    np.testing.assert_array_equal(effects.time_down, DOWN)
+    np.testing.assert_array_equal(effects.drag_B, DRAG)
 
 
-def test_a_bad_urdf_time_constant_is_refused(tmp_path):
-    urdf = tmp_path / "bad.urdf"
-    urdf.write_text(shipped_urdf().read_text().replace("<motorNumber>", "<timeConstantUp>-1</timeConstantUp><motorNumber>"))
-    with pytest.raises(ConfigError, match="<timeConstantUp> '-1' is not a positive time"):
-        Simulator(load_scenario("arm-sweep").replace(robot=str(urdf)))
+def test_a_urdf_with_lag_and_drag_flies_like_the_same_plant_table(tmp_path, robot):
+    base = load_scenario("arm-sweep").replace(duration=1.0)
+    declared = Simulator(base.replace(robot=str(_urdf_with(tmp_path)))).run()
+    table = Simulator(base.replace(plant={"motor_time_constant": list(UP), "motor_time_constant_down": list(DOWN),
+                                          "drag_B": list(DRAG)}), robot=robot).run()
+    assert declared.status.value == table.status.value == "completed"
+    # The same numbers through either declaration; leaving the lag and drag out moves v by far more.
+    np.testing.assert_allclose(declared.q, table.q, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(declared.v, table.v, rtol=0.0, atol=1e-12)
+    ideal = Simulator(base, robot=robot).run()
+    assert np.max(np.abs(ideal.v - table.v)) > 1e-4
+
+
+@pytest.mark.parametrize("plant, up, down, drag", [
+    (None, UP, DOWN, DRAG),                                               # the URDF's values
+    ({"motor_time_constant": 0.05}, [0.05] * 4, [0.05] * 4, DRAG),        # the table's lag, the same both ways
+    ({"motor_time_constant_down": 0.07}, UP, [0.07] * 4, DRAG),           # only the slowing-down constant
+    ({"motor_time_constant": 0.05, "motor_time_constant_down": 0.06}, [0.05] * 4, [0.06] * 4, DRAG),
+    ({"drag_B": [0.1, 0.1, 0.2]}, UP, DOWN, (0.1, 0.1, 0.2)),              # the table's drag, the URDF's lag
+    ({"drag_B": [0.0, 0.0, 0.0]}, UP, DOWN, None),                         # zero drag turns the URDF's off
+], ids=["urdf", "table-up", "table-down-only", "table-both", "table-drag", "table-drag-off"])
+def test_the_plant_table_overrides_the_urdf_field_by_field(plant, up, down, drag, tmp_path):
+    scenario = load_scenario("arm-sweep").replace(robot=str(_urdf_with(tmp_path)), plant=plant, duration=0.1)
+    effects = Simulator(scenario).plant_effects
+    np.testing.assert_array_equal(effects.time_up, up)
+    np.testing.assert_array_equal(effects.time_down, down)
+    if drag is None:
+        assert effects.drag_B is None
+    else:
+        np.testing.assert_array_equal(effects.drag_B, drag)
+
+
+def test_a_urdf_lag_without_timeconstantdown_is_the_same_both_ways(tmp_path):
+    urdf = _urdf_with(tmp_path, down=None, drag=None)
+    effects = Simulator(load_scenario("arm-sweep").replace(robot=str(urdf), duration=0.1)).plant_effects
+    np.testing.assert_array_equal(effects.time_down, UP)
+    assert effects.drag_B is None
+
+
+def test_a_down_constant_alone_needs_a_lag_to_slow(robot):
+    with pytest.raises(ConfigError, match="plant.motor_time_constant_down needs a speed-up time constant"):
+        Simulator(load_scenario("arm-sweep").replace(plant={"motor_time_constant_down": 0.05}), robot=robot)
+
+
+def test_a_rotor_layout_that_replaces_the_urdf_rotors_flies_them_ideal(tmp_path):
+    layout = {"type": "x", "arm_length": 0.25, "max_thrust": 13.5, "moment_coefficient": 0.016, "replace_urdf": True}
+    scenario = load_scenario("arm-sweep").replace(robot=str(_urdf_with(tmp_path)), rotor_layout=layout, duration=0.1)
+    effects = Simulator(scenario).plant_effects
+    assert not effects.motors  # the time constants belong to the URDF's rotors
+    np.testing.assert_array_equal(effects.drag_B, DRAG)  # the drag to the body
 
 
 @pytest.mark.parametrize("plant, message", [
@@ -151,7 +204,8 @@ def test_a_bad_plant_table_is_refused(plant, message):
 
 
 def test_time_constants_sized_differently_from_the_rotors_are_refused(robot):
-    with pytest.raises(ConfigError, match="plant.motor_time_constant has 3 entries, the vehicle has 4 rotors"):
+    match = "plant.motor_time_constant has 3 entries, robot 'aerial_manipulator' from .*aerial_manipulator.urdf has 4 rotors"
+    with pytest.raises(ConfigError, match=match):
         Simulator(load_scenario("arm-sweep").replace(plant={"motor_time_constant": [0.02, 0.02, 0.02]}), robot=robot)
 
 
@@ -159,3 +213,15 @@ def test_motor_dynamics_need_rotors(borinot):
     with pytest.raises(ConfigError, match="motor dynamics need rotors"):
         Simulator(load_scenario("arm-sweep").replace(robot="borinot", rotor_layout=None, plant={"motor_time_constant": 0.02}),
                   robot=borinot)
+
+
+def test_info_shows_what_the_urdf_declares(tmp_path, robot):
+    from aerialmanip.cli import describe
+    from aerialmanip.robot import load
+
+    declared = describe(load(str(_urdf_with(tmp_path))))
+    assert [r["time_constant_up"] for r in declared["rotors"]] == list(UP)
+    assert [r["time_constant_down"] for r in declared["rotors"]] == list(DOWN)
+    assert declared["drag_B"] == list(DRAG)
+    shipped = describe(robot)  # the shipped vehicle declares neither: today's numbers stand
+    assert shipped["drag_B"] is None and all(r["time_constant_up"] is None for r in shipped["rotors"])

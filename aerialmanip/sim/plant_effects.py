@@ -19,22 +19,43 @@ Linear body drag
     ``f_drag_B = -D v_B`` at the base origin, D = diag(drag_B) in N s/m (body axes),
     relative to still air.
 
-Declared in a scenario's ``plant`` table::
+Declared in the URDF (the vehicle's own values)::
+
+    <gazebo>
+      <plugin name="rotor_0_model" filename="librotors_gazebo_motor_model.so">
+        ...                                   (the rotor block: motorConstant, ...)
+        <timeConstantUp>0.0125</timeConstantUp>      <!-- s, in every rotor block or none -->
+        <timeConstantDown>0.025</timeConstantDown>   <!-- s, optional: default timeConstantUp -->
+      </plugin>
+    </gazebo>
+    <gazebo>
+      <plugin name="body_drag" filename="aerialmanip_body_drag">
+        <linkName>base_link</linkName>                          <!-- the root link -->
+        <linearDragCoefficients>0.3 0.3 0.5</linearDragCoefficients>  <!-- N s/m -->
+      </plugin>
+    </gazebo>
+
+(checked by :mod:`aerialmanip.validation` with the rest of the file), or in a
+scenario's ``plant`` table::
 
     [plant]
     motor_time_constant = 0.03        # s: every rotor, or a list with one per rotor
     motor_time_constant_down = 0.05   # s, optional (default: motor_time_constant)
     drag_B = [0.3, 0.3, 0.5]          # N s/m, optional
 
-or, for the time constants, in the URDF's rotor blocks (``<timeConstantUp>``,
-``<timeConstantDown>`` inside each RotorS motor-model ``<plugin>``); the scenario's
-values take precedence.  Without either, the plant receives the stack's wrench as it is.
+The table overrides the URDF field by field (:func:`effect_values`): its
+``motor_time_constant`` replaces the rotors' timeConstantUp and, unless the table also
+gives ``motor_time_constant_down``, their timeConstantDown (the table's lag is the
+same both ways); its ``motor_time_constant_down`` alone replaces timeConstantDown
+only; its ``drag_B`` replaces the body drag (``[0, 0, 0]`` turns it off).  The URDF's
+time constants belong to its rotors: a ``rotor_layout`` that replaces them flies ideal
+rotors unless the table gives a lag.  Without either, the plant receives the stack's
+wrench as it is.
 """
 
 from __future__ import annotations
 
 import math
-import xml.etree.ElementTree as ET
 
 import numpy as np
 
@@ -84,41 +105,32 @@ def _positive_numbers(where: str, value) -> list[float]:
     return list(numbers)
 
 
-def urdf_time_constants(urdf_path, rotors) -> tuple[list | None, list | None]:
-    """``(up, down)`` time constants (s) per rotor from the URDF's RotorS motor-model
-    blocks, or None where the blocks declare none.
+def effect_values(plant: dict | None, rotors, urdf_rotors, urdf_drag_B) -> tuple:
+    """``(time_up, time_down, drag_B)`` the plant flies: the scenario's ``plant`` table
+    over the URDF's declarations (module doc), each None where neither gives one.
 
-    Read here, not by :mod:`aerialmanip.validation` (nor yourdfpy, which ignores
-    ``<gazebo>``), because only the plant uses them; the file has passed validation.
-    """
-    try:
-        root = ET.parse(urdf_path).getroot()
-    except (OSError, ET.ParseError):
-        return None, None
-    by_link = {}
-    for plugin in root.iter("plugin"):
-        if plugin.find("motorConstant") is None:
-            continue
-        link = (plugin.findtext("linkName") or "").strip()
-        by_link[link] = tuple(_urdf_time(plugin, tag, urdf_path) for tag in ("timeConstantUp", "timeConstantDown"))
-    ups = [by_link.get(rotor.name, (None, None))[0] for rotor in rotors]
-    downs = [by_link.get(rotor.name, (None, None))[1] for rotor in rotors]
-    up = ups if ups and all(x is not None for x in ups) else None
-    down = downs if downs and all(x is not None for x in downs) else None
-    return up, down
+    rotors : the rotors flown; urdf_rotors : the URDF's (its time constants apply only
+    when they are the ones flown); urdf_drag_B : the URDF's body drag or None."""
+    plant = plant or {}
+    declared = bool(rotors) and _same_rotors(rotors, urdf_rotors)
+    urdf_up = [r.time_constant_up for r in rotors] if declared and rotors[0].time_constant_up is not None else None
+    urdf_down = [r.time_constant_down or r.time_constant_up for r in rotors] if urdf_up is not None else None
+    up = plant.get("motor_time_constant", urdf_up)
+    if "motor_time_constant_down" in plant:
+        down = plant["motor_time_constant_down"]
+        if up is None:
+            raise ConfigError("plant.motor_time_constant_down needs a speed-up time constant: plant.motor_time_constant "
+                              "or the URDF rotor blocks' <timeConstantUp>")
+    else:
+        down = up if "motor_time_constant" in plant else urdf_down
+    drag = plant.get("drag_B", urdf_drag_B)
+    return up, down, drag
 
 
-def _urdf_time(plugin, tag: str, urdf_path):
-    text = plugin.findtext(tag)
-    if text is None:
-        return None
-    try:
-        value = float(text)
-    except ValueError:
-        value = math.nan
-    if not (math.isfinite(value) and value > 0.0):
-        raise ConfigError(f"{urdf_path}: rotor plugin '{plugin.get('name', '?')}': <{tag}> {text.strip()!r} is not a positive time (s)")
-    return value
+def _same_rotors(a, b) -> bool:
+    # Identity: plant_rotors hands over the URDF's own Rotor objects (comparing fields
+    # would compare numpy arrays).
+    return len(a) == len(b) and all(x is y for x, y in zip(a, b))
 
 
 class PlantEffects:
@@ -128,15 +140,16 @@ class PlantEffects:
     time_up, time_down : (n,) s, or None for ideal rotors.  drag_B : (3,) N s/m or None.
     """
 
-    def __init__(self, rotors, time_up=None, time_down=None, drag_B=None):
+    def __init__(self, rotors, time_up=None, time_down=None, drag_B=None, vehicle: str = "the vehicle"):
+        """vehicle : how errors name what flies the rotors (e.g. a robot's label)."""
         self.rotors = tuple(rotors)
         self.motors = time_up is not None
         n = len(self.rotors)
         if self.motors:
             if n == 0:
                 raise ConfigError("plant: motor dynamics need rotors (the URDF's rotor blocks or a rotor_layout)")
-            self.time_up = _per_rotor(time_up, n, "motor_time_constant")
-            self.time_down = _per_rotor(time_down if time_down is not None else time_up, n, "motor_time_constant_down")
+            self.time_up = _per_rotor(time_up, n, "motor_time_constant", vehicle)
+            self.time_down = _per_rotor(time_down if time_down is not None else time_up, n, "motor_time_constant_down", vehicle)
             self.k_f = np.array([r.thrust_coefficient for r in self.rotors])
             self.w_max = np.array([r.max_rotor_speed for r in self.rotors])
             self.wrench_matrix = rotor_wrench_matrix(self.rotors)  # per unit thrust, moment = coefficient x thrust
@@ -150,17 +163,14 @@ class PlantEffects:
 
         n_commands : the number of rotor thrusts the stack commands (must match ``rotors``
         when motors are simulated)."""
-        plant = scenario.plant or {}
-        up, down = plant.get("motor_time_constant"), plant.get("motor_time_constant_down")
-        if up is None and rotors and robot.rotors and tuple(rotors) == tuple(robot.rotors):
-            up_urdf, down_urdf = urdf_time_constants(robot.urdf_path, rotors)
-            up, down = up_urdf, down if down is not None else down_urdf
-        drag = plant.get("drag_B")
-        if up is None and drag is None:
+        up, down, drag = effect_values(scenario.plant, rotors, robot.rotors, getattr(robot, "drag_B", None))
+        if up is None and (drag is None or not np.any(drag)):
             return None
+        flown_from_urdf = _same_rotors(rotors, robot.rotors)
+        vehicle = robot.label if flown_from_urdf else f"{robot.label} with the scenario's rotor_layout"
         if up is not None and n_commands is not None and n_commands != len(rotors):
-            raise ConfigError(f"plant: the stack commands {n_commands} rotors, the vehicle has {len(rotors)}")
-        return cls(rotors, up, down, drag)
+            raise ConfigError(f"plant: the stack commands {n_commands} rotors, {vehicle} has {len(rotors)}")
+        return cls(rotors, up, down, drag, vehicle=vehicle)
 
     @property
     def last_tau(self) -> np.ndarray | None:
@@ -195,10 +205,10 @@ class PlantEffects:
         return out
 
 
-def _per_rotor(values, n: int, name: str) -> np.ndarray:
+def _per_rotor(values, n: int, name: str, vehicle: str) -> np.ndarray:
     array = np.asarray(values, dtype=float).reshape(-1)
     if array.size == 1:
         array = np.full(n, array[0])
     if array.size != n:
-        raise ConfigError(f"plant.{name} has {array.size} entries, the vehicle has {n} rotors")
+        raise ConfigError(f"plant.{name} has {array.size} entries, {vehicle} has {n} rotors")
     return array
