@@ -80,22 +80,31 @@ def validate_urdf(path: str | os.PathLike) -> UrdfSummary:
     where = str(path)
     summary = UrdfSummary(path=path, robot_name=root.get("name", ""), root_link="")
     _read_links(root, where, summary)
-    _read_joints(root, where, summary)
-    _take_from_yourdfpy(_yourdfpy_reading(text, where), where, summary)
+    _check_joint_text(root, where)
+    reading = _yourdfpy_reading(text, where)
+    _take_from_yourdfpy(reading, where, summary)
+    _check_joints(reading["joints"], where, summary)
     summary.root_link = _find_single_root(where, summary)
     summary.rotors = _read_rotors(root, where, summary)
     summary.drag_B = _read_body_drag(root, where, summary)
     return summary
 
 
+READING_FORMAT = b"reading 2"
+"""Version of what the cache holds per file: bumped when the reading gains fields (2:
+joints as a list with axis and limits), so that an older entry is never misread."""
+
+
 def _yourdfpy_reading(text: bytes, where: str) -> dict:
     """What the package takes from yourdfpy's model of the file: link names, masses,
-    joints (type, parent, child) and mesh file names.
+    joints (name, type, parent, child, axis, limits, in the file's order) and mesh file
+    names.
 
     Importing yourdfpy costs about 0.5 s (it imports trimesh), more than a short
     simulation: a successful reading is kept in the user's cache
-    (:mod:`aerialmanip.cache`, ``urdf/``), keyed by the file's bytes and yourdfpy's
-    version, so a URDF is read through yourdfpy once.  Failures are never cached.
+    (:mod:`aerialmanip.cache`, ``urdf/``), keyed by the file's bytes, yourdfpy's
+    version and :data:`READING_FORMAT`, so a URDF is read through yourdfpy once.
+    Failures are never cached.
     """
     import hashlib
     import json
@@ -104,7 +113,7 @@ def _yourdfpy_reading(text: bytes, where: str) -> dict:
     from . import cache
 
     folder = cache.folder("urdf")
-    key = hashlib.sha256(text + b"\0yourdfpy " + version("yourdfpy").encode()).hexdigest()
+    key = hashlib.sha256(text + b"\0yourdfpy " + version("yourdfpy").encode() + b"\0" + READING_FORMAT).hexdigest()
     stored = None if folder is None else folder / f"{key}.json"
     if stored is not None and stored.is_file():
         try:
@@ -115,7 +124,7 @@ def _yourdfpy_reading(text: bytes, where: str) -> dict:
     reading = {
         "links": [link.name for link in robot.links],
         "masses": {link.name: float(link.inertial.mass) if link.inertial is not None else 0.0 for link in robot.links},
-        "joints": {joint.name: [joint.type, joint.parent, joint.child] for joint in robot.joints},
+        "joints": [_joint_reading(joint) for joint in robot.joints],
         "meshes": [visual.geometry.mesh.filename for link in robot.links for visual in link.visuals
                    if visual.geometry is not None and visual.geometry.mesh is not None],
     }
@@ -125,6 +134,16 @@ def _yourdfpy_reading(text: bytes, where: str) -> dict:
         except OSError:
             pass  # nothing lost: the next run reads the file through yourdfpy again
     return reading
+
+
+def _joint_reading(joint) -> dict:
+    """A yourdfpy joint as plain data (JSON for the cache)."""
+    limit = joint.limit
+    return {
+        "name": joint.name, "type": joint.type, "parent": joint.parent, "child": joint.child,
+        "axis": None if joint.axis is None else [float(x) for x in joint.axis],
+        "limit": None if limit is None else {key: getattr(limit, key) for key in ("effort", "velocity", "lower", "upper")},
+    }
 
 
 def _yourdfpy_robot(text: bytes, where: str):
@@ -149,16 +168,16 @@ def _yourdfpy_robot(text: bytes, where: str):
 def _take_from_yourdfpy(reading: dict, where: str, summary: UrdfSummary) -> None:
     """Links, masses, joints and meshes from yourdfpy's model, checked against the raw checks.
 
-    The checks in :func:`_read_links` and :func:`_read_joints` stay on the XML because
-    yourdfpy fills what is missing with defaults (a missing ``ixx`` becomes 1.0, a
-    missing mass value 0.0, a missing limit ``None``): only the text can tell a user
-    which attribute they forgot.  What the rest of the package uses comes from here.
+    The inertial checks in :func:`_read_links` stay on the XML because yourdfpy fills
+    what is missing with defaults (a missing ``ixx`` becomes 1.0, a missing mass value
+    0.0): only the text can tell a user which attribute they forgot.  What the rest of
+    the package uses comes from here.
     """
     names = reading["links"]
     if names != summary.links:
         raise ModelError(f"{where}: yourdfpy reads the links {names}, the XML {summary.links}")
     summary.masses = dict(reading["masses"])
-    summary.joints = {name: tuple(value) for name, value in reading["joints"].items()}
+    summary.joints = {joint["name"]: (joint["type"], joint["parent"], joint["child"]) for joint in reading["joints"]}
     summary.meshes = list(reading["meshes"])
 
 
@@ -290,65 +309,84 @@ def _moments(moments: np.ndarray) -> str:
     return "(" + ", ".join(f"{m:.6g}" for m in moments) + ")"
 
 
-def _read_joints(root: ET.Element, where: str, summary: UrdfSummary) -> None:
-    children_seen: dict[str, str] = {}
+MOVING_JOINT_TYPES = ("revolute", "continuous", "prismatic", "planar")
+"""Joint types with an axis."""
+
+
+def _check_joint_text(root: ET.Element, where: str) -> None:
+    """What only the XML can check about joints, before yourdfpy reads them.
+
+    yourdfpy cannot serve here: its parser indexes ``attrib["name"]`` and
+    ``find("parent").get("link")`` (a joint without a name or a ``<parent>`` raises
+    KeyError or AttributeError, naming no joint), converts every number with
+    ``float`` (a typo fails the whole file, naming no joint; ``nan`` passes) and turns
+    ``origin`` into a matrix (a wrong count of numbers is lost or fails unnamed).  So
+    names, link references and the numbers' text are checked here, naming the joint;
+    everything else about joints is checked on yourdfpy's model (:func:`_check_joints`).
+    """
     for element in root.findall("joint"):
         name = element.get("name")
         if not name:
             raise ModelError(f"{where}: a <joint> has no name")
         at = f"{where}: joint '{name}'"
-        if name in summary.joints:
+        for role in ("parent", "child"):
+            reference = element.find(role)
+            if reference is None or not reference.get("link"):
+                raise ModelError(f"{at}: no <{role} link=...>")
+        _vector(element.find("origin"), "xyz", f"{at}: origin")
+        _vector(element.find("origin"), "rpy", f"{at}: origin")
+        if element.get("type") in MOVING_JOINT_TYPES:
+            _vector(element.find("axis"), "xyz", f"{at}: axis")
+        for tag in ("limit", "dynamics", "calibration", "safety_controller"):
+            detail = element.find(tag)
+            for key, text in ({} if detail is None else detail.attrib).items():
+                _float(text, f"{at}: <{tag}> {key}")
+
+
+def _check_joints(joints: list[dict], where: str, summary: UrdfSummary) -> None:
+    """Names, types, parent and child links, axes and limits, on yourdfpy's joints.
+
+    yourdfpy keeps a missing ``<limit>`` as None and a missing effort or velocity as
+    None (it does not refuse them), and a missing axis as (1, 0, 0), the URDF default:
+    the checks below see exactly what is missing.
+    """
+    links = set(summary.links)
+    seen: set[str] = set()
+    children_seen: dict[str, str] = {}
+    for joint in joints:
+        name, joint_type, parent, child = joint["name"], joint["type"], joint["parent"], joint["child"]
+        at = f"{where}: joint '{name}'"
+        if name in seen:
             raise ModelError(f"{at} is defined twice")
-        joint_type = element.get("type")
+        seen.add(name)
         if joint_type not in JOINT_TYPES:
             raise ModelError(f"{at}: type '{joint_type}' is not one of {', '.join(JOINT_TYPES)}")
-        parent = _link_reference(element, "parent", at, summary)
-        child = _link_reference(element, "child", at, summary)
+        for role, link in (("parent", parent), ("child", child)):
+            if link not in links:
+                raise ModelError(f"{at}: {role} link '{link}' does not exist")
         if parent == child:
             raise ModelError(f"{at}: parent and child are the same link '{child}'")
         if child in children_seen:
-            raise ModelError(
-                f"{at}: link '{child}' already has the parent joint '{children_seen[child]}'"
-            )
+            raise ModelError(f"{at}: link '{child}' already has the parent joint '{children_seen[child]}'")
         children_seen[child] = name
-        _check_joint_details(element, joint_type, at)
-        summary.joints[name] = (joint_type, parent, child)
-
-
-def _link_reference(joint: ET.Element, role: str, at: str, summary: UrdfSummary) -> str:
-    element = joint.find(role)
-    link = element.get("link") if element is not None else None
-    if not link:
-        raise ModelError(f"{at}: no <{role} link=...>")
-    if link not in summary.masses:
-        raise ModelError(f"{at}: {role} link '{link}' does not exist")
-    return link
-
-
-def _check_joint_details(joint: ET.Element, joint_type: str, at: str) -> None:
-    _vector(joint.find("origin"), "xyz", f"{at}: origin")
-    _vector(joint.find("origin"), "rpy", f"{at}: origin")
-    if joint_type in ("revolute", "continuous", "prismatic", "planar"):
-        axis = _vector(joint.find("axis"), "xyz", f"{at}: axis", default=(1.0, 0.0, 0.0))
-        if np.linalg.norm(axis) == 0.0:
+        if joint_type in MOVING_JOINT_TYPES and not np.any(joint["axis"]):
             raise ModelError(f"{at}: axis is the zero vector")
-    for tag in ("limit", "dynamics", "calibration", "safety_controller"):
-        element = joint.find(tag)
-        for key, text in ({} if element is None else element.attrib).items():
-            _float(text, f"{at}: <{tag}> {key}")
-    if joint_type in ("revolute", "prismatic"):
-        limit = joint.find("limit")
-        if limit is None:
-            raise ModelError(f"{at}: a {joint_type} joint needs a <limit> (effort, velocity)")
-        for key in ("effort", "velocity"):
-            if limit.get(key) is None:
-                raise ModelError(f"{at}: <limit> has no '{key}'")
-            if _float(limit.get(key), f"{at}: limit {key}") < 0.0:
-                raise ModelError(f"{at}: limit {key} {limit.get(key)} is negative")
-        lower = _float(limit.get("lower", "0"), f"{at}: limit lower")
-        upper = _float(limit.get("upper", "0"), f"{at}: limit upper")
-        if lower > upper:
-            raise ModelError(f"{at}: limit lower {lower:g} is above upper {upper:g}")
+        if joint_type in ("revolute", "prismatic"):
+            _check_limit(joint["limit"], joint_type, at)
+
+
+def _check_limit(limit: dict | None, joint_type: str, at: str) -> None:
+    if limit is None:
+        raise ModelError(f"{at}: a {joint_type} joint needs a <limit> (effort, velocity)")
+    for key in ("effort", "velocity"):
+        if limit[key] is None:
+            raise ModelError(f"{at}: <limit> has no '{key}'")
+        if limit[key] < 0.0:
+            raise ModelError(f"{at}: limit {key} {limit[key]:g} is negative")
+    lower = 0.0 if limit["lower"] is None else limit["lower"]  # URDF's default, as Pinocchio reads it
+    upper = 0.0 if limit["upper"] is None else limit["upper"]
+    if lower > upper:
+        raise ModelError(f"{at}: limit lower {lower:g} is above upper {upper:g}")
 
 
 def _find_single_root(where: str, summary: UrdfSummary) -> str:

@@ -107,3 +107,36 @@ def test_a_urdf_is_read_through_yourdfpy_once_then_from_the_cache(tmp_path):
     for entry in (tmp_path / "cache" / "urdf").iterdir():
         entry.write_text("{damaged")
     assert load()[0] == "True"       # a damaged entry is not trusted
+
+
+def test_the_joint_checks_read_yourdfpys_model(tmp_path, monkeypatch):
+    """Types, links, axes and limits are checked on yourdfpy's joints, not on the XML: a
+    model that differs from the text (here: yourdfpy reading no limit) is what is judged."""
+    from aerialmanip import validation
+
+    reading = validation._yourdfpy_reading(shipped_urdf().read_bytes(), "shipped")
+    joints = {joint["name"]: joint for joint in reading["joints"]}
+    assert joints["arm_joint_1"]["axis"] == [0.0, -1.0, 0.0] and joints["arm_joint_1"]["limit"]["effort"] == 1.5
+    changed = {**reading, "joints": [dict(joint, limit=None) if joint["name"] == "arm_joint_1" else joint
+                                     for joint in reading["joints"]]}
+    monkeypatch.setattr(validation, "_yourdfpy_reading", lambda text, where: changed)
+    with pytest.raises(aerialmanip.ModelError, match=r"joint 'arm_joint_1': a revolute joint needs a <limit>"):
+        validate_urdf(shipped_urdf())
+
+
+def test_a_cache_entry_of_the_older_format_is_not_read(tmp_path, monkeypatch):
+    """The cache key carries the reading's format: an entry written before joints carried
+    their axes and limits (format 1: joints as a name -> [type, parent, child] table) is ignored."""
+    import hashlib
+    import json
+    from importlib.metadata import version
+
+    monkeypatch.setenv("AERIALMANIP_CACHE_DIR", str(tmp_path / "cache"))
+    text = shipped_urdf().read_bytes()
+    old_key = hashlib.sha256(text + b"\0yourdfpy " + version("yourdfpy").encode()).hexdigest()
+    folder = tmp_path / "cache" / "urdf"
+    folder.mkdir(parents=True)
+    (folder / f"{old_key}.json").write_text(json.dumps({"links": [], "masses": {}, "joints": {}, "meshes": []}))
+    summary = validate_urdf(shipped_urdf())  # would fail ("yourdfpy reads the links []") if the old entry were read
+    assert summary.joints["arm_joint_1"] == ("revolute", "base_link", "link_1")
+    assert len(list(folder.iterdir())) == 2  # the new format's entry beside the old
