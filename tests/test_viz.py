@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import base64
+import io
 import json
 import math
 import re
@@ -439,3 +440,82 @@ def test_play_main_serves_until_ctrl_c(flight_file, stop, inherited):
         again.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         again.bind(("127.0.0.1", port))
         again.listen()
+
+
+def _catches_sigterm(pid: int) -> bool:
+    """Whether the process has a SIGTERM handler (play_main installs its SIGINT and
+    SIGTERM handlers together, first thing): read from /proc/PID/status's SigCgt mask."""
+    with open(f"/proc/{pid}/status") as status:
+        for line in status:
+            if line.startswith("SigCgt:"):
+                return bool(int(line.split()[1], 16) & (1 << (signal.SIGTERM - 1)))
+    return False
+
+
+def _play_process(flight_file, port: int, inherited: str) -> subprocess.Popen:
+    code = f"import sys; from aerialmanip.viz import play_main; sys.exit(play_main({str(flight_file)!r}, port={port}))"
+    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               preexec_fn=_ignore_sigint if inherited == "ignored" else None)
+    deadline = time.monotonic() + 30
+    while not _catches_sigterm(process.pid):
+        assert process.poll() is None and time.monotonic() < deadline, process.communicate()
+        time.sleep(0.002)
+    return process
+
+
+def _stops_cleanly(process: subprocess.Popen, stop, port: int) -> None:
+    try:
+        process.send_signal(stop)
+        out, err = process.communicate(timeout=15)
+    finally:
+        if process.poll() is None:
+            process.kill()
+            process.communicate()
+    assert process.returncode == 0, err
+    assert "Traceback" not in err and "aerialmanip play: stopped" in err, err
+    with socket.socket() as again:  # nothing serves on after it
+        again.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        again.bind(("127.0.0.1", port))
+        again.listen()
+
+
+@pytest.mark.skipif(not Path("/proc/self/status").exists(), reason="reads the signal mask from /proc")
+@pytest.mark.parametrize("stop, inherited", [(signal.SIGINT, "ignored"), (signal.SIGTERM, "default")])
+@pytest.mark.parametrize("delay", [0.0, 0.15, 0.3, 0.5, 0.8])
+def test_play_main_stops_on_a_signal_at_any_moment_of_its_start(flight_file, stop, inherited, delay):
+    """Issue 11's Ctrl-C hang: a signal while the viewer started (from play_main's first
+    line, through loading, MeshCat's and trimesh's imports, the server's start, up to
+    and past the URL: about 0.7 s here) was lost whenever its KeyboardInterrupt landed
+    in one of trimesh's ``except BaseException`` import guards, and the server then
+    played on forever.  Measured before the fix, the signal 0.5-2.5 s after the process
+    started: 17 of 70 runs hung; this test failed 6 of its 10 cases (0.15-0.5 s).  After: none."""
+    port = _free_port()
+    process = _play_process(flight_file, port, inherited)
+    time.sleep(delay)
+    _stops_cleanly(process, stop, port)
+
+
+def test_play_main_stops_on_ctrl_c_with_a_browser_connected(flight_file):
+    port = _free_port()
+    process = _play_process(flight_file, port, "default")
+    assert f"http://127.0.0.1:{port}/static/" in process.stdout.readline()
+    with socket.create_connection(("127.0.0.1", port), timeout=5) as browser:  # a websocket, as MeshCat's page opens
+        browser.sendall((f"GET / HTTP/1.1\r\nHost: 127.0.0.1:{port}\r\nUpgrade: websocket\r\nConnection: Upgrade\r\n"
+                         "Sec-WebSocket-Key: dGhlIHNhbXBsZSBub25jZQ==\r\nSec-WebSocket-Version: 13\r\n"
+                         f"Origin: http://127.0.0.1:{port}\r\n\r\n").encode())
+        assert browser.recv(12).startswith(b"HTTP/1.1 101")
+        time.sleep(0.5)  # frames flow to the connection
+        _stops_cleanly(process, signal.SIGINT, port)
+
+
+def test_a_swallowed_interrupt_still_stops_the_replay(flight, robot):
+    """The stop request outlives a KeyboardInterrupt that code under the handler swallowed."""
+    from aerialmanip.viz.playback import StopRequest
+
+    stop = StopRequest()
+    try:
+        stop(signal.SIGINT, None)
+    except BaseException:  # as trimesh's import guards do
+        pass
+    with pytest.raises(KeyboardInterrupt):
+        viz.play(flight, robot, port=_free_port(), stop=stop, out=io.StringIO())

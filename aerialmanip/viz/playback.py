@@ -46,18 +46,22 @@ class LiveViewer:
         return self.server.web_url
 
     def play(self, result, speed: float = 1.0, fps: float = FRAME_RATE, loop: bool = True,
-             pause: float = 1.0, clock=time.perf_counter, sleep=time.sleep) -> None:
+             pause: float = 1.0, clock=time.perf_counter, sleep=time.sleep, stop=None) -> None:
         """Replay ``result`` at ``speed`` times real time, about ``fps`` frames per second.
 
         Frames that fall behind the clock are skipped, so playback keeps to time.
         ``loop``: start again after ``pause`` s, until interrupted (KeyboardInterrupt
         propagates); otherwise return after one pass, showing the last frame.
+        ``stop``: a :class:`StopRequest`, checked before every frame (a signal whose
+        KeyboardInterrupt was swallowed still stops the replay).
         """
+        check = stop.check if stop is not None else _never
         flight = _Flight(result, self.robot, speed, fps)
         flight.prepare(self.scene)
         while True:
             start = clock()
             for k, (i, playback_time) in enumerate(zip(flight.indices, flight.times)):
+                check()
                 due = start + playback_time
                 late = clock() - due
                 last = k == len(flight.indices) - 1
@@ -68,6 +72,7 @@ class LiveViewer:
                 self.scene.display(flight.q[i], flight.wrench(i))
             if not loop:
                 return
+            check()
             sleep(pause)
 
     def close(self) -> None:
@@ -85,18 +90,22 @@ class LiveViewer:
 
 
 def play(result, robot=None, *, speed: float = 1.0, port: int | None = None, open_browser: bool = False,
-         loop: bool = True, out=None) -> None:
+         loop: bool = True, out=None, stop=None) -> None:
     """Serve MeshCat on 127.0.0.1, print its URL, and replay ``result`` until Ctrl-C.
 
     ``robot`` defaults to the one recorded in the result (:func:`robot_for_result`).
     KeyboardInterrupt propagates after the server is closed; bad input raises
-    :class:`AerialManipError`.
+    :class:`AerialManipError`.  ``stop``: a :class:`StopRequest` (play_main's), checked
+    before the server starts, once it serves and at every frame.
     """
+    check = stop.check if stop is not None else _never
     out = sys.stdout if out is None else out
     robot = robot_for_result(result) if robot is None else robot
     check_result_fits(result, robot)
     frame_samples(result.t, FRAME_RATE, speed)  # validates speed before the server starts
+    check()
     with LiveViewer(robot, port=port) as viewer:
+        check()  # LiveViewer imports meshcat and trimesh, whose imports swallow KeyboardInterrupt
         duration = float(result.t[-1] - result.t[0])
         print(f"MeshCat viewer at {viewer.url} (127.0.0.1 only): {robot.name}, {duration:.2f} s "
               f"at x{speed:g}{', looping' if loop else ''}; Ctrl-C to stop", file=out, flush=True)
@@ -104,16 +113,46 @@ def play(result, robot=None, *, speed: float = 1.0, port: int | None = None, ope
             import webbrowser
 
             webbrowser.open(viewer.url, new=2)
-        viewer.play(result, speed=speed, loop=loop)
+        viewer.play(result, speed=speed, loop=loop, stop=stop)
 
 
-def _raise_interrupt(signum, frame):
-    raise KeyboardInterrupt
+def _never() -> None:
+    """No stop request: nothing to check."""
+
+
+class StopRequest:
+    """A SIGINT or SIGTERM received: remembered, and raised as KeyboardInterrupt.
+
+    A KeyboardInterrupt raised by a signal handler lands on whatever bytecode the main
+    thread runs, and some code there swallows it: trimesh guards its optional imports
+    with ``except BaseException`` (about 140 of them; pinocchio.visualize and yourdfpy
+    import trimesh while the viewer starts), and an exception raised inside a
+    finalizer the garbage collector runs is only printed.  A signal in such a moment
+    was lost and the server played on forever.  The handler therefore records the
+    signal first and then raises (which still cuts a sleep or a blocking receive
+    short); the replay calls :meth:`check` at known points and raises again there.
+    The handler only assigns an attribute: no lock, which a handler must not take.
+    While it is installed, a KeyboardInterrupt that a finalizer could not raise, and
+    after a signal any finalizer's error, is not printed as "Exception ignored ...
+    Traceback" (:func:`_stop_on_signals`): the request has it.
+    """
+
+    def __init__(self):
+        self.signal: int | None = None
+
+    def __call__(self, signum, frame):
+        self.signal = signum
+        raise KeyboardInterrupt
+
+    def check(self) -> None:
+        """Raise KeyboardInterrupt when a signal was received."""
+        if self.signal is not None:
+            raise KeyboardInterrupt
 
 
 @contextlib.contextmanager
 def _stop_on_signals():
-    """SIGINT and SIGTERM stop the server (KeyboardInterrupt), whatever this process inherited.
+    """SIGINT and SIGTERM stop the server (a :class:`StopRequest`), whatever this process inherited.
 
     Python turns SIGINT into KeyboardInterrupt only when its parent left SIGINT at
     its default: a process started from a background job of a script (``cmd &``
@@ -121,16 +160,23 @@ def _stop_on_signals():
     then ``kill -INT`` (or the test's Ctrl-C) did nothing: the server played on
     forever.  SIGTERM, the polite stop of service managers, killed it without
     closing its sockets.  Both now unwind through the ``with LiveViewer`` block.
+    Yields the request (None outside the main thread, where handlers cannot be set).
     """
     if threading.current_thread() is not threading.main_thread():
-        yield  # signal handlers can only be set from the main thread
+        yield None  # signal handlers can only be set from the main thread
         return
-    previous = {number: signal.signal(number, _raise_interrupt) for number in (signal.SIGINT, signal.SIGTERM)}
+    stop = StopRequest()
+    hook = sys.unraisablehook
+    # Once stopping, a finalizer's error is the interrupt's echo (a ZipFile that np.load
+    # was opening when it struck fails in __del__): no traceback for the user.
+    sys.unraisablehook = lambda report: None if report.exc_type is KeyboardInterrupt or stop.signal else hook(report)
+    previous = {number: signal.signal(number, stop) for number in (signal.SIGINT, signal.SIGTERM)}
     try:
-        yield
+        yield stop
     finally:
         for number, handler in previous.items():
             signal.signal(number, handler)
+        sys.unraisablehook = hook
 
 
 def play_main(result_path, speed: float = 1.0, html=None, port: int | None = None, open_browser: bool = False) -> int:
@@ -145,15 +191,15 @@ def play_main(result_path, speed: float = 1.0, html=None, port: int | None = Non
     from ..sim.result import SimResult
 
     try:
-        result = SimResult.load(result_path)
-        check_result(result, result_path)
-        robot = robot_for_result(result)
-        if html is not None:
-            path = write_flight_html(result, robot, html, speed=speed)
-            print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser, no network needed")
-            return 0
-        with _stop_on_signals():
-            play(result, robot, speed=speed, port=port, open_browser=open_browser)
+        with _stop_on_signals() as stop:  # first: a signal while the result and robot load is not lost
+            result = SimResult.load(result_path)
+            check_result(result, result_path)
+            robot = robot_for_result(result)
+            if html is not None:
+                path = write_flight_html(result, robot, html, speed=speed)
+                print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser, no network needed")
+                return 0
+            play(result, robot, speed=speed, port=port, open_browser=open_browser, stop=stop)
         return 0
     except AerialManipError as error:
         print(f"aerialmanip play: error: {one_line(error)}", file=sys.stderr)

@@ -211,9 +211,17 @@ class MeshcatServer:
         self._bridge = None
         self._error: BaseException | None = None
         self._ready = threading.Event()
+        self._lock = threading.Lock()
+        self._abandoned = False
         self._thread = threading.Thread(target=self._run, name=f"meshcat-server-{self.port}", daemon=True)
         self._thread.start()
-        if not self._ready.wait(30):
+        try:
+            started = self._ready.wait(30)
+        except BaseException:  # Ctrl-C while it starts: it must not serve on, holding the port, after us
+            self._abandon()
+            raise
+        if not started:
+            self._abandon()
             raise AerialManipError("MeshCat's server did not start within 30 s")
         if self._error is not None:
             error, self._error = self._error, None
@@ -248,13 +256,23 @@ class MeshcatServer:
             self._ready.set()
             loop.close()
             return
-        self._bridge = bridge
+        with self._lock:  # against _abandon: either it sees the bridge and stops it, or this thread sees it
+            abandoned = self._abandoned
+            if not abandoned:
+                self._bridge = bridge
         self._ready.set()
         try:
-            bridge.ioloop.start()
+            if not abandoned:
+                bridge.ioloop.start()
         finally:
             bridge.close_sockets()
             bridge.ioloop.close(all_fds=False)
+
+    def _abandon(self) -> None:
+        """Stop the server whether or not it has started (its starter is leaving)."""
+        with self._lock:
+            self._abandoned = True
+        self.close()
 
     def close(self) -> None:
         """Stop serving and release the port (waits up to 5 s)."""
