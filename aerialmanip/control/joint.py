@@ -195,7 +195,7 @@ class JointPDController:
         return u
 
 
-def _expand(name: str, values: tuple, n: int, robot: str) -> np.ndarray:
+def _expand(name: str, values: tuple, n: int, robot: str = "the robot") -> np.ndarray:
     if len(values) == 1:
         return np.full(n, values[0])
     if len(values) != n:
