@@ -129,6 +129,7 @@ def _run_scenarios(args) -> int:
 def _run_simulate(args) -> int:
     from pathlib import Path
 
+    from .cli_input import naming_the_input
     from .runner import run_scenario, scenario_from_arguments
 
     scenario = scenario_from_arguments(
@@ -139,12 +140,8 @@ def _run_simulate(args) -> int:
 
     out = Path(args.out) if args.out else Path("results") / safe_name(scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)
-    try:
+    with naming_the_input(args.scenario, args.gains):  # errors found once the robot is loaded
         outcome = run_scenario(scenario, out, plots=not args.no_plots, html=args.html, progress=progress)
-    except AerialManipError as error:  # found once the robot is loaded: name the file it came from
-        if Path(args.scenario).suffix and not str(error).startswith(args.scenario):
-            raise type(error)(f"{args.scenario}: {error}") from None
-        raise
     if progress is not None:
         progress.close()
     print(format_summary(outcome.summary))
@@ -265,6 +262,7 @@ def describe(robot) -> dict:
         "end_effector_frame": robot.ee_frame_name,
         "frames": [frame.name for frame in robot.model.frames if frame.name != "universe"],
         "rotors": [_rotor_entry(rotor) for rotor in robot.rotors],
+        "drag_B": None if robot.drag_B is None else list(robot.drag_B),
     }
 
 
@@ -291,6 +289,8 @@ def _rotor_entry(rotor) -> dict:
         "spin": "ccw" if rotor.spin > 0 else "cw",
         "max_thrust": rotor.max_thrust,
         "moment_coefficient": rotor.moment_coefficient,
+        "time_constant_up": rotor.time_constant_up,
+        "time_constant_down": rotor.time_constant_down or rotor.time_constant_up,
     }
 
 
@@ -313,9 +313,13 @@ def _format_description(d: dict) -> str:
         lines.append(
             f"  rotor {rotor['name']}: at {_vec(rotor['p_B'])} m, {rotor['spin']}, "
             f"max thrust {rotor['max_thrust']:.4g} N, moment coefficient {rotor['moment_coefficient']:.4g} m"
+            + ("" if rotor["time_constant_up"] is None else
+               f", motor lag {rotor['time_constant_up']:.4g} s up / {rotor['time_constant_down']:.4g} s down")
         )
     if not d["rotors"]:
         lines.append("  rotors: none declared in the URDF")
+    if d["drag_B"] is not None:
+        lines.append(f"  linear body drag: {_vec(d['drag_B'])} N s/m (B)")
     lines.append(f"  frames: {', '.join(d['frames'])}")
     return "\n".join(lines)
 
