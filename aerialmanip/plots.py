@@ -651,15 +651,16 @@ def save_all(result: SimResult, out_dir: str | os.PathLike, robot=None, dpi: int
 
 # -- sweeps ------------------------------------------------------------------------------------------------------
 def _sweep_grid(metrics: list[str]):
+    """A figure with one panel per metric (a list of them, in order; spare panels hidden)."""
     ncols = min(4, len(metrics))
     nrows = -(-len(metrics) // ncols)
     figure = Figure(figsize=(3.2 * ncols, 2.4 * nrows))
-    axes = figure.subplots(nrows, ncols, squeeze=False).flat
-    for ax in list(axes)[len(metrics):]:
+    axes = list(figure.subplots(nrows, ncols, squeeze=False).flat)  # a list: the panels are walked twice
+    for ax in axes[len(metrics):]:
         ax.axis("off")
     # fixed spacing: tight_layout costs seconds on a figure of 30 panels
-    figure.subplots_adjust(hspace=0.7, wspace=0.35, top=1 - 0.6 / (2.4 * nrows), bottom=0.4 / (2.4 * nrows))
-    return figure, axes
+    figure.subplots_adjust(hspace=0.7, wspace=0.35, top=1 - 1.0 / (2.4 * nrows), bottom=0.4 / (2.4 * nrows))
+    return figure, axes[:len(metrics)]
 
 
 def _sweep_panel(ax, title: str, xlabel: str | None = None) -> None:
@@ -675,22 +676,32 @@ def sweep_figures(rows: list[dict], parameters: list[str], metrics: list[str], o
     diverged vehicles in red) and ``sweep_histograms.png``.  rows : one dict per vehicle
     with its ``status``, the parameters and the metrics (numbers)."""
     out_dir = Path(out_dir)
-    colours = ["tab:red" if row.get("status") == "diverged" else "tab:blue" for row in rows]
     written = []
     for parameter in parameters:
-        figure, axes = _sweep_grid(metrics)
-        for ax, metric in zip(axes, metrics):
-            ax.scatter([row[parameter] for row in rows], [row[metric] for row in rows], s=6, c=colours)
-            _sweep_panel(ax, metric, parameter)
-        figure.suptitle(f"{name}: metrics against {parameter} ({len(rows)} vehicles; red: diverged)", fontsize=10)
         slug = "".join(c if c.isalnum() else "_" for c in parameter).strip("_").replace("__", "_")
         written.append(out_dir / f"sweep_vs_{slug}.png")
-        figure.savefig(written[-1], dpi=dpi)
+        sweep_scatter_figure(rows, parameter, metrics, name).savefig(written[-1], dpi=dpi)
+    written.append(out_dir / "sweep_histograms.png")
+    sweep_histogram_figure(rows, metrics, name).savefig(written[-1], dpi=dpi)
+    return written
+
+
+def sweep_scatter_figure(rows: list[dict], parameter: str, metrics: list[str], name: str) -> Figure:
+    """Each metric of ``rows`` against ``parameter``, a panel each (diverged vehicles in red)."""
+    colours = ["tab:red" if row.get("status") == "diverged" else "tab:blue" for row in rows]
+    figure, axes = _sweep_grid(metrics)
+    for ax, metric in zip(axes, metrics):
+        ax.scatter([row[parameter] for row in rows], [row[metric] for row in rows], s=6, c=colours)
+        _sweep_panel(ax, metric, parameter)
+    figure.suptitle(f"{name}: metrics against {parameter} ({len(rows)} vehicles; red: diverged)", fontsize=10)
+    return figure
+
+
+def sweep_histogram_figure(rows: list[dict], metrics: list[str], name: str) -> Figure:
+    """The distribution of each metric of ``rows``, a panel each."""
     figure, axes = _sweep_grid(metrics)
     for ax, metric in zip(axes, metrics):
         ax.hist([row[metric] for row in rows], bins=min(30, max(5, len(rows) // 4)), color="tab:blue")
         _sweep_panel(ax, metric)
     figure.suptitle(f"{name}: distributions over {len(rows)} vehicles", fontsize=10)
-    written.append(out_dir / "sweep_histograms.png")
-    figure.savefig(written[-1], dpi=dpi)
-    return written
+    return figure

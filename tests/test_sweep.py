@@ -152,6 +152,23 @@ def test_sweep_writes_figures_of_each_varied_parameter(tmp_path, mixed):
     assert names == ["sweep.csv", "sweep.json", "sweep_histograms.png", "sweep_vs_events_0_mass.png"]
 
 
+def test_every_metric_panel_of_the_sweep_figures_shows_every_vehicle():
+    """Each panel is titled by its metric and holds one point (or one count) per vehicle: the
+    figures were once saved with every panel empty (an iterator of axes walked twice)."""
+    from aerialmanip.plots import sweep_histogram_figure, sweep_scatter_figure
+
+    rows = [{"status": "completed", "mass": m, "rmse": 2.0 * m, "peak": 1.0 + m} for m in (0.1, 0.2, 0.3)]
+    rows[1]["status"] = "diverged"
+    figure = sweep_scatter_figure(rows, "mass", ["rmse", "peak"], "x")
+    panels = [ax for ax in figure.axes if ax.get_title()]
+    assert [ax.get_title() for ax in panels] == ["rmse", "peak"]
+    for ax, metric in zip(panels, ("rmse", "peak")):
+        (points,) = ax.collections
+        np.testing.assert_array_equal(points.get_offsets(), [[row["mass"], row[metric]] for row in rows])
+    histograms = [ax for ax in sweep_histogram_figure(rows, ["rmse", "peak"], "x").axes if ax.get_title()]
+    assert [sum(bar.get_height() for bar in ax.patches) for ax in histograms] == [3, 3]
+
+
 @pytest.mark.parametrize("text, problem", [
     ('name = "x"\nscenario = "arm-sweep"\n[[parameters]]\npath = "events[3].mass"\nvalues = [1.0]\n', "not in the scenario"),
     ('name = "x"\nscenario = "arm-sweep"\n[[parameters]]\npath = "duration"\ndistribution = "cauchy"\nlow = 1\nhigh = 2\n', "unknown distribution"),
