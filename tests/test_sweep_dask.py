@@ -50,9 +50,12 @@ def test_cluster_rows_equal_in_process_rows_in_any_chunk_order(client, vehicles)
     assert len({row["position_rmse_m"] for row in forward}) == 6
 
 
-def test_a_worker_killed_mid_sweep_loses_nothing(client, vehicles):
+def test_a_worker_killed_mid_sweep_loses_nothing(client):
     from aerialmanip.sweep.distributed import chunked, run_chunk
 
+    # long enough flights (about 0.5 s a chunk) that the sweep is still under way when a worker dies
+    vehicles = make_vehicles(SweepSpec(name="kill", scenario="arm-sweep", duration=6.0, vehicles=6, seed=5,
+                                       parameters=(Parameter("initial.p_WB[2]", distribution="normal", mean=1.5, std=0.05),)))
     pids = client.run(os.getpid)
     futures = [client.submit(run_chunk, chunk, pure=False, retries=2) for chunk in chunked(vehicles, 1)]
     deadline = time.monotonic() + TIMEOUT
