@@ -268,3 +268,31 @@ def test_runs_a_batch_cannot_step_run_alone_and_equal_their_simulator(mixed):
     vehicles = make_vehicles(spec)
     assert not any(lane.sim.batchable for lane in _lanes(vehicles))
     assert rows_equal(run_vehicles(vehicles, engine="serial"), run_vehicles(vehicles), RTOL, ATOL) is None
+
+
+def test_ctrl_c_in_a_batch_keeps_what_every_vehicle_flew(mixed):
+    """A KeyboardInterrupt mid-run ends every vehicle 'interrupted' at the same step, each with
+    its log so far, equal to its Simulator stopped at that step."""
+    from aerialmanip.sim.simulator import Simulator
+    from aerialmanip.sweep.batch import BatchRun
+
+    lanes = _lanes(make_vehicles(mixed.replace(vehicles=2)))
+    total = lanes[0].sim.total_steps
+
+    def interrupt(done, total):
+        if done >= total // 2:
+            raise KeyboardInterrupt
+
+    BatchRun(lanes, threads=1).run(progress=interrupt)
+    for lane in lanes:
+        result = lane.sim.result()
+        assert result.meta["status"] == "interrupted" and "interrupted at t =" in result.meta["message"]
+        steps = result.meta["steps"]
+        assert total // 2 <= steps < total
+        scenario, robot = lane.vehicle.build()
+        alone = Simulator(scenario, robot=robot)
+        alone.run(until=steps * scenario.sim.dt)
+        expected = alone.result().channels
+        assert len(result.t) == len(expected["t"]) > 0
+        np.testing.assert_allclose(result.channels["q"], expected["q"], rtol=1e-9, atol=1e-12)
+        assert lane.row()["status"] == "interrupted"
