@@ -29,7 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from .. import __version__, frames
+from .. import __version__
 from ..dynamics import arm_reaction_from_rnea
 from ..errors import ConfigError
 from ..jit import kernel
@@ -96,6 +96,7 @@ class Simulator:
             scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names, robot=self.robot.label)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
         self._gusts = [e for e in scenario.events if isinstance(e, Gust)]
+        self._gust_table = gust_table([self._gusts])
         self._payload_mass = 0.0
         self._next_payload_step = self._payload_step()
         self.step_index = 0
@@ -422,7 +423,7 @@ class Simulator:
 
     def _external_wrench(self, t: float, q: np.ndarray):
         """The gusts active at t as Pinocchio external forces at configuration q (None: none active)."""
-        wrench = gust_wrench_B(self._gusts, t, q)
+        wrench = gust_wrench_B(self._gust_table, t, q)
         if wrench is None:
             return None
         f_ext = [pin.Force.Zero() for _ in range(self.model.njoints)]
@@ -574,14 +575,70 @@ def attach_payload(model: pin.Model, robot, payload: Payload) -> None:
     model.inertias[frame.parentJoint] = model.inertias[frame.parentJoint] + frame.placement.act(sphere)
 
 
-def gust_wrench_B(gusts, t: float, q: np.ndarray):
+GUST_FIELDS = 8
+"""A gust's row in the gust table: start, end (s), force_W (3,) N, torque_B (3,) N m."""
+
+
+def gust_table(gusts_per_lane) -> np.ndarray:
+    """(n, k, 8) rows of each vehicle's gusts, padded with gusts that never start."""
+    most = max((len(gusts) for gusts in gusts_per_lane), default=0)
+    table = np.zeros((len(gusts_per_lane), max(most, 1), GUST_FIELDS))
+    table[:, :, 0] = math.inf
+    for i, gusts in enumerate(gusts_per_lane):
+        for k, gust in enumerate(gusts):
+            table[i, k] = (gust.start, gust.end, *gust.force_W, *gust.torque_B)
+    return table
+
+
+@kernel
+def add_gusts(TAU, nv, Q, nq, lanes, gusts, t):
+    """Fold the gusts active at t into the base entries of TAU's columns (column j: vehicle
+    lanes[j], its row of the :func:`gust_table` ``gusts``, its configuration at Q[j * nq]):
+    the summed force seen in B at the column's attitude, and the summed torque.  Returns
+    how many columns had a gust active.
+
+    A free flyer's motion subspace is the identity in B, so a body wrench added to
+    tau[:6] is exactly the external force ``pin.aba`` would take (the batch engine folds it).
+    """
+    count = 0
+    for j in range(lanes.size):
+        row = gusts[lanes[j]]
+        fx = fy = fz = tx = ty = tz = 0.0
+        active = False
+        for k in range(row.shape[0]):
+            if row[k, 0] <= t < row[k, 1]:
+                active = True
+                fx += row[k, 2]
+                fy += row[k, 3]
+                fz += row[k, 4]
+                tx += row[k, 5]
+                ty += row[k, 6]
+                tz += row[k, 7]
+        if not active:
+            continue
+        count += 1
+        r = rotation_of_normalised_quaternion(Q, j * nq + 3)  # as frames.rotation_from_quat_xyzw
+        o = j * nv
+        TAU[o] += r[0] * fx + r[3] * fy + r[6] * fz  # R_WB^T force_W
+        TAU[o + 1] += r[1] * fx + r[4] * fy + r[7] * fz
+        TAU[o + 2] += r[2] * fx + r[5] * fy + r[8] * fz
+        TAU[o + 3] += tx
+        TAU[o + 4] += ty
+        TAU[o + 5] += tz
+    return count
+
+
+_ONE_COLUMN = np.zeros(1, dtype=np.int64)
+
+
+def gust_wrench_B(gusts: np.ndarray, t: float, q: np.ndarray):
     """The summed wrench of the gusts active at t on the base, at configuration q: (force_B (3,) N,
-    torque_B (3,) N m), body frame; None when none is active."""
-    active = [g for g in gusts if g.start <= t < g.end]
-    if not active:
+    torque_B (3,) N m), body frame; None when none is active.  gusts: one vehicle's
+    :func:`gust_table` (the same kernel folds a sweep's gusts)."""
+    wrench = np.zeros(6)
+    if add_gusts(wrench, 6, q, q.size, _ONE_COLUMN, gusts, t) == 0:
         return None
-    R_WB = frames.rotation_from_quat_xyzw(q[frames.QUAT_WB])
-    return R_WB.T @ np.sum([g.force_W for g in active], axis=0), np.sum([g.torque_B for g in active], axis=0)
+    return wrench[:3], wrench[3:]
 
 
 def _tick_counts(output) -> dict:

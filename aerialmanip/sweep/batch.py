@@ -41,7 +41,7 @@ from ..sim.integrators import Q_STAGE, Q_START, RK4_ROWS, rk4_stage
 from ..sim.references import fill_references
 from ..sim.result import ExitStatus
 from ..sim.scenario import Payload
-from ..sim.simulator import Simulator, log_channel_shapes
+from ..sim.simulator import Simulator, add_gusts, gust_table, log_channel_shapes
 from ..sim.summary import summarize
 from ..stack.compiled import batch_arm_tick, batch_euler_advance, batch_gather, batch_gather_tau, batch_scatter, batch_tick
 from . import kernels
@@ -142,7 +142,7 @@ class BatchRun:
         self._share_workspaces()
         self._share_logs()
         self._references_by_lane()
-        self.gusts = kernels.gust_table([lane.sim.gusts for lane in lanes])
+        self.gusts = gust_table([lane.sim.gusts for lane in lanes])
         self._gust_window = _window(self.gusts)
         self.inertias = np.concatenate([inertia_params(lane.sim.model.inertias[1]) for lane in lanes])
         self.masses = np.array([lane.sim.robot.base_mass for lane in lanes])
@@ -278,7 +278,7 @@ class BatchRun:
         if self._gust_window[0] <= t < self._gust_window[1]:
             tau, force = self.TAU_GUST, "gust"
             tau[:] = self.TAU
-            kernels.add_gusts(tau, self.nv, self.Q[Q_START], self.nq, order, self.gusts, t)
+            add_gusts(tau, self.nv, self.Q[Q_START], self.nq, order, self.gusts, t)
         logged = k % self.log_every == 0
         if logged:  # kept to undo the step of a lane that runs away
             self._q_before[:], self._v_before[:] = self.Q[Q_START], self.B[0]

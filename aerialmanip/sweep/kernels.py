@@ -1,4 +1,4 @@
-"""The batch engine's compiled pieces besides the stacks' own: gusts, the log, runaways.
+"""The batch engine's compiled pieces besides the stacks' own: the log and runaways.
 
 Every kernel loops over the vehicles ``lanes`` whose workspaces lie end to end in one
 vector W (vehicle i's at W[i * stride], see :mod:`aerialmanip.stack.compiled`); column j
@@ -9,64 +9,11 @@ does in Python or through Pinocchio, and tests hold the batch to the Simulator.
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
-
 from ..dynamics import INERTIA_PARAMS, base_wrench_terms
 from ..jit import kernel
-from ..lie import rotation_of_normalised_quaternion
 from ..sim.simulator import per_unit_terms, state_measures
 from ..stack import layout as L
 from ..stack.compiled import workspace_offsets
-
-GUST_FIELDS = 8
-"""A gust's row in the gust table: start, end (s), force_W (3,) N, torque_B (3,) N m."""
-
-
-def gust_table(gusts_per_lane) -> np.ndarray:
-    """(n, k, 8) rows of each vehicle's gusts, padded with gusts that never start."""
-    most = max((len(gusts) for gusts in gusts_per_lane), default=0)
-    table = np.zeros((len(gusts_per_lane), max(most, 1), GUST_FIELDS))
-    table[:, :, 0] = math.inf
-    for i, gusts in enumerate(gusts_per_lane):
-        for k, gust in enumerate(gusts):
-            table[i, k] = (gust.start, gust.end, *gust.force_W, *gust.torque_B)
-    return table
-
-
-@kernel
-def add_gusts(TAU, nv, Q, nq, lanes, gusts, t):
-    """Fold the gusts active at t into the base entries of TAU's columns: the summed force
-    seen in B at the column's attitude, and the summed torque (as ``gust_wrench_B``).
-
-    A free flyer's motion subspace is the identity in B, so a body wrench added to
-    tau[:6] is exactly the external force ``pin.aba`` would take.
-    """
-    for j in range(lanes.size):
-        row = gusts[lanes[j]]
-        fx = fy = fz = tx = ty = tz = 0.0
-        active = False
-        for k in range(row.shape[0]):
-            if row[k, 0] <= t < row[k, 1]:
-                active = True
-                fx += row[k, 2]
-                fy += row[k, 3]
-                fz += row[k, 4]
-                tx += row[k, 5]
-                ty += row[k, 6]
-                tz += row[k, 7]
-        if not active:
-            continue
-        r = rotation_of_normalised_quaternion(Q, j * nq + 3)  # as frames.rotation_from_quat_xyzw
-        o = j * nv
-        TAU[o] += r[0] * fx + r[3] * fy + r[6] * fz  # R_WB^T force_W
-        TAU[o + 1] += r[1] * fx + r[4] * fy + r[7] * fz
-        TAU[o + 2] += r[2] * fx + r[5] * fy + r[8] * fz
-        TAU[o + 3] += tx
-        TAU[o + 4] += ty
-        TAU[o + 5] += tz
-
 
 @kernel
 def log_sample(W, stride, lanes, ref, ref_base, ref_offset, A, TAU, inertias, masses, J_inv, payload_mass, LOG, s, t, wrench):
