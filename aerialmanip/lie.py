@@ -154,7 +154,7 @@ def _chart_coefficients(t):
         return (_series(_A1_SERIES, t2), _series(_A2_SERIES, t2), 1.0 - beta * t2, beta,
                 _series(_BETA_DOT_SERIES, t2))
     half = 0.5 * t
-    s, st, ct = math.sin(half), math.sin(t), math.cos(t)
+    s, st = math.sin(half), math.sin(t)
     diag = half * math.cos(half) / s
     beta = (1.0 - diag) / t2
     beta_dot = -2.0 / (t2 * t2) + (1.0 + st / t) / (t2 * 4.0 * s * s)  # 2 (1 - cos t) = 4 sin^2(t/2)

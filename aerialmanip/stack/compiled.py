@@ -214,15 +214,9 @@ def batch_euler_advance(W, stride, lanes, A, nv, dt, Q, V):
     """:func:`euler_advance` for the vehicles ``lanes`` (column j's acceleration at A[j * nv]);
     the new (q, v) are copied to columns j of the flat column-major Q (nq, n) and V (nv, n)
     too, where the next step's plant reads them."""
-    nq = nv + 1
     for j in range(lanes.size):
-        b = lanes[j] * stride
-        euler_advance(W, b, A, j * nv, dt)
-        _, _, _, q, v, _, _, _ = workspace_offsets(W, b)
-        for k in range(nq):
-            Q[j * nq + k] = W[q + k]
-        for k in range(nv):
-            V[j * nv + k] = W[v + k]
+        euler_advance(W, lanes[j] * stride, A, j * nv, dt)
+        _copy_state(W, lanes[j] * stride, j, Q, V, True)
 
 
 @kernel
@@ -238,27 +232,35 @@ def batch_gather_tau(W, stride, lanes, TAU, nv):
 def batch_gather(W, stride, lanes, Q, V, TAU):
     """Columns j of the plant's flat column-major arrays Q (nq, n), V and TAU (nv, n) <- the
     (q, v, tau) of vehicle lanes[j]'s workspace."""
+    nv = V.size // max(lanes.size, 1)
     for j in range(lanes.size):
-        _, _, _, q, v, tau, _, _ = workspace_offsets(W, lanes[j] * stride)
-        nv = 6 + int(W[lanes[j] * stride + L.P0 + L.P_N_ARM])
-        nq = nv + 1
-        for k in range(nq):
-            Q[j * nq + k] = W[q + k]
-        for k in range(nv):
-            V[j * nv + k] = W[v + k]
-            TAU[j * nv + k] = W[tau + k]
+        _copy_state(W, lanes[j] * stride, j, Q, V, True)
+    batch_gather_tau(W, stride, lanes, TAU, nv)
 
 
 @kernel
 def batch_scatter(W, stride, lanes, Q, V):
     """The (q, v) of vehicle lanes[j]'s workspace <- columns j of Q (nq, n) and V (nv, n)."""
     for j in range(lanes.size):
-        _, _, _, q, v, _, _, _ = workspace_offsets(W, lanes[j] * stride)
-        nv = 6 + int(W[lanes[j] * stride + L.P0 + L.P_N_ARM])
-        nq = nv + 1
-        for k in range(nq):
+        _copy_state(W, lanes[j] * stride, j, Q, V, False)
+
+
+@kernel
+def _copy_state(W, b, j, Q, V, to_columns):
+    """Between the (q, v) of the workspace at W[b] and columns j of Q, V: into the columns
+    (``to_columns``) or back into the workspace."""
+    _, _, _, q, v, _, _, _ = workspace_offsets(W, b)
+    nv = 6 + int(W[b + L.P0 + L.P_N_ARM])
+    nq = nv + 1
+    for k in range(nq):
+        if to_columns:
+            Q[j * nq + k] = W[q + k]
+        else:
             W[q + k] = Q[j * nq + k]
-        for k in range(nv):
+    for k in range(nv):
+        if to_columns:
+            V[j * nv + k] = W[v + k]
+        else:
             W[v + k] = V[j * nv + k]
 
 
