@@ -418,9 +418,7 @@ def _ignore_sigint():  # what a child of a background job (`cmd &` in a script) 
 ])
 def test_play_main_serves_until_ctrl_c(flight_file, stop, inherited):
     port = _free_port()
-    code = f"import sys; from aerialmanip.viz import play_main; sys.exit(play_main({str(flight_file)!r}, port={port}))"
-    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=_ignore_sigint if inherited == "ignored" else None)
+    process = _spawn_play(flight_file, port, inherited)
     try:
         line = process.stdout.readline()
         assert f"http://127.0.0.1:{port}/static/" in line, line + process.stderr.read() if process.poll() else line
@@ -428,18 +426,18 @@ def test_play_main_serves_until_ctrl_c(flight_file, stop, inherited):
             assert response.status == 200
         time.sleep(0.5)  # playing
         assert process.poll() is None
-        process.send_signal(stop)
-        out, err = process.communicate(timeout=15)
-    finally:
-        if process.poll() is None:
-            process.kill()
-            process.communicate()
-    assert process.returncode == 0, err
-    assert "Traceback" not in err
-    with socket.socket() as again:  # the port is released (SO_REUSEADDR: closed connections may linger in TIME_WAIT)
-        again.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        again.bind(("127.0.0.1", port))
-        again.listen()
+    except BaseException:  # a failed check above is the error to see: no stop to judge
+        process.kill()
+        process.communicate()
+        raise
+    _stops_cleanly(process, stop, port)
+
+
+def _spawn_play(flight_file, port: int, inherited: str) -> subprocess.Popen:
+    """``play_main`` of flight_file on port, in a child that inherits SIGINT as 'default' or 'ignored'."""
+    code = f"import sys; from aerialmanip.viz import play_main; sys.exit(play_main({str(flight_file)!r}, port={port}))"
+    return subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=_ignore_sigint if inherited == "ignored" else None)
 
 
 def _catches_sigterm(pid: int) -> bool:
@@ -453,9 +451,8 @@ def _catches_sigterm(pid: int) -> bool:
 
 
 def _play_process(flight_file, port: int, inherited: str) -> subprocess.Popen:
-    code = f"import sys; from aerialmanip.viz import play_main; sys.exit(play_main({str(flight_file)!r}, port={port}))"
-    process = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                               preexec_fn=_ignore_sigint if inherited == "ignored" else None)
+    """:func:`_spawn_play`, returned once its signal handlers are in place."""
+    process = _spawn_play(flight_file, port, inherited)
     deadline = time.monotonic() + 30
     while not _catches_sigterm(process.pid):
         assert process.poll() is None and time.monotonic() < deadline, process.communicate()
