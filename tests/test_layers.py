@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1] / "aerialmanip"
 LAYERS = (
     (0, ("errors", "params", "inputs", "cache", "jit", "frames", "lie", "trajectories", "timelines", "validation", "urdf")),
     (1, ("model",)),
-    (2, ("dynamics", "robot", "newton_euler", "sensing")),
+    (2, ("dynamics", "native", "robot", "newton_euler", "sensing")),
     (3, ("observers", "control", "actuation")),
     (4, ("stack",)),
     (5, ("sim", "scenarios")),

@@ -1,0 +1,269 @@
+"""Pinocchio's ``aba`` and ``computeGeneralizedGravity`` over a batch's lanes in one compiled loop.
+
+The batch engine (:mod:`aerialmanip.sweep.batch`) steps hundreds of vehicles together.
+``pin.abaInParallel`` takes one :class:`pin.ModelPool`, that is one model, so once the
+vehicles carry different payloads the plant costs one Python call per vehicle and step
+(about 1 us each, as much as the dynamics), and Pinocchio has no batched gravity.
+``batch_dynamics.cpp`` is a loop over the lanes, each with its own inertias (its payloads),
+calling Pinocchio's own compiled ``aba`` and ``computeGeneralizedGravity``.  It contains no
+dynamics of its own, and its results equal ``pin.abaInParallel`` and ``pin.rneaInParallel``
+on each lane's model bit for bit (checked on the robot before every batch uses it).
+
+It is compiled once per Pinocchio installation with the system's C++ compiler (``$CXX``,
+else ``c++``; about 10 s) into the user's cache (``$AERIALMANIP_CACHE_DIR/native``; see
+:mod:`aerialmanip.cache`), against the headers that the ``pin`` and ``cmeel-eigen`` wheels
+install.  Where it cannot be built or fails its check, the batch engine says so in one
+notice line and uses ``pin.abaInParallel`` per plant model instead: the same numbers,
+slower after pick-ups.  ``AERIALMANIP_NATIVE=0`` chooses that path on purpose.
+
+Layer: dynamics (imports nothing of the package but the cache).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+
+from .. import cache
+
+SOURCE = Path(__file__).with_name("batch_dynamics.cpp")
+
+DEFINES = ("PINOCCHIO_ENABLE_TEMPLATE_INSTANTIATION",  # call libpinocchio_default's compiled algorithms
+           # what Pinocchio's CMake package requires of code including its headers:
+           "BOOST_MPL_LIMIT_LIST_SIZE=30", "BOOST_MPL_LIMIT_VECTOR_SIZE=30", "BOOST_MPL_CFG_NO_PREPROCESSED_HEADERS",
+           "BOOST_FUSION_INVOKE_MAX_ARITY=12", "NDEBUG")
+# No -march=native: the Model and Data objects are laid out by Pinocchio's wheel, and our
+# code must agree with it on Eigen's alignment.
+FLAGS = ("-O2", "-std=c++17", "-shared", "-fPIC", "-fopenmp", "-w")
+
+_P = ctypes.c_void_p
+
+
+class Unavailable(RuntimeError):
+    """The compiled loop cannot be built or loaded here (the message says why, in one line)."""
+
+
+def cmeel_prefix() -> Path:
+    """The folder the ``pin`` wheel installs Pinocchio's headers and libraries into."""
+    for parent in Path(pin.__file__).resolve().parents:
+        if parent.name == "cmeel.prefix":
+            return parent
+    raise Unavailable(f"Pinocchio at {Path(pin.__file__).parent} is not a pip 'pin' install (no cmeel.prefix folder)")
+
+
+def compile_command(output: Path) -> list[str]:
+    """The compiler's command line that builds :data:`SOURCE` into ``output``."""
+    prefix = cmeel_prefix()
+    compiler = os.environ.get("CXX") or shutil.which("c++") or shutil.which("g++")
+    if not compiler:
+        raise Unavailable("no C++ compiler (install g++, or set CXX)")
+    eigen = next((p for p in (prefix / "include" / "eigen3", Path("/usr/include/eigen3")) if (p / "Eigen").is_dir()), None)
+    if eigen is None:
+        raise Unavailable("no Eigen headers (pip install cmeel-eigen)")
+    python = Path(sysconfig.get_paths()["include"])
+    if not (python / "Python.h").is_file():
+        raise Unavailable(f"no Python headers ({python}/Python.h; on Debian: apt-get install python3-dev)")
+    boost_python = f"boost_python{sys.version_info.major}{sys.version_info.minor}"
+    if not list((prefix / "lib").glob(f"lib{boost_python}.so*")):
+        raise Unavailable(f"no lib{boost_python}.so in {prefix / 'lib'}")
+    lib = prefix / "lib"
+    return [compiler, *FLAGS, *(f"-D{d}" for d in DEFINES), f"-I{prefix / 'include'}", f"-I{eigen}", f"-I{python}",
+            str(SOURCE), "-o", str(output), f"-L{lib}", "-lpinocchio_default", f"-l{boost_python}", f"-Wl,-rpath,{lib}"]
+
+
+def _library_path(command: list[str]) -> Path:
+    """Where the build of ``command`` (its output named OUTPUT) is cached: named by everything
+    it depends on (the source, the command with its include and library folders, Pinocchio's
+    and Python's versions)."""
+    key = hashlib.sha256("\0".join([SOURCE.read_text(), *command, pin.__version__, sys.version]).encode()).hexdigest()[:16]
+    folder = cache.folder("native") or Path(tempfile.mkdtemp(prefix="aerialmanip-native-"))
+    return folder / f"batch_dynamics-{key}.so"
+
+
+def build() -> Path:
+    """The compiled library's path, building it first if it is not cached (about 10 s)."""
+    probe = compile_command(Path("OUTPUT"))
+    target = _library_path(probe)
+    if target.is_file():
+        return target
+    partial = target.with_name(f"{target.stem}.{os.getpid()}.partial.so")
+    command = compile_command(partial)
+    try:
+        done = subprocess.run(command, capture_output=True, text=True, timeout=900)
+    except (OSError, subprocess.TimeoutExpired) as error:
+        raise Unavailable(f"the C++ compiler did not run ({error})") from None
+    if done.returncode != 0:
+        first = next((line for line in done.stderr.splitlines() if "error" in line), done.stderr.strip()[:200])
+        partial.unlink(missing_ok=True)
+        raise Unavailable(f"compiling {SOURCE.name} failed: {first.strip()}")
+    os.replace(partial, target)  # atomic: concurrent builders (Dask workers) never see a half file
+    return target
+
+
+_LIBRARY = None
+
+
+def library() -> ctypes.PyDLL:
+    """The loaded library (built on first use); raises :class:`Unavailable`."""
+    global _LIBRARY
+    if _LIBRARY is None:
+        if os.environ.get("AERIALMANIP_NATIVE", "1") == "0":
+            raise Unavailable("AERIALMANIP_NATIVE=0")
+        try:
+            loaded = ctypes.PyDLL(str(build()))  # PyDLL: the address functions need the GIL
+        except OSError as error:
+            raise Unavailable(f"loading the compiled loop failed: {error}") from None
+        for name in ("am_model_address", "am_data_address"):
+            getattr(loaded, name).restype, getattr(loaded, name).argtypes = _P, [ctypes.py_object]
+        loaded.am_aba.restype = loaded.am_gravity.restype = loaded.am_same_but_inertias.restype = ctypes.c_int
+        loaded.am_aba.argtypes = [ctypes.c_long, ctypes.c_int, _P, _P, ctypes.c_long, _P, _P, _P, _P, _P, _P]
+        loaded.am_gravity.argtypes = [ctypes.c_long, _P, ctypes.c_int, _P, _P, _P]
+        for name in ("am_read_inertias", "am_write_inertias"):
+            getattr(loaded, name).restype, getattr(loaded, name).argtypes = None, [_P, _P]
+        loaded.am_same_but_inertias.argtypes = [_P, _P]
+        loaded.am_inertia_numbers.restype, loaded.am_inertia_numbers.argtypes = ctypes.c_long, []
+        _LIBRARY = loaded
+    return _LIBRARY
+
+
+class BatchDynamics:
+    """The compiled loop for the lanes of one batch: one robot, lanes differing in inertias.
+
+    ``set_lanes(models)`` names each column's plant model (``pin.Model`` objects: the robot's
+    model with payloads added to link inertias; anything else is refused); ``aba`` and
+    ``gravity`` then make calls that fill column-major arrays: Q of nq x n, V, TAU, A, G of
+    nv x n (SI: m, rad; m/s, rad/s; N, N m; m/s^2, rad/s^2), with at most the ``threads``
+    it was made with.  A call is made once and called every step (its arguments are bound:
+    a ctypes call with 11 arguments costs about 1 us); make it again after ``set_lanes``.
+    """
+
+    def __init__(self, nominal: pin.Model, threads: int):
+        self.lib = library()
+        self.nominal = nominal
+        self.threads = max(1, int(threads))
+        self.inertia_numbers = self.lib.am_inertia_numbers()
+        # a copy of the robot and a workspace per thread; the copies take each lane's inertias
+        self._thread_models = [nominal.copy() for _ in range(self.threads)]
+        self._datas = [nominal.createData() for _ in range(self.threads)]
+        self._model_addresses = (_P * self.threads)(*(self._address(m, "model") for m in self._thread_models))
+        self._data_addresses = (_P * self.threads)(*(self._address(d, "data") for d in self._datas))
+        self._nominal_address = self._address(nominal, "model")
+        self._checked: dict[int, pin.Model] = {}  # id -> model known to be the robot's but for inertias
+        self.set_lanes([nominal])
+
+    def _address(self, obj, kind: str) -> int:
+        address = getattr(self.lib, f"am_{kind}_address")(obj)
+        if not address:
+            raise Unavailable(f"the compiled loop cannot see Pinocchio's {kind} objects (another Pinocchio build?)")
+        return address
+
+    def set_lanes(self, models) -> None:
+        """Column k's plant model is ``models[k]``: ValueError unless it is the robot's model
+        but for its inertias (checked once per model object; payloads change inertias only)."""
+        models = list(models)
+        every = np.zeros((len(models), self.nominal.njoints, self.inertia_numbers))
+        for k, model in enumerate(models):
+            address = self._address(model, "model")
+            if id(model) not in self._checked:
+                if not self.lib.am_same_but_inertias(self._nominal_address, address):
+                    raise ValueError(f"batch dynamics: lane {k}'s model is not robot '{self.nominal.name}' "
+                                     "with other inertias (another tree, placement or limit)")
+                self._checked[id(model)] = model  # kept: an id stays this model's while it lives
+            self.lib.am_read_inertias(address, every[k].ctypes.data)
+        # the joints whose inertias differ between lanes are written per lane; the others, the
+        # same in every lane, once into the threads' copies
+        for address in self._model_addresses:
+            self.lib.am_write_inertias(address, every[0].ctypes.data)
+        self.varying = np.flatnonzero((every != every[:1]).any(axis=(0, 2))).astype(np.int64)
+        self.inertias = np.ascontiguousarray(every[:, self.varying])
+        self.lanes = len(models)
+
+    def aba(self, threads: int, Q, V, TAU, A):
+        """A call (no arguments) that sets A[:, k] = pin.aba(models[k], Q[:, k], V[:, k], TAU[:, k])
+        for the lanes set now (WORLD convention, as abaInParallel).  It holds the arrays'
+        addresses: make it again when they or the lanes change."""
+        function, n, nq, nv = self.lib.am_aba, self.lanes, self.nominal.nq, self.nominal.nv
+        arguments = (n, min(threads, self.threads), self._model_addresses, self._data_addresses, self.varying.size,
+                     self.varying.ctypes.data, self.inertias.ctypes.data, *_addresses(Q, V, TAU, A, rows=(nq, nv, nv, nv), n=n))
+
+        def call() -> None:
+            if function(*arguments):
+                raise ValueError("batch aba: the threads' workspaces are missing or a joint index is out of range")
+        return call
+
+    def gravity(self, threads: int, count: int, Q, G):
+        """A call (no arguments) that sets G[:, k] = g(Q[:, k]) on the nominal model for k < count
+        (computeGeneralizedGravity, equal to rnea(q, 0, 0)); it holds the arrays' addresses."""
+        function = self.lib.am_gravity
+        arguments = (count, self._nominal_address, min(threads, self.threads), self._data_addresses,
+                     *_addresses(Q, G, rows=(self.nominal.nq, self.nominal.nv), n=count))
+
+        def call() -> None:
+            if function(*arguments):
+                raise ValueError("batch gravity: bad arguments")
+        return call
+
+
+def _addresses(*arrays, rows, n) -> list[int]:
+    """The data addresses of contiguous float64 arrays holding at least rows x n numbers."""
+    found = []
+    for array, size in zip(arrays, rows):
+        if array.dtype != np.float64 or not (array.flags.c_contiguous or array.flags.f_contiguous) or array.size < size * n:
+            raise ValueError(f"batch dynamics: an array of {array.size} {array.dtype} (contiguous: "
+                             f"{array.flags.c_contiguous or array.flags.f_contiguous}) cannot hold {size} x {n} floats")
+        found.append(array.ctypes.data)
+    return found
+
+
+def self_check(dynamics: BatchDynamics, threads: int, seed: int = 0) -> None:
+    """Raise :class:`Unavailable` unless the loop equals pin.abaInParallel and
+    pin.rneaInParallel bit for bit on random states of the nominal model and a heavier copy."""
+    model = dynamics.nominal
+    heavier = model.copy()
+    last = model.njoints - 1
+    heavier.inertias[last] = heavier.inertias[last] + pin.Inertia.FromSphere(0.137, 0.02)
+    rng = np.random.default_rng(seed)
+    n = 8
+    Q = np.asfortranarray(np.stack([pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+                                    for _ in range(n)], axis=1))
+    V, TAU = (np.asfortranarray(rng.normal(size=(model.nv, n))) for _ in range(2))
+    models = [model if k % 2 else heavier for k in range(n)]
+    expected = np.zeros((model.nv, n), order="F")
+    for k, m in enumerate(models):
+        pin.abaInParallel(1, pin.ModelPool(m, 1), Q[:, k:k + 1], V[:, k:k + 1], TAU[:, k:k + 1], expected[:, k:k + 1])
+    zeros = np.zeros((model.nv, n), order="F")
+    g_expected = zeros.copy(order="F")
+    pin.rneaInParallel(1, pin.ModelPool(model, 1), Q, zeros, zeros, g_expected)
+    got, g_got = zeros.copy(order="F"), zeros.copy(order="F")
+    dynamics.set_lanes(models)
+    dynamics.aba(threads, Q, V, TAU, got)()
+    dynamics.gravity(threads, n, Q, g_got)()
+    if not (np.array_equal(got, expected) and np.array_equal(g_got, g_expected)):
+        raise Unavailable("the compiled loop disagrees with pin.abaInParallel (another Pinocchio build?)")
+
+
+_NOTICED: set = set()
+
+
+def batch_dynamics(nominal: pin.Model, threads: int) -> BatchDynamics | None:
+    """The checked compiled loop for a robot, or None (one notice line on stderr, once per
+    reason) where it cannot be had: the caller then uses pin.abaInParallel."""
+    try:
+        dynamics = BatchDynamics(nominal, threads)
+        self_check(dynamics, threads)
+        return dynamics
+    except Unavailable as why:
+        if str(why) not in _NOTICED and str(why) != "AERIALMANIP_NATIVE=0":
+            _NOTICED.add(str(why))
+            print(f"aerialmanip: notice: batch plant through pin.abaInParallel per model ({why})", file=sys.stderr)
+        return None
