@@ -38,8 +38,9 @@ def _timed(name: str, function):
 
 
 def _instrument() -> None:
-    """Wrap every call of the loop that is not Python glue, where the batch engine looks it up."""
-    for name in ("batch_tick", "batch_arm_tick", "batch_euler_advance", "batch_gather", "batch_gather_tau",
+    """Wrap every call of the loop that is not Python glue, where the batch engine looks it up
+    (the compiled plant's calls are made at each regrouping: the wrapped makers time them)."""
+    for name in ("batch_tick", "batch_arm_tick", "batch_euler_advance", "batch_gather",
                  "batch_scatter", "rk4_stage", "add_gusts"):
         setattr(batch, name, _timed(name, getattr(batch, name)))
     for name in ("log_sample", "runaways"):
@@ -49,6 +50,10 @@ def _instrument() -> None:
         "rneaInParallel": staticmethod(_timed("rneaInParallel (gravity)", pin.rneaInParallel)),
         "ModelPool": pin.ModelPool,
     })
+    native = batch.native.BatchDynamics
+    for name, label in (("aba", "aba (compiled loop)"), ("gravity", "gravity (compiled loop)")):
+        make = getattr(native, name)
+        setattr(native, name, lambda self, *args, make=make, label=label: _timed(label, make(self, *args)))
     complete = batch.BatchRun._complete
     batch.BatchRun._complete = lambda self, k: _timed("final samples", complete)(self, k)
 

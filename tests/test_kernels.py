@@ -159,7 +159,8 @@ def test_the_batch_kernels_equal_one_vehicle_at_a_time(robot, rng):
     lanes = np.array([2, 0, 1])  # column j belongs to vehicle lanes[j]
     G = np.concatenate([stacks[i].gravity() for i in lanes])
     width = rows.shape[1]
-    compiled.batch_tick(W, stride, lanes, rows.ravel(), source * width, 0, 1e-3, G, robot.nv)
+    TAU = np.full(3 * robot.nv, np.nan)
+    compiled.batch_tick(W, stride, lanes, rows.ravel(), source * width, 0, 1e-3, G, robot.nv, TAU)
     A = rng.normal(size=3 * robot.nv)
     Q, V = np.zeros(3 * robot.nq), np.zeros(3 * robot.nv)
     compiled.batch_euler_advance(W, stride, lanes, A, robot.nv, 1e-3, Q, V)
@@ -167,6 +168,7 @@ def test_the_batch_kernels_equal_one_vehicle_at_a_time(robot, rng):
         stack = stacks[i]
         stack.tick(1e-3, rows[source[i]], 0)
         compiled.euler_advance(stack.W, 0, A[j * robot.nv:(j + 1) * robot.nv], 0, 1e-3)
+        np.testing.assert_array_equal(TAU[j * robot.nv:(j + 1) * robot.nv], stack.tau)  # the plant's column
         np.testing.assert_array_equal(W[i * stride:(i + 1) * stride], stack.W)
         np.testing.assert_array_equal(Q[j * robot.nq:(j + 1) * robot.nq], stack.q)
         np.testing.assert_array_equal(V[j * robot.nv:(j + 1) * robot.nv], stack.v)

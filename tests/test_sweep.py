@@ -262,6 +262,29 @@ def test_every_logged_channel_of_a_batch_equals_its_simulator(mixed, integrator)
             np.testing.assert_allclose(actual, expected, rtol=1e-9, atol=1e-9 * scale, err_msg=key)
 
 
+@pytest.mark.parametrize("integrator", ["rk4", "euler"])
+def test_the_compiled_plant_and_the_modelpool_plant_fly_the_same_bits(mixed, integrator, monkeypatch):
+    """The batch's plant is Pinocchio's aba per lane in one compiled loop (aerialmanip.native),
+    or, where that cannot be built, abaInParallel per group of lanes sharing a model: every
+    logged channel is the same bit for bit, through pick-ups (lanes change model) and a gust."""
+    from aerialmanip.sweep import batch
+
+    spec = mixed.replace(base=dict(mixed.base, sim={"integrator": integrator}))
+    flown = {}
+    for plant in ("compiled", "modelpool"):
+        if plant == "modelpool":
+            monkeypatch.setattr(batch.native, "batch_dynamics", lambda model, threads: None)
+        lanes = _lanes(make_vehicles(spec))
+        run = batch.BatchRun(lanes, threads=1)
+        assert (run.native is None) == (plant == "modelpool")
+        run.run()
+        flown[plant] = [lane.sim.result().channels for lane in lanes]
+    assert len({float(lane_log["payload_mass"][-1]) for lane_log in flown["compiled"]}) == len(flown["compiled"])  # own models
+    for compiled, modelpool in zip(flown["compiled"], flown["modelpool"]):
+        for key in modelpool:
+            np.testing.assert_array_equal(compiled[key], modelpool[key], err_msg=key)
+
+
 def test_runs_a_batch_cannot_step_run_alone_and_equal_their_simulator(mixed):
     """A lane with motor lag (or sensors) is not batched: it flies alone, with the same rows."""
     spec = mixed.replace(vehicles=2, duration=0.2, base=dict(mixed.base, plant={"motor_time_constant": 0.02}))

@@ -194,19 +194,22 @@ def advance_one(W, a, dt):
 # G[j * nv]); its reference row at ref[ref_base[i] + ref_offset] (vehicles flying the same
 # references share their rows).
 @kernel
-def batch_tick(W, stride, lanes, ref, ref_base, ref_offset, t, G, nv):
-    """:func:`stack_tick` for the vehicles ``lanes`` (layout above)."""
+def batch_tick(W, stride, lanes, ref, ref_base, ref_offset, t, G, nv, TAU):
+    """:func:`stack_tick` for the vehicles ``lanes`` (layout above); each new tau is copied to
+    column j of the flat column-major TAU (nv, n) too, where the plant reads it."""
     for j in range(lanes.size):
         i = lanes[j]
         stack_tick(W, i * stride, ref, ref_base[i] + ref_offset, t, G, j * nv)
+        _put_tau(W, i * stride, TAU, j, nv)
 
 
 @kernel
-def batch_arm_tick(W, stride, lanes, ref, ref_base, ref_offset, G, nv):
-    """:func:`arm_tick` for the vehicles ``lanes`` (layout of :func:`batch_tick`)."""
+def batch_arm_tick(W, stride, lanes, ref, ref_base, ref_offset, G, nv, TAU):
+    """:func:`arm_tick` for the vehicles ``lanes`` (layout and TAU of :func:`batch_tick`)."""
     for j in range(lanes.size):
         i = lanes[j]
         arm_tick(W, i * stride, ref, ref_base[i] + ref_offset, G, j * nv)
+        _put_tau(W, i * stride, TAU, j, nv)
 
 
 @kernel
@@ -220,12 +223,18 @@ def batch_euler_advance(W, stride, lanes, A, nv, dt, Q, V):
 
 
 @kernel
+def _put_tau(W, b, TAU, j, nv):
+    """Column j of the flat column-major TAU (nv, n) <- the tau of the workspace at W[b]."""
+    _, _, _, _, _, tau, _, _ = workspace_offsets(W, b)
+    for k in range(nv):
+        TAU[j * nv + k] = W[tau + k]
+
+
+@kernel
 def batch_gather_tau(W, stride, lanes, TAU, nv):
     """Columns j of the flat column-major TAU (nv, n) <- the tau of vehicle lanes[j]'s workspace."""
     for j in range(lanes.size):
-        _, _, _, _, _, tau, _, _ = workspace_offsets(W, lanes[j] * stride)
-        for k in range(nv):
-            TAU[j * nv + k] = W[tau + k]
+        _put_tau(W, lanes[j] * stride, TAU, j, nv)
 
 
 @kernel

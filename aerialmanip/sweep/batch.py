@@ -7,11 +7,14 @@ keeps its log and result; the engine steps all lanes together:
 - the lanes' stack workspaces lie end to end in one vector and one compiled call ticks
   them all (:func:`~aerialmanip.stack.compiled.batch_tick`), on reference rows sampled a
   chunk of ticks at a time and shared by lanes flying the same references;
-- the joint PD's gravity g(q) by ``pin.rneaInParallel`` at v = a = 0 on the robot's
-  nominal model (what the controllers know; payloads are not told);
-- the accelerations by ``pin.abaInParallel(threads, pool, Q, V, TAU)`` with one
-  :class:`pin.ModelPool` per distinct plant model: lanes are grouped by robot and by the
-  payloads attached so far (a pick-up moves a lane to another group);
+- the joint PD's gravity g(q) by Pinocchio's ``computeGeneralizedGravity`` on the robot's
+  nominal model (what the controllers know; payloads are not told), and the accelerations
+  by Pinocchio's ``aba`` on each lane's own plant model (its payloads), both in one
+  compiled loop over the lanes (:mod:`aerialmanip.native`);
+- where that loop cannot be built, ``pin.rneaInParallel`` at v = a = 0 and
+  ``pin.abaInParallel(threads, pool, Q, V, TAU)`` with one :class:`pin.ModelPool` per
+  distinct plant model instead (lanes grouped by the payloads attached so far): the same
+  numbers bit for bit, slower once the vehicles carry different payloads;
 - the gusts folded into ``tau[:6]`` as a body wrench (exact for the free flyer, whose
   motion subspace is the identity in the body frame);
 - the integrator's glue (semi-implicit Euler, or RK4 in the exponential chart) compiled
@@ -31,10 +34,12 @@ import math
 import sys
 import time
 from collections import defaultdict
+from functools import partial
 
 import numpy as np
 import pinocchio as pin
 
+from .. import native
 from ..dynamics import INERTIA_PARAMS, inertia_params
 from ..errors import AerialManipError
 from ..sim.integrators import Q_STAGE, Q_START, RK4_ROWS, rk4_stage
@@ -43,7 +48,7 @@ from ..sim.result import ExitStatus
 from ..sim.scenario import Payload
 from ..sim.simulator import Simulator, add_gusts, gust_table, log_channel_shapes
 from ..sim.summary import summarize
-from ..stack.compiled import batch_arm_tick, batch_euler_advance, batch_gather, batch_gather_tau, batch_scatter, batch_tick
+from ..stack.compiled import batch_arm_tick, batch_euler_advance, batch_gather, batch_scatter, batch_tick
 from . import kernels
 from .engines import failed_row, row_from_summary
 
@@ -150,7 +155,8 @@ class BatchRun:
         self.payload_mass = np.zeros(self.n)
         limits = first.limits
         self.limits = (limits.position, limits.speed, limits.angular_rate, limits.joint_rate)
-        self._gravity_pool = pin.ModelPool(self.robot.model, threads) if self.robot.n_arm else None
+        self.native = native.batch_dynamics(self.robot.model, threads)  # None: the ModelPool path
+        self._gravity_pool = pin.ModelPool(self.robot.model, threads) if self.robot.n_arm and self.native is None else None
         self._pools: dict = {}
         self.active = list(range(self.n))
         self._regroup()
@@ -163,17 +169,19 @@ class BatchRun:
             lane.sim.share_workspace(self.W[i * self.stride:(i + 1) * self.stride])
 
     def _share_logs(self) -> None:
-        """One block LOG (lanes, samples, row) that every lane's log views (log_channel_shapes)."""
+        """One block LOG (samples, lanes, row) that every lane's log views (log_channel_shapes).
+        Sample-major: a logged sample's rows of all lanes are one contiguous stretch, written
+        in order (lane-major, each lane's row was a cache miss of its own: 0.06 us a step)."""
         sim = self.lanes[0].sim
         shapes = log_channel_shapes(self.robot.n_arm, self.nq, self.nv, sim.stack.n_rotors)
         width = sum(int(np.prod(shape)) for shape in shapes.values())
         capacity = max(lane.sim.log_capacity for lane in self.lanes)
-        self.LOG = np.zeros((self.n, capacity, width))
+        self.LOG = np.zeros((capacity, self.n, width))
         for i, lane in enumerate(self.lanes):
             views, column = {}, 0
             for key, shape in shapes.items():
                 size = int(np.prod(shape))
-                views[key] = self.LOG[i, :, column] if shape == () else self.LOG[i, :, column:column + size]
+                views[key] = self.LOG[:, i, column] if shape == () else self.LOG[:, i, column:column + size]
                 column += size
             lane.sim.share_log(views)
         self.samples = 0
@@ -214,7 +222,8 @@ class BatchRun:
         for key, members in by_model.items():
             start = len(order)
             order += members
-            self.groups.append((start, len(order), self._plant(key, self.lanes[members[0]])))
+            pool = None if self.native else self._plant(key, self.lanes[members[0]])
+            self.groups.append((start, len(order), pool))
         self.order = np.array(order, dtype=np.int64)
         count = len(order)
         self.Q = np.zeros((2, count * self.nq))  # the step's start and a stage's configuration
@@ -228,7 +237,11 @@ class BatchRun:
         self._flags = np.zeros(count, dtype=np.bool_)
         self._wrench = np.zeros(6)
         self._q_before, self._v_before = np.zeros(count * self.nq), np.zeros(count * self.nv)
+        if self.native is not None and count:  # a group's lanes share its first lane's model (as its pool would)
+            self.native.set_lanes([self.lanes[order[start]].sim.model for start, end, _ in self.groups
+                                   for _ in range(start, end)])
         self._aba_calls = self._plant_calls()
+        self._gravity_call = self._gravity()
         batch_gather(self.W, self.stride, self.order, self.Q[Q_START], self.B[0], self.TAU)
         self._next_payload = min((self.lanes[i].sim.next_payload_step for i in self.active), default=math.inf)
         self._next_end = min((self.lanes[i].sim.total_steps for i in self.active), default=math.inf)
@@ -285,7 +298,7 @@ class BatchRun:
         if self.euler:
             self._accelerations("start", force)
             if logged:
-                self._log(k, t, tau)
+                self._log(k // self.control_every, t, tau)
             batch_euler_advance(self.W, self.stride, order, self.A, self.nv, self.dt, self.Q[Q_START], self.B[0])
         else:
             self._rk4(logged, k, t, tau, force)
@@ -295,22 +308,20 @@ class BatchRun:
     def _control(self, k: int, t: float) -> None:
         """A joint tick (and on control ticks the whole stack) for every active lane."""
         order, G = self.order, self.G
-        if self._gravity_pool is not None:
-            pin.rneaInParallel(self.threads_for(len(order)), self._gravity_pool, self._columns(self.Q[Q_START], self.nq),
-                               self._zeros, self._zeros, self._columns(G, self.nv))
+        if self._gravity_call is not None:
+            self._gravity_call()
         rows, offset = self._reference_rows(k // self.control_every)
         if k % self.control_every == 0:
-            batch_tick(self.W, self.stride, order, rows, self._row_base, offset, t, G, self.nv)
+            batch_tick(self.W, self.stride, order, rows, self._row_base, offset, t, G, self.nv, self.TAU)
         else:
-            batch_arm_tick(self.W, self.stride, order, rows, self._row_base, offset, G, self.nv)
-        batch_gather_tau(self.W, self.stride, order, self.TAU, self.nv)
+            batch_arm_tick(self.W, self.stride, order, rows, self._row_base, offset, G, self.nv, self.TAU)
 
     def _rk4(self, logged: bool, k: int, t: float, tau, force: str) -> None:
         """RungeKutta4.step over the columns: four accelerations, the chart glue compiled."""
         Q, B, count, dt = self.Q, self.B, len(self.order), self.dt
         self._accelerations("start", force)
         if logged:
-            self._log(k, t, tau)  # the truth at the step's start needs a1
+            self._log(k // self.control_every, t, tau)  # the truth at the step's start needs a1
         rk4_stage(B, Q, self.A, 1, count, dt)
         for stage in (2, 3, 4):
             self._accelerations("stage", force)
@@ -318,9 +329,23 @@ class BatchRun:
         batch_scatter(self.W, self.stride, self.order, Q[Q_STAGE], B[4])
         Q[Q_START], B[0] = Q[Q_STAGE], B[4]  # the next step starts where this one ended
 
+    def _gravity(self):
+        """The call that fills G with g(q) of every column, made once per grouping (None: no arm)."""
+        count = len(self.order)
+        if not self.robot.n_arm or not count:
+            return None
+        if self.native is not None:
+            return self.native.gravity(self.threads_for(count), count, self.Q[Q_START], self.G)
+        rnea, pool, zeros = pin.rneaInParallel, self._gravity_pool, self._zeros
+        Q, G, threads = self._columns(self.Q[Q_START], self.nq), self._columns(self.G, self.nv), self.threads_for(count)
+        return lambda: rnea(threads, pool, Q, zeros, zeros, G)
+
     def _plant_calls(self) -> dict:
-        """The abaInParallel arguments of each group, for each (configuration, velocity,
-        force, result) the loop passes, made once per grouping (slicing costs per call)."""
+        """The plant's calls for each (configuration, velocity, force, result) the loop passes,
+        made once per grouping (binding the arguments costs per call): one call of the
+        compiled loop over every column, or one abaInParallel per group of lanes."""
+        if self.native is not None:
+            return self._native_calls()
         nq, nv, columns = self.nq, self.nv, self._columns
         arrays = {"start": (columns(self.Q[Q_START], nq), columns(self.B[0], nv)),
                   "stage": (columns(self.Q[Q_STAGE], nq), columns(self.B[4], nv))}
@@ -330,16 +355,25 @@ class BatchRun:
         for point, (Q, V) in arrays.items():
             for force, TAU in forces.items():
                 A = results[point]
-                calls[point, force] = [(self.threads_for(end - start), pool, Q[:, start:end], V[:, start:end],
-                                        TAU[:, start:end], A[:, start:end]) for start, end, pool in self.groups]
+                calls[point, force] = [partial(pin.abaInParallel, self.threads_for(end - start), pool, Q[:, start:end],
+                                               V[:, start:end], TAU[:, start:end], A[:, start:end])
+                                       for start, end, pool in self.groups]
         return calls
+
+    def _native_calls(self) -> dict:
+        if not len(self.order):
+            return {}
+        threads = self.threads_for(len(self.order))
+        points = {"start": (self.Q[Q_START], self.B[0], self.A), "stage": (self.Q[Q_STAGE], self.B[4], self.stage_A)}
+        forces = {"held": self.TAU, "gust": self.TAU_GUST}
+        return {(point, force): [self.native.aba(threads, Q, V, TAU, A)]
+                for point, (Q, V, A) in points.items() for force, TAU in forces.items()}
 
     def _accelerations(self, point: str, force: str) -> None:
         """ddq of every column at the step's start or a stage's point ('start', 'stage'), with
-        the held or the gusty force: one abaInParallel per group of lanes sharing a model."""
-        aba = pin.abaInParallel
-        for arguments in self._aba_calls[point, force]:
-            aba(*arguments)
+        the held or the gusty force."""
+        for call in self._aba_calls[point, force]:
+            call()
 
     def threads_for(self, columns: int) -> int:
         return min(self.threads, max(1, columns // MIN_COLUMNS_PER_THREAD))
@@ -367,12 +401,15 @@ class BatchRun:
         self.active = [i for i in self.active if self.lanes[i].sim.status is None]
         self._regroup()
 
-    def _log(self, k: int, t: float, tau) -> None:
-        rows, offset = self._reference_rows(k // self.control_every)  # the last control tick's
+    def _log(self, tick: int, t: float, tau, advance: bool = True) -> None:
+        """Row ``self.samples`` of every active lane's log: the state at t, the references of
+        control tick ``tick`` (the last one run), the stack's output, and the truth from A;
+        ``advance``: the row is kept (the next sample goes in the next row)."""
+        rows, offset = self._reference_rows(tick)
         kernels.log_sample(self.W, self.stride, self.order, rows, self._row_base, offset, self.A, tau,
                            self.inertias, self.masses, self.J_inv, self.payload_mass, self.LOG, self.samples, t,
                            self._wrench)
-        self.samples += 1
+        self.samples += advance
 
     def _stop_runaways(self, k: int) -> None:
         """Lanes whose state ran away end diverged at the last finite state (the step undone)."""
@@ -390,20 +427,32 @@ class BatchRun:
             self._regroup()
 
     def _complete(self, k: int) -> None:
-        """Lanes whose run ends at step k complete (logging their final sample)."""
+        """Lanes whose run ends at step k complete, with their final sample: the state at the
+        end, as the Simulator logs it (the last control tick's references, the held force).
+        The compiled log writes it for every active lane at once, in row ``self.samples``:
+        lanes that fly on overwrite theirs with their next sample."""
+        final = self.samples > 0  # no step logs the state at the end (each logs its start)
+        if final:
+            t, tau, force = k * self.dt, self.TAU, "held"
+            if self._gust_window[0] <= t < self._gust_window[1]:
+                tau, force = self.TAU_GUST, "gust"
+                tau[:] = self.TAU
+                add_gusts(tau, self.nv, self.Q[Q_START], self.nq, self.order, self.gusts, t)
+            self._accelerations("start", force)
+            self._log((k - 1) // self.control_every, t, tau, advance=False)
         for i in self.active:
             sim = self.lanes[i].sim
             if sim.total_steps <= k:
-                self._set_steps(i, k)
+                self._set_steps(i, k, samples=self.samples + final)
                 sim.finish(ExitStatus.COMPLETED, f"completed {sim.scenario.duration:g} s")
         self.active = [i for i in self.active if self.lanes[i].sim.status is None]
         self._regroup()
 
-    def _set_steps(self, i: int, k: int) -> None:
-        """Lane i's Simulator: k steps taken and the batch's samples in its log."""
+    def _set_steps(self, i: int, k: int, samples: int | None = None) -> None:
+        """Lane i's Simulator: k steps taken and ``samples`` (default: the batch's) in its log."""
         sim = self.lanes[i].sim
         sim.step_index = k
-        sim.set_log_size(self.samples)
+        sim.set_log_size(self.samples if samples is None else samples)
 
 
 def _window(gusts: np.ndarray) -> tuple[float, float]:

@@ -17,7 +17,7 @@ from ..stack.compiled import workspace_offsets
 
 @kernel
 def log_sample(W, stride, lanes, ref, ref_base, ref_offset, A, TAU, inertias, masses, J_inv, payload_mass, LOG, s, t, wrench):
-    """Row s of each vehicle's log, LOG[i, s, :], in the channel order of
+    """Row s of each vehicle's log, LOG[s, i, :], in the channel order of
     :func:`~aerialmanip.sim.simulator.log_channel_shapes`: the state at the step's start,
     the reference row, the stack's output and the truth the observers are after.
 
@@ -34,7 +34,7 @@ def log_sample(W, stride, lanes, ref, ref_base, ref_offset, A, TAU, inertias, ma
         n = int(W[b + L.P0 + L.P_N_ARM])
         n_rotors = int(W[b + L.P0 + L.P_N_ROTORS])
         nv = 6 + n
-        row = LOG[i, s]
+        row = LOG[s, i]
         c = 0
         row[c] = t
         c += 1
