@@ -68,3 +68,20 @@ class ZeroInput:
 
     def gains_dict(self):
         return {}
+
+
+@pytest.fixture(scope="session")
+def native_built():
+    """The batch engine's compiled plant (aerialmanip.native), built once for the session.
+    Skips where it cannot be built here (no C++ compiler, say), with the reason, or fails
+    when ``AERIALMANIP_REQUIRE_NATIVE=1`` (CI sets it: there it must be tested)."""
+    import os
+
+    from aerialmanip import native
+
+    try:
+        return native.library()
+    except native.Unavailable as why:
+        if os.environ.get("AERIALMANIP_REQUIRE_NATIVE") == "1":
+            pytest.fail(f"the compiled plant cannot be built ({why}), and AERIALMANIP_REQUIRE_NATIVE=1 requires it")
+        pytest.skip(f"the compiled plant cannot be built here: {why}")

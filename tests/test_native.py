@@ -13,7 +13,7 @@ from aerialmanip import native
 
 
 @pytest.fixture(scope="module")
-def dynamics_of():
+def dynamics_of(native_built):
     made = {}
 
     def make(robot, threads):
@@ -39,13 +39,18 @@ def _states(model: pin.Model, n: int, seed: int):
     return Q, V, TAU
 
 
+@pytest.mark.parametrize("lanes", ["each its own payload", "one payload for all"])
 @pytest.mark.parametrize("threads", [1, 2])
-def test_each_lane_with_its_own_model_equals_abainparallel_bit_for_bit(robot, dynamics_of, threads):
-    """40 lanes, every one with a different payload (and some with none): the one compiled
-    call equals 40 one-lane abaInParallel calls on ModelPools of those models, exactly."""
+def test_each_lane_with_its_own_model_equals_abainparallel_bit_for_bit(robot, dynamics_of, threads, lanes):
+    """40 lanes, every one with a different payload (and some with none), or all with the
+    same one (no inertia differs between lanes, but all differ from the robot's): the one
+    compiled call equals 40 one-lane abaInParallel calls on ModelPools of those models, exactly."""
     dynamics = dynamics_of(robot, threads)
     n = 40
-    models = [robot.model if k % 5 == 0 else _heavier(robot.model, 0.01 * k) for k in range(n)]
+    if lanes == "one payload for all":
+        models = [_heavier(robot.model, 0.2)] * n
+    else:
+        models = [robot.model if k % 5 == 0 else _heavier(robot.model, 0.01 * k) for k in range(n)]
     Q, V, TAU = _states(robot.model, n, seed=threads)
     expected = np.zeros((robot.nv, n), order="F")
     for k, model in enumerate(models):
@@ -75,7 +80,7 @@ def test_gravity_equals_rnea_at_rest_bit_for_bit(robot, dynamics_of, threads):
     assert np.abs(expected[6:]).max() > 0.01
 
 
-def test_the_self_check_catches_a_loop_that_ignores_the_lanes_models(robot):
+def test_the_self_check_catches_a_loop_that_ignores_the_lanes_models(robot, native_built):
     """The loader's check is not a formality: a loop that flew every lane on the nominal
     model (payloads lost) is refused."""
     class PayloadBlind(native.BatchDynamics):
@@ -134,7 +139,7 @@ def test_without_a_compiler_the_batch_says_so_once_and_uses_abainparallel(tmp_pa
     assert "the C++ compiler did not run" in lines[0]
 
 
-def test_a_compile_error_is_one_line_naming_it(tmp_path, monkeypatch, robot):
+def test_a_compile_error_is_one_line_naming_it(tmp_path, monkeypatch, robot, native_built):
     broken = tmp_path / "batch_dynamics.cpp"
     broken.write_text("#include <no_such_header.hpp>\n")
     monkeypatch.setenv("AERIALMANIP_CACHE_DIR", str(tmp_path))

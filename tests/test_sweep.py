@@ -263,7 +263,7 @@ def test_every_logged_channel_of_a_batch_equals_its_simulator(mixed, integrator)
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "euler"])
-def test_the_compiled_plant_and_the_modelpool_plant_fly_the_same_bits(mixed, integrator, monkeypatch):
+def test_the_compiled_plant_and_the_modelpool_plant_fly_the_same_bits(mixed, integrator, monkeypatch, native_built):
     """The batch's plant is Pinocchio's aba per lane in one compiled loop (aerialmanip.native),
     or, where that cannot be built, abaInParallel per group of lanes sharing a model: every
     logged channel is the same bit for bit, through pick-ups (lanes change model) and a gust."""

@@ -128,8 +128,8 @@ def library() -> ctypes.PyDLL:
         loaded.am_aba.restype = loaded.am_gravity.restype = loaded.am_same_but_inertias.restype = ctypes.c_int
         loaded.am_aba.argtypes = [ctypes.c_long, ctypes.c_int, _P, _P, ctypes.c_long, _P, _P, _P, _P, _P, _P]
         loaded.am_gravity.argtypes = [ctypes.c_long, _P, ctypes.c_int, _P, _P, _P]
-        for name in ("am_read_inertias", "am_write_inertias"):
-            getattr(loaded, name).restype, getattr(loaded, name).argtypes = None, [_P, _P]
+        loaded.am_read_inertias.restype, loaded.am_read_inertias.argtypes = None, [ctypes.c_long, _P, _P]
+        loaded.am_write_inertias.restype, loaded.am_write_inertias.argtypes = None, [_P, _P]
         loaded.am_same_but_inertias.argtypes = [_P, _P]
         loaded.am_inertia_numbers.restype, loaded.am_inertia_numbers.argtypes = ctypes.c_long, []
         _LIBRARY = loaded
@@ -144,7 +144,8 @@ class BatchDynamics:
     ``gravity`` then make calls that fill column-major arrays: Q of nq x n, V, TAU, A, G of
     nv x n (SI: m, rad; m/s, rad/s; N, N m; m/s^2, rad/s^2), with at most the ``threads``
     it was made with.  A call is made once and called every step (its arguments are bound:
-    a ctypes call with 11 arguments costs about 1 us); make it again after ``set_lanes``.
+    a ctypes call with 11 arguments costs about 1 us); make it again after ``set_lanes``,
+    and after an ``update_lanes`` that returns True.
     """
 
     def __init__(self, nominal: pin.Model, threads: int):
@@ -158,7 +159,7 @@ class BatchDynamics:
         self._model_addresses = (_P * self.threads)(*(self._address(m, "model") for m in self._thread_models))
         self._data_addresses = (_P * self.threads)(*(self._address(d, "data") for d in self._datas))
         self._nominal_address = self._address(nominal, "model")
-        self._checked: dict[int, pin.Model] = {}  # id -> model known to be the robot's but for inertias
+        self._checked: dict[int, tuple] = {}  # id -> (model, address): the robot's but for inertias
         self.set_lanes([nominal])
 
     def _address(self, obj, kind: str) -> int:
@@ -171,22 +172,47 @@ class BatchDynamics:
         """Column k's plant model is ``models[k]``: ValueError unless it is the robot's model
         but for its inertias (checked once per model object; payloads change inertias only)."""
         models = list(models)
-        every = np.zeros((len(models), self.nominal.njoints, self.inertia_numbers))
-        for k, model in enumerate(models):
-            address = self._address(model, "model")
-            if id(model) not in self._checked:
-                if not self.lib.am_same_but_inertias(self._nominal_address, address):
-                    raise ValueError(f"batch dynamics: lane {k}'s model is not robot '{self.nominal.name}' "
-                                     "with other inertias (another tree, placement or limit)")
-                self._checked[id(model)] = model  # kept: an id stays this model's while it lives
-            self.lib.am_read_inertias(address, every[k].ctypes.data)
-        # the joints whose inertias differ between lanes are written per lane; the others, the
-        # same in every lane, once into the threads' copies
+        if not models:
+            raise ValueError("batch dynamics: no lanes")
+        n, joints = len(models), self.nominal.njoints
+        self._lane_models = models
+        self._every = np.zeros((n, joints, self.inertia_numbers))  # every lane's inertias
+        self._table = np.zeros(n * joints * self.inertia_numbers)  # those of the varying joints, lane-major
+        self._varying = np.zeros(joints, dtype=np.int64)
+        self.varying = self._varying[:0]
+        self.lanes = n
+        self.update_lanes(range(n))
+
+    def update_lanes(self, columns) -> bool:
+        """Read the inertias of the models of ``columns`` again (after a pick-up changed them).
+        True when the number of joints whose inertias differ between lanes changed: the calls
+        made by :meth:`aba` before must then be made again."""
+        columns = list(columns)
+        addresses = (_P * len(columns))(*(self._checked_address(j, self._lane_models[j]) for j in columns))
+        fresh = np.zeros((len(columns), self.nominal.njoints, self.inertia_numbers))
+        self.lib.am_read_inertias(len(columns), addresses, fresh.ctypes.data)
+        self._every[columns] = fresh
+        every = self._every
+        # the joints whose inertias differ between lanes are written per lane (the table); the
+        # others, the same in every lane, once into the threads' copies
         for address in self._model_addresses:
             self.lib.am_write_inertias(address, every[0].ctypes.data)
-        self.varying = np.flatnonzero((every != every[:1]).any(axis=(0, 2))).astype(np.int64)
-        self.inertias = np.ascontiguousarray(every[:, self.varying])
-        self.lanes = len(models)
+        varying = np.flatnonzero((every != every[:1]).any(axis=(0, 2)))
+        changed = varying.size != self.varying.size
+        self._varying[:varying.size] = varying
+        self.varying = self._varying[:varying.size]
+        self._table[:every.shape[0] * varying.size * self.inertia_numbers] = every[:, varying].ravel()
+        return changed
+
+    def _checked_address(self, k: int, model: pin.Model) -> int:
+        known = self._checked.get(id(model))
+        if known is None:
+            address = self._address(model, "model")
+            if not self.lib.am_same_but_inertias(self._nominal_address, address):
+                raise ValueError(f"batch dynamics: lane {k}'s model is not robot '{self.nominal.name}' "
+                                 "with other inertias (another tree, placement or limit)")
+            known = self._checked[id(model)] = (model, address)  # the model kept: its id stays its own
+        return known[1]
 
     def aba(self, threads: int, Q, V, TAU, A):
         """A call (no arguments) that sets A[:, k] = pin.aba(models[k], Q[:, k], V[:, k], TAU[:, k])
@@ -194,7 +220,7 @@ class BatchDynamics:
         addresses: make it again when they or the lanes change."""
         function, n, nq, nv = self.lib.am_aba, self.lanes, self.nominal.nq, self.nominal.nv
         arguments = (n, min(threads, self.threads), self._model_addresses, self._data_addresses, self.varying.size,
-                     self.varying.ctypes.data, self.inertias.ctypes.data, *_addresses(Q, V, TAU, A, rows=(nq, nv, nv, nv), n=n))
+                     self._varying.ctypes.data, self._table.ctypes.data, *_addresses(Q, V, TAU, A, rows=(nq, nv, nv, nv), n=n))
 
         def call() -> None:
             if function(*arguments):

@@ -66,14 +66,15 @@ void* am_data_address(PyObject* object) { return address_of<Data>(object); }
 
 long am_inertia_numbers() { return INERTIA_NUMBERS; }
 
-// out (njoints x INERTIA_NUMBERS) <- the stored numbers of each joint's inertia in model.
-void am_read_inertias(const Model* model, double* out) {
-  for (const pinocchio::Inertia& inertia : model->inertias) {
-    out[0] = inertia.mass();
-    for (int i = 0; i < 3; ++i) out[1 + i] = inertia.lever()[i];
-    for (int i = 0; i < 6; ++i) out[4 + i] = inertia.inertia().data()[i];
-    out += INERTIA_NUMBERS;
-  }
+// out (n x njoints x INERTIA_NUMBERS) <- the stored numbers of each joint's inertia in models[k].
+void am_read_inertias(long n, const Model* const* models, double* out) {
+  for (long k = 0; k < n; ++k)
+    for (const pinocchio::Inertia& inertia : models[k]->inertias) {
+      out[0] = inertia.mass();
+      for (int i = 0; i < 3; ++i) out[1 + i] = inertia.lever()[i];
+      for (int i = 0; i < 6; ++i) out[4 + i] = inertia.inertia().data()[i];
+      out += INERTIA_NUMBERS;
+    }
 }
 
 // model's inertias <- numbers (njoints x INERTIA_NUMBERS, as am_read_inertias writes them).

@@ -237,9 +237,8 @@ class BatchRun:
         self._flags = np.zeros(count, dtype=np.bool_)
         self._wrench = np.zeros(6)
         self._q_before, self._v_before = np.zeros(count * self.nq), np.zeros(count * self.nv)
-        if self.native is not None and count:  # a group's lanes share its first lane's model (as its pool would)
-            self.native.set_lanes([self.lanes[order[start]].sim.model for start, end, _ in self.groups
-                                   for _ in range(start, end)])
+        if self.native is not None and count:
+            self.native.set_lanes([self.lanes[i].sim.model for i in order])
         self._aba_calls = self._plant_calls()
         self._gravity_call = self._gravity()
         batch_gather(self.W, self.stride, self.order, self.Q[Q_START], self.B[0], self.TAU)
@@ -385,9 +384,11 @@ class BatchRun:
 
     # -- events ---------------------------------------------------------------------------------------
     def _attach_payloads(self, k: int, t: float) -> None:
+        picked = []
         for i in self.active:
             sim = self.lanes[i].sim
             if k >= sim.next_payload_step:
+                picked.append(i)
                 try:
                     sim.attach_due_payloads(t)
                 except AerialManipError as error:  # checked before the run; kept for a crafted model
@@ -398,8 +399,19 @@ class BatchRun:
                 self.payload_mass[i] = sim.payload_mass
                 o = i * INERTIA_PARAMS
                 self.inertias[o:o + INERTIA_PARAMS] = inertia_params(sim.model.inertias[1])
+        if self.native is not None and all(self.lanes[i].sim.status is None for i in picked):
+            self._reload_plant(picked)  # the lanes keep their columns: only their inertias changed
+            return
         self.active = [i for i in self.active if self.lanes[i].sim.status is None]
         self._regroup()
+
+    def _reload_plant(self, picked: list[int]) -> None:
+        """After pick-ups, with the compiled plant: read the inertias of the lanes that picked
+        up again (regrouping every lane instead costs about 3 ms per pick-up at N = 256)."""
+        columns = np.flatnonzero(np.isin(self.order, picked))
+        if self.native.update_lanes(columns):
+            self._aba_calls = self._plant_calls()
+        self._next_payload = min((self.lanes[i].sim.next_payload_step for i in self.active), default=math.inf)
 
     def _log(self, tick: int, t: float, tau, advance: bool = True) -> None:
         """Row ``self.samples`` of every active lane's log: the state at t, the references of
