@@ -131,8 +131,10 @@ def test_without_a_compiler_the_batch_says_so_once_and_uses_abainparallel(tmp_pa
     monkeypatch.setenv("AERIALMANIP_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
     monkeypatch.setattr(native, "_LIBRARY", None)
+    monkeypatch.setattr(native, "_FAILED", None)
     monkeypatch.setattr(native, "_NOTICED", set())
     assert native.batch_dynamics(robot.model, 1) is None
+    monkeypatch.setenv("CXX", "/bin/false")  # not tried again: the first failure is remembered
     assert native.batch_dynamics(robot.model, 1) is None
     lines = capsys.readouterr().err.splitlines()
     assert len(lines) == 1 and lines[0].startswith("aerialmanip: notice: batch plant through pin.abaInParallel")
@@ -152,5 +154,6 @@ def test_a_compile_error_is_one_line_naming_it(tmp_path, monkeypatch, robot, nat
 def test_aerialmanip_native_0_chooses_the_fallback_silently(monkeypatch, capsys, robot):
     monkeypatch.setenv("AERIALMANIP_NATIVE", "0")
     monkeypatch.setattr(native, "_LIBRARY", None)
+    monkeypatch.setattr(native, "_FAILED", None)
     assert native.batch_dynamics(robot.model, 1) is None
     assert capsys.readouterr().err == ""

@@ -111,18 +111,25 @@ def build() -> Path:
 
 
 _LIBRARY = None
+_FAILED: Unavailable | None = None  # why the build failed: not tried again in this process
 
 
 def library() -> ctypes.PyDLL:
     """The loaded library (built on first use); raises :class:`Unavailable`."""
-    global _LIBRARY
+    global _LIBRARY, _FAILED
     if _LIBRARY is None:
         if os.environ.get("AERIALMANIP_NATIVE", "1") == "0":
             raise Unavailable("AERIALMANIP_NATIVE=0")
+        if _FAILED is not None:
+            raise _FAILED
         try:
             loaded = ctypes.PyDLL(str(build()))  # PyDLL: the address functions need the GIL
         except OSError as error:
-            raise Unavailable(f"loading the compiled loop failed: {error}") from None
+            _FAILED = Unavailable(f"loading the compiled loop failed: {error}")
+            raise _FAILED from None
+        except Unavailable as why:  # a failing compile costs seconds: once per process is enough
+            _FAILED = why
+            raise
         for name in ("am_model_address", "am_data_address"):
             getattr(loaded, name).restype, getattr(loaded, name).argtypes = _P, [ctypes.py_object]
         loaded.am_aba.restype = loaded.am_gravity.restype = loaded.am_same_but_inertias.restype = ctypes.c_int
