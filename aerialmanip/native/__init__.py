@@ -10,7 +10,7 @@ dynamics of its own, and its results equal ``pin.abaInParallel`` and ``pin.rneaI
 on each lane's model bit for bit (checked on the robot before every batch uses it).
 
 It is compiled once per Pinocchio installation with the system's C++ compiler (``$CXX``,
-else ``c++``; about 10 s) into the user's cache (``$AERIALMANIP_CACHE_DIR/native``; see
+else ``c++``; about 8 s) into the user's cache (``$AERIALMANIP_CACHE_DIR/native``; see
 :mod:`aerialmanip.cache`), against the headers that the ``pin`` and ``cmeel-eigen`` wheels
 install.  Where it cannot be built or fails its check, the batch engine says so in one
 notice line and uses ``pin.abaInParallel`` per plant model instead: the same numbers,
@@ -91,7 +91,7 @@ def _library_path(command: list[str]) -> Path:
 
 
 def build() -> Path:
-    """The compiled library's path, building it first if it is not cached (about 10 s)."""
+    """The compiled library's path, building it first if it is not cached (about 8 s)."""
     probe = compile_command(Path("OUTPUT"))
     target = _library_path(probe)
     if target.is_file():
@@ -123,24 +123,33 @@ def library() -> ctypes.PyDLL:
         if _FAILED is not None:
             raise _FAILED
         try:
-            loaded = ctypes.PyDLL(str(build()))  # PyDLL: the address functions need the GIL
+            _LIBRARY = _declare(ctypes.PyDLL(str(build())))  # PyDLL: the address functions need the GIL
         except OSError as error:
             _FAILED = Unavailable(f"loading the compiled loop failed: {error}")
             raise _FAILED from None
         except Unavailable as why:  # a failing compile costs seconds: once per process is enough
             _FAILED = why
             raise
-        for name in ("am_model_address", "am_data_address"):
-            getattr(loaded, name).restype, getattr(loaded, name).argtypes = _P, [ctypes.py_object]
-        loaded.am_aba.restype = loaded.am_gravity.restype = loaded.am_same_but_inertias.restype = ctypes.c_int
-        loaded.am_aba.argtypes = [ctypes.c_long, ctypes.c_int, _P, _P, ctypes.c_long, _P, _P, _P, _P, _P, _P]
-        loaded.am_gravity.argtypes = [ctypes.c_long, _P, ctypes.c_int, _P, _P, _P]
-        loaded.am_read_inertias.restype, loaded.am_read_inertias.argtypes = None, [ctypes.c_long, _P, _P]
-        loaded.am_write_inertias.restype, loaded.am_write_inertias.argtypes = None, [_P, _P]
-        loaded.am_same_but_inertias.argtypes = [_P, _P]
-        loaded.am_inertia_numbers.restype, loaded.am_inertia_numbers.argtypes = ctypes.c_long, []
-        _LIBRARY = loaded
     return _LIBRARY
+
+
+def _declare(loaded: ctypes.PyDLL) -> ctypes.PyDLL:
+    """The C signatures of batch_dynamics.cpp's functions, for ctypes."""
+    long, int_ = ctypes.c_long, ctypes.c_int
+    signatures = {
+        "am_model_address": (_P, [ctypes.py_object]),
+        "am_data_address": (_P, [ctypes.py_object]),
+        "am_inertia_numbers": (long, []),
+        "am_read_inertias": (None, [long, _P, _P]),
+        "am_write_inertias": (None, [_P, _P]),
+        "am_same_but_inertias": (int_, [_P, _P]),
+        "am_aba": (int_, [long, int_, _P, _P, long, _P, _P, _P, _P, _P, _P]),
+        "am_gravity": (int_, [long, _P, int_, _P, _P, _P]),
+    }
+    for name, (result, arguments) in signatures.items():
+        function = getattr(loaded, name)
+        function.restype, function.argtypes = result, arguments
+    return loaded
 
 
 class BatchDynamics:
@@ -151,7 +160,7 @@ class BatchDynamics:
     ``gravity`` then make calls that fill column-major arrays: Q of nq x n, V, TAU, A, G of
     nv x n (SI: m, rad; m/s, rad/s; N, N m; m/s^2, rad/s^2), with at most the ``threads``
     it was made with.  A call is made once and called every step (its arguments are bound:
-    a ctypes call with 11 arguments costs about 1 us); make it again after ``set_lanes``,
+    a ctypes call with 11 arguments costs about 2.5 us); make it again after ``set_lanes``,
     and after an ``update_lanes`` that returns True.
     """
 
