@@ -157,3 +157,35 @@ def test_aerialmanip_native_0_chooses_the_fallback_silently(monkeypatch, capsys,
     monkeypatch.setattr(native, "_FAILED", None)
     assert native.batch_dynamics(robot.model, 1) is None
     assert capsys.readouterr().err == ""
+
+
+def _free_flyer_alone() -> pin.Model:
+    model = pin.Model()
+    joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    model.appendBodyToJoint(joint, pin.Inertia(2.5, np.array([0.01, 0.0, -0.02]), np.diag([0.03, 0.03, 0.05])),
+                            pin.SE3.Identity())
+    return model
+
+
+@pytest.mark.parametrize("make", [_free_flyer_alone, pin.buildSampleModelHumanoid], ids=["free flyer alone", "humanoid"])
+def test_other_trees_equal_abainparallel_too(make, native_built):
+    """Nothing in the loop is particular to the shipped robot: a lone free flyer (no arm) and
+    Pinocchio's 28-DoF sample humanoid, lanes with different inertias on different links."""
+    model = make()
+    dynamics = native.BatchDynamics(model, 1)
+    n = 12
+    models = []
+    for k in range(n):
+        lane = model.copy()
+        joint = 1 + k % (model.njoints - 1)
+        lane.inertias[joint] = lane.inertias[joint] + pin.Inertia.FromSphere(0.05 * (k + 1), 0.02)
+        models.append(lane)
+    Q, V, TAU = _states(model, n, seed=5)
+    expected = np.zeros((model.nv, n), order="F")
+    for k, lane in enumerate(models):
+        pin.abaInParallel(1, pin.ModelPool(lane, 1), Q[:, k:k + 1], V[:, k:k + 1], TAU[:, k:k + 1], expected[:, k:k + 1])
+    got = np.full((model.nv, n), np.nan, order="F")
+    dynamics.set_lanes(models)
+    dynamics.aba(1, Q, V, TAU, got)()
+    np.testing.assert_array_equal(got, expected)
+    assert dynamics.varying.size == min(n, model.njoints - 1)
