@@ -1,4 +1,4 @@
-"""The batch engine: N vehicles in lock-step, compiled, the plant through ``pin.abaInParallel``.
+"""The batch engine: N vehicles in lock-step, compiled, the plant through Pinocchio's ``aba``.
 
 Each vehicle is a lane: its own :class:`~aerialmanip.sim.simulator.Simulator` is built
 (initial state, the stack's reset and observer start, references, payloads, gusts) and
@@ -214,7 +214,8 @@ class BatchRun:
 
     def _regroup(self) -> None:
         """Order the active lanes by plant model: each group's columns are contiguous, so a
-        slice of the column-major arrays is what its abaInParallel reads."""
+        slice of the column-major arrays is what its abaInParallel reads (the ModelPool
+        plant's need; the compiled plant takes any order)."""
         by_model = defaultdict(list)
         for i in self.active:
             by_model[self.lanes[i].model_key].append(i)

@@ -31,10 +31,10 @@ def add_parser(commands) -> None:
     sweep.add_argument("--out", metavar="DIR", help="output folder (default: results/sweep-<name>)")
     sweep.add_argument("--vehicles", type=int, metavar="N", help="number of vehicles (default: the spec's)")
     sweep.add_argument("--duration", type=float, metavar="S", help="simulated time of every vehicle, s (default: the scenario's)")
-    sweep.add_argument("--threads", type=int, default=1, metavar="T", help="threads for pin's abaInParallel (and numba) per process (default 1)")
+    sweep.add_argument("--threads", type=int, default=1, metavar="T", help="threads for the plant's Pinocchio calls (and numba) per process (default 1)")
     sweep.add_argument("--scheduler", metavar="ADDRESS", help="tcp://HOST:8786 of a running Dask scheduler, or local:W for W local workers")
     sweep.add_argument("--chunk-size", type=int, metavar="C", help="vehicles per Dask task (default: about 4 tasks per worker)")
-    sweep.add_argument("--engine", choices=ENGINES, default="batch", help="batch (abaInParallel, default) or serial (a Simulator per vehicle)")
+    sweep.add_argument("--engine", choices=ENGINES, default="batch", help="batch (all vehicles in lock-step, default) or serial (a Simulator per vehicle)")
     sweep.add_argument("--export", metavar="K", action="append", type=int,
                        help="write vehicle K's scenario file to DIR/vehicle_K.json (rerun it with 'aerialmanip simulate') and stop; repeatable")
     sweep.add_argument("--no-plots", action="store_true", help="skip the figures")

@@ -4,8 +4,9 @@
     one :class:`~aerialmanip.sim.simulator.Simulator` per vehicle: exactly
     ``aerialmanip simulate`` of the vehicle's scenario, by construction.
 ``batch``
-    all vehicles in lock-step; the plant through ``pin.abaInParallel``
-    (:mod:`.batch`), reproducing ``serial`` to 1e-9.
+    all vehicles in lock-step; the plant through Pinocchio's ``aba`` per vehicle in
+    one compiled call (:mod:`aerialmanip.native`; ``pin.abaInParallel`` where that cannot
+    be built) (:mod:`.batch`), reproducing ``serial`` to 1e-9.
 
 A row holds the vehicle's index, status and message, its parameter values and the
 summary metrics of ``simulate`` (:func:`~aerialmanip.sim.summary.summarize`; lists
