@@ -3,6 +3,7 @@ wrapped and timed, per vehicle-step (payload-sweep's vehicles, N = 256, one thre
 
     python benchmarks/sweep_breakdown.py            # Euler, 2000 steps
     python benchmarks/sweep_breakdown.py --rk4
+    python benchmarks/sweep_breakdown.py --picked-up  # every vehicle its own payload (plant model)
 
 A profile, not a ratio: the wrapping adds its own cost (about a microsecond per call,
 spread over the N vehicles), and absolute times move with load; read the shares.  The
@@ -62,12 +63,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--rk4", action="store_true", help="the RK4 form instead of semi-implicit Euler")
     parser.add_argument("--steps", type=int, default=2000)
+    parser.add_argument("--picked-up", action="store_true", help="every vehicle carrying its own payload from t = 0")
     args = parser.parse_args()
     integrator, n = ("rk4" if args.rk4 else "euler"), 256
     _instrument()
     batch.BatchRun(lanes(n, integrator, 50), 1).run()  # compile and warm up
     SPENT.clear()
-    run = batch.BatchRun(lanes(n, integrator, args.steps), 1)
+    run = batch.BatchRun(lanes(n, integrator, args.steps, picked_up=args.picked_up), 1)
     started = time.perf_counter()
     run.run()
     wall = time.perf_counter() - started
