@@ -66,18 +66,35 @@ def test_each_lane_with_its_own_model_equals_abainparallel_bit_for_bit(robot, dy
 
 
 @pytest.mark.parametrize("threads", [1, 2])
-def test_gravity_equals_rnea_at_rest_bit_for_bit(robot, dynamics_of, threads):
-    dynamics = dynamics_of(robot, threads)
-    n = 33
-    Q, _, _ = _states(robot.model, n, seed=10 + threads)
-    zeros = np.zeros((robot.nv, n), order="F")
-    expected = zeros.copy(order="F")
-    pin.rneaInParallel(1, pin.ModelPool(robot.model, 1), Q, zeros, zeros, expected)
-    got = np.full((robot.nv, n), np.nan, order="F")
-    dynamics.gravity(threads, n, Q, got)()
-    np.testing.assert_array_equal(got, expected)
-    # the arm's rows are not zero: the test sees the gravity torques themselves
-    assert np.abs(expected[6:]).max() > 0.01
+def test_the_arms_gravity_equals_rnea_at_rest_bit_for_bit(robot, borinot, dynamics_of, threads):
+    """g(q)'s arm rows, from the arm alone with the gravity seen from the base, equal the
+    whole robot's rnea(q, 0, 0) exactly (the shipped robot, and borinot on its own loop);
+    rows 0-5 are not written."""
+    for vehicle in (robot, borinot):
+        dynamics = dynamics_of(robot, threads) if vehicle is robot else native.BatchDynamics(borinot.model, threads)
+        assert dynamics.arm_gravity
+        n = 33
+        Q, _, _ = _states(vehicle.model, n, seed=10 + threads)
+        zeros = np.zeros((vehicle.nv, n), order="F")
+        expected = zeros.copy(order="F")
+        pin.rneaInParallel(1, pin.ModelPool(vehicle.model, 1), Q, zeros, zeros, expected)
+        got = np.full((vehicle.nv, n), np.nan, order="F")
+        dynamics.gravity(threads, n, Q, got)()
+        np.testing.assert_array_equal(got[6:], expected[6:])
+        assert np.isnan(got[:6]).all()
+        # the gravity torques are not zero, and they depend on the attitude, not only the joints
+        assert np.abs(expected[6:]).max() > 0.01
+        level = Q.copy(order="F")
+        level[3:7] = np.array([[0.0], [0.0], [0.0], [1.0]])
+        dynamics.gravity(threads, n, level, got)()
+        assert not np.allclose(got[6:], expected[6:])
+
+
+def test_a_robot_without_an_arm_has_no_arm_gravity(native_built):
+    dynamics = native.BatchDynamics(_free_flyer_alone(), 1)
+    assert not dynamics.arm_gravity
+    with pytest.raises(ValueError, match="not a free flyer carrying an arm"):
+        dynamics.gravity(1, 1, np.zeros((7, 1)), np.zeros((6, 1)))
 
 
 def test_the_self_check_catches_a_loop_that_ignores_the_lanes_models(robot, native_built):

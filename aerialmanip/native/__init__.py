@@ -5,9 +5,10 @@ The batch engine (:mod:`aerialmanip.sweep.batch`) steps hundreds of vehicles tog
 vehicles carry different payloads the plant costs one Python call per vehicle and step
 (about 1 us each, as much as the dynamics), and Pinocchio has no batched gravity.
 ``batch_dynamics.cpp`` is a loop over the lanes, each with its own inertias (its payloads),
-calling Pinocchio's own compiled ``aba`` and ``computeGeneralizedGravity``.  It contains no
-dynamics of its own, and its results equal ``pin.abaInParallel`` and ``pin.rneaInParallel``
-on each lane's model bit for bit (checked on the robot before every batch uses it).
+calling Pinocchio's own compiled ``aba`` and ``computeGeneralizedGravity`` (the latter on the
+arm alone, with the gravity seen from the base).  It contains no dynamics of its own, and
+its results equal ``pin.abaInParallel`` and ``pin.rneaInParallel`` on each lane's model bit
+for bit (checked on the robot before every batch uses it).
 
 It is compiled once per Pinocchio installation with the system's C++ compiler (``$CXX``,
 else ``c++``; about 8 s) into the user's cache (``$AERIALMANIP_CACHE_DIR/native``; see
@@ -144,7 +145,7 @@ def _declare(loaded: ctypes.PyDLL) -> ctypes.PyDLL:
         "am_write_inertias": (None, [_P, _P]),
         "am_same_but_inertias": (int_, [_P, _P]),
         "am_aba": (int_, [long, int_, _P, _P, long, _P, _P, _P, _P, _P, _P]),
-        "am_gravity": (int_, [long, _P, int_, _P, _P, _P]),
+        "am_arm_gravity": (int_, [long, int_, _P, _P, long, long, _P, _P, _P]),
     }
     for name, (result, arguments) in signatures.items():
         function = getattr(loaded, name)
@@ -175,8 +176,24 @@ class BatchDynamics:
         self._model_addresses = (_P * self.threads)(*(self._address(m, "model") for m in self._thread_models))
         self._data_addresses = (_P * self.threads)(*(self._address(d, "data") for d in self._datas))
         self._nominal_address = self._address(nominal, "model")
+        self._arm_gravity_workspaces(nominal)
         self._checked: dict[int, tuple] = {}  # id -> (model, address): the robot's but for inertias
         self.set_lanes([nominal])
+
+    def _arm_gravity_workspaces(self, nominal: pin.Model) -> None:
+        """Per thread, the robot with its free flyer locked (the arm alone, on a fixed base)
+        and its Data, for :meth:`gravity`; none for a robot that is not a free flyer with an arm."""
+        self._arms = None
+        self.arm_gravity = False
+        if nominal.njoints < 3 or nominal.joints[1].shortname() != "JointModelFreeFlyer" or nominal.parents[1] != 0:
+            return
+        arm = pin.buildReducedModel(nominal, [1], pin.neutral(nominal))
+        self._arms = [arm.copy() for _ in range(self.threads)]  # each thread sets its copy's gravity
+        self._arm_datas = [arm.createData() for _ in range(self.threads)]
+        self._arm_addresses = (_P * self.threads)(*(self._address(m, "model") for m in self._arms))
+        self._arm_data_addresses = (_P * self.threads)(*(self._address(d, "data") for d in self._arm_datas))
+        self._gravity_W = np.array(nominal.gravity.linear, dtype=float)
+        self.arm_gravity = True
 
     def _address(self, obj, kind: str) -> int:
         address = getattr(self.lib, f"am_{kind}_address")(obj)
@@ -244,15 +261,19 @@ class BatchDynamics:
         return call
 
     def gravity(self, threads: int, count: int, Q, G):
-        """A call (no arguments) that sets G[:, k] = g(Q[:, k]) on the nominal model for k < count
-        (computeGeneralizedGravity, equal to rnea(q, 0, 0)); it holds the arrays' addresses."""
-        function = self.lib.am_gravity
-        arguments = (count, self._nominal_address, min(threads, self.threads), self._data_addresses,
-                     *_addresses(Q, G, rows=(self.nominal.nq, self.nominal.nv), n=count))
+        """A call (no arguments) that sets the arm rows G[6:, k] of g(Q[:, k]) on the nominal
+        model for k < count (rows 0-5 are not written).  Pinocchio's computeGeneralizedGravity
+        on the arm alone with the gravity seen from the base: the whole robot's numbers bit for
+        bit, for a third less work.  It holds the arrays' addresses."""
+        if not self.arm_gravity:
+            raise ValueError(f"batch gravity: robot '{self.nominal.name}' is not a free flyer carrying an arm")
+        function, nq, nv = self.lib.am_arm_gravity, self.nominal.nq, self.nominal.nv
+        arguments = (count, min(threads, self.threads), self._arm_addresses, self._arm_data_addresses, nq, nv,
+                     self._gravity_W.ctypes.data, *_addresses(Q, G, rows=(nq, nv), n=count))
 
         def call() -> None:
             if function(*arguments):
-                raise ValueError("batch gravity: bad arguments")
+                raise ValueError("batch gravity: the threads' workspaces are missing or of another size")
         return call
 
 
@@ -289,8 +310,11 @@ def self_check(dynamics: BatchDynamics, threads: int, seed: int = 0) -> None:
     got, g_got = zeros.copy(order="F"), zeros.copy(order="F")
     dynamics.set_lanes(models)
     dynamics.aba(threads, Q, V, TAU, got)()
-    dynamics.gravity(threads, n, Q, g_got)()
-    if not (np.array_equal(got, expected) and np.array_equal(g_got, g_expected)):
+    if dynamics.arm_gravity:
+        dynamics.gravity(threads, n, Q, g_got)()
+    else:
+        g_got = g_expected
+    if not (np.array_equal(got, expected) and np.array_equal(g_got[6:], g_expected[6:])):
         raise Unavailable("the compiled loop disagrees with pin.abaInParallel (another Pinocchio build?)")
 
 

@@ -1,4 +1,4 @@
-// Pinocchio's forward dynamics and generalized gravity over the lanes of a batch, in one
+// Pinocchio's forward dynamics and the arm's generalized gravity over the lanes of a batch, in one
 // compiled loop: the batch engine's plant (aerialmanip/sweep/batch.py).
 //
 // Why this exists: pin.abaInParallel takes one ModelPool, i.e. one model, so a batch whose
@@ -115,16 +115,28 @@ int am_aba(long n, int threads, Model* const* models, Data* const* datas, long v
   return 0;
 }
 
-// G(:, k) = computeGeneralizedGravity(model, Q(:, k)): g(q), equal to rnea(q, 0, 0).
-int am_gravity(long n, const Model* model, int threads, Data* const* datas, const double* Q, double* G) {
-  if (model == nullptr || threads < 1) return 1;
-  for (int t = 0; t < threads; ++t)
-    if (datas[t] == nullptr) return 2;
-  const long nq = model->nq, nv = model->nv;
+// G(6:, k) = the arm rows of g(Q(:, k)), from computeGeneralizedGravity on the arm alone:
+// arms[t] is thread t's copy of the robot with its free flyer locked at the identity
+// (pin.buildReducedModel), whose gravity becomes the world's gravity GRAVITY_W seen from the
+// base, R_WB^T g.  The whole robot's pass starts the same way (a_gf = liMi.actInv(-g) at the
+// free flyer, its rotation from the quaternion as the joint computes it), so the arm rows are
+// the whole robot's bit for bit (checked by the loader) for a third less work.  Rows 0-5 are
+// not written.  nq, nv: the whole robot's sizes (Q, G are nq x n and nv x n).
+int am_arm_gravity(long n, int threads, Model* const* arms, Data* const* datas, long nq, long nv,
+                   const double* GRAVITY_W, const double* Q, double* G) {
+  if (const int status = check_workspaces(threads, arms, datas)) return status;
+  if (arms[0]->nq != nq - 7 || arms[0]->nv != nv - 6) return 3;
+  const Eigen::Map<const Eigen::Vector3d> gravity_W(GRAVITY_W);
+  const long n_arm = nv - 6;
 #pragma omp parallel for schedule(static) num_threads(threads) if (threads > 1)
   for (long k = 0; k < n; ++k) {
-    const Input q = ConstColumn(Q + k * nq, nq);
-    Column(G + k * nv, nv) = pinocchio::computeGeneralizedGravity(*model, *datas[omp_get_thread_num()], q);
+    const int t = omp_get_thread_num();
+    Model& arm = *arms[t];
+    const Eigen::Map<const Eigen::Quaterniond> quat_WB(Q + k * nq + 3);  // (x, y, z, w), Pinocchio's layout
+    const Eigen::Matrix3d R_WB = quat_WB.matrix();
+    arm.gravity.linear(R_WB.transpose() * gravity_W);
+    const Input q_arm = ConstColumn(Q + k * nq + 7, nq - 7);
+    Column(G + k * nv + 6, n_arm) = pinocchio::computeGeneralizedGravity(arm, *datas[t], q_arm);
   }
   return 0;
 }

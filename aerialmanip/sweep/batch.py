@@ -8,7 +8,7 @@ keeps its log and result; the engine steps all lanes together:
   them all (:func:`~aerialmanip.stack.compiled.batch_tick`), on reference rows sampled a
   chunk of ticks at a time and shared by lanes flying the same references;
 - the joint PD's gravity g(q) by Pinocchio's ``computeGeneralizedGravity`` on the robot's
-  nominal model (what the controllers know; payloads are not told), and the accelerations
+  nominal arm (what the controllers know; payloads are not told), and the accelerations
   by Pinocchio's ``aba`` on each lane's own plant model (its payloads), both in one
   compiled loop over the lanes (:mod:`aerialmanip.native`);
 - where that loop cannot be built, ``pin.rneaInParallel`` at v = a = 0 and
@@ -156,7 +156,8 @@ class BatchRun:
         limits = first.limits
         self.limits = (limits.position, limits.speed, limits.angular_rate, limits.joint_rate)
         self.native = native.batch_dynamics(self.robot.model, threads)  # None: the ModelPool path
-        self._gravity_pool = pin.ModelPool(self.robot.model, threads) if self.robot.n_arm and self.native is None else None
+        self._native_gravity = self.native is not None and self.native.arm_gravity
+        self._gravity_pool = pin.ModelPool(self.robot.model, threads) if self.robot.n_arm and not self._native_gravity else None
         self._pools: dict = {}
         self.active = list(range(self.n))
         self._regroup()
@@ -334,7 +335,7 @@ class BatchRun:
         count = len(self.order)
         if not self.robot.n_arm or not count:
             return None
-        if self.native is not None:
+        if self._native_gravity:  # the arm rows, all the joint PD reads
             return self.native.gravity(self.threads_for(count), count, self.Q[Q_START], self.G)
         rnea, pool, zeros = pin.rneaInParallel, self._gravity_pool, self._zeros
         Q, G, threads = self._columns(self.Q[Q_START], self.nq), self._columns(self.G, self.nv), self.threads_for(count)
