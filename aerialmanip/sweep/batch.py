@@ -244,7 +244,10 @@ class BatchRun:
         self._aba_calls = self._plant_calls()
         self._gravity_call = self._gravity()
         batch_gather(self.W, self.stride, self.order, self.Q[Q_START], self.B[0], self.TAU)
-        self._next_payload = min((self.lanes[i].sim.next_payload_step for i in self.active), default=math.inf)
+        self._payload_steps = np.full(self.n, math.inf)  # each lane's next pick-up step (inf: none, or inactive)
+        for i in self.active:
+            self._payload_steps[i] = self.lanes[i].sim.next_payload_step
+        self._next_payload = self._payload_steps.min()
         self._next_end = min((self.lanes[i].sim.total_steps for i in self.active), default=math.inf)
 
     def _plant(self, key, lane: Lane) -> pin.ModelPool:
@@ -386,21 +389,20 @@ class BatchRun:
 
     # -- events ---------------------------------------------------------------------------------------
     def _attach_payloads(self, k: int, t: float) -> None:
-        picked = []
-        for i in self.active:
+        picked = [int(i) for i in np.flatnonzero(self._payload_steps <= k)]  # active lanes due now
+        for i in picked:
             sim = self.lanes[i].sim
-            if k >= sim.next_payload_step:
-                picked.append(i)
-                try:
-                    sim.attach_due_payloads(t)
-                except AerialManipError as error:  # checked before the run; kept for a crafted model
-                    self._set_steps(i, k)
-                    sim.finish(ExitStatus.DIVERGED, str(error))
-                    continue
-                self.lanes[i].payloads = _attached(sim, t)
-                self.payload_mass[i] = sim.payload_mass
-                o = i * INERTIA_PARAMS
-                self.inertias[o:o + INERTIA_PARAMS] = inertia_params(sim.model.inertias[1])
+            try:
+                sim.attach_due_payloads(t)
+            except AerialManipError as error:  # checked before the run; kept for a crafted model
+                self._set_steps(i, k)
+                sim.finish(ExitStatus.DIVERGED, str(error))
+                continue
+            self._payload_steps[i] = sim.next_payload_step
+            self.lanes[i].payloads = _attached(sim, t)
+            self.payload_mass[i] = sim.payload_mass
+            o = i * INERTIA_PARAMS
+            self.inertias[o:o + INERTIA_PARAMS] = inertia_params(sim.model.inertias[1])
         if self.native is not None and all(self.lanes[i].sim.status is None for i in picked):
             self._reload_plant(picked)  # the lanes keep their columns: only their inertias changed
             return
@@ -413,7 +415,7 @@ class BatchRun:
         columns = np.flatnonzero(np.isin(self.order, picked))
         if self.native.update_lanes(columns):
             self._aba_calls = self._plant_calls()
-        self._next_payload = min((self.lanes[i].sim.next_payload_step for i in self.active), default=math.inf)
+        self._next_payload = self._payload_steps.min()
 
     def _log(self, tick: int, t: float, tau, advance: bool = True) -> None:
         """Row ``self.samples`` of every active lane's log: the state at t, the references of
