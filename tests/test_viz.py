@@ -505,6 +505,55 @@ def test_play_main_stops_on_ctrl_c_with_a_browser_connected(flight_file):
         _stops_cleanly(process, signal.SIGINT, port)
 
 
+STORM = """
+import os, signal, sys, threading, time
+from aerialmanip.viz.playback import StopRequest
+stop = StopRequest()
+if sys.argv[1] == "raising":
+    stop.deferred = False  # the handler as it was: raise at once
+signal.signal(signal.SIGTERM, stop)
+done = threading.Event()
+def storm():
+    while not done.is_set():
+        os.kill(os.getpid(), signal.SIGTERM)
+        time.sleep(0.0005)
+threading.Thread(target=storm, daemon=True).start()
+import trimesh, trimesh.boolean, pinocchio.visualize, meshcat  # what the viewer imports as it starts
+done.set()
+try:
+    stop.check()
+except KeyboardInterrupt:
+    print("imported; the stop waits for the next check")
+"""
+
+
+@pytest.mark.parametrize("handler, survives", [("deferred", True), ("raising", False)])
+def test_signals_during_the_viewers_imports_wait_for_the_next_check(handler, survives):
+    """SIGTERM every 0.5 ms while trimesh (with manifold3d, a nanobind extension),
+    pinocchio.visualize and meshcat import, as they do while the viewer starts.  The
+    stop request, deferred until the viewer serves, records the signals and the imports
+    complete; the handler that raised at once (before this fix) breaks them: the
+    interrupt escapes an import, or lands in nanobind's type registration, which aborts
+    the process (seen in CI: 'Critical nanobind error', SIGABRT)."""
+    for _ in range(3 if survives else 1):
+        done = subprocess.run([sys.executable, "-c", STORM, handler], capture_output=True, text=True, timeout=120)
+        assert (done.returncode == 0 and "imported; the stop waits" in done.stdout) is survives, (done.returncode,
+                                                                                                 done.stderr[-500:])
+
+
+def test_from_serve_on_a_signal_raises_at_once():
+    from aerialmanip.viz.playback import StopRequest
+
+    stop = StopRequest()
+    stop(signal.SIGTERM, None)  # starting: recorded only
+    with pytest.raises(KeyboardInterrupt):
+        stop.serve()  # the one received while starting
+    serving = StopRequest()
+    serving.serve()
+    with pytest.raises(KeyboardInterrupt):
+        serving(signal.SIGINT, None)
+
+
 def test_a_swallowed_interrupt_still_stops_the_replay(flight, robot):
     """The stop request outlives a KeyboardInterrupt that code under the handler swallowed."""
     from aerialmanip.viz.playback import StopRequest

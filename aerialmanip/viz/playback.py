@@ -99,13 +99,14 @@ def play(result, robot=None, *, speed: float = 1.0, port: int | None = None, ope
     before the server starts, once it serves and at every frame.
     """
     check = stop.check if stop is not None else _never
+    serving = stop.serve if stop is not None else _never
     out = sys.stdout if out is None else out
     robot = robot_for_result(result) if robot is None else robot
     check_result_fits(result, robot)
     frame_samples(result.t, FRAME_RATE, speed)  # validates speed before the server starts
     check()
     with LiveViewer(robot, port=port) as viewer:
-        check()  # LiveViewer imports meshcat and trimesh, whose imports swallow KeyboardInterrupt
+        serving()  # the imports are done (meshcat, trimesh: StopRequest): signals may raise at once
         duration = float(result.t[-1] - result.t[0])
         print(f"MeshCat viewer at {viewer.url} (127.0.0.1 only): {robot.name}, {duration:.2f} s "
               f"at x{speed:g}{', looping' if loop else ''}; Ctrl-C to stop", file=out, flush=True)
@@ -124,30 +125,39 @@ class StopRequest:
     """A SIGINT or SIGTERM received: remembered, and raised as KeyboardInterrupt.
 
     A KeyboardInterrupt raised by a signal handler lands on whatever bytecode the main
-    thread runs, and some code there swallows it: trimesh guards its optional imports
-    with ``except BaseException`` (about 140 of them; pinocchio.visualize and yourdfpy
-    import trimesh while the viewer starts), and an exception raised inside a
-    finalizer the garbage collector runs is only printed.  A signal in such a moment
-    was lost and the server played on forever.  The handler therefore records the
-    signal first and then raises (which still cuts a sleep or a blocking receive
-    short); the replay calls :meth:`check` at known points and raises again there.
-    The handler only assigns an attribute: no lock, which a handler must not take.
-    While it is installed, a KeyboardInterrupt that a finalizer could not raise, and
-    after a signal any finalizer's error, is not printed as "Exception ignored ...
-    Traceback" (:func:`_stop_on_signals`): the request has it.
+    thread runs, and while the viewer starts that is mostly imports, which do not
+    survive it: trimesh guards its optional imports with ``except BaseException`` (about
+    140 of them; pinocchio.visualize and yourdfpy import trimesh), which swallowed the
+    interrupt so that the server played on forever; and an interrupt raised while a
+    nanobind extension (manifold3d, which trimesh imports) registers its types aborts the
+    process ("Critical nanobind error", SIGABRT).  So until the viewer serves, the
+    handler only records the signal, and the start-up calls :meth:`check` between its
+    stages; from :meth:`serve` on it also raises at once, which cuts the replay's sleeps
+    short, and the replay checks again at every frame.  The handler only assigns
+    attributes: no lock, which a handler must not take.  While it is installed, a
+    KeyboardInterrupt that a finalizer could not raise, and after a signal any
+    finalizer's error, is not printed as "Exception ignored ... Traceback"
+    (:func:`_stop_on_signals`): the request has it.
     """
 
     def __init__(self):
         self.signal: int | None = None
+        self.deferred = True  # starting: recorded, raised at the next check
 
     def __call__(self, signum, frame):
         self.signal = signum
-        raise KeyboardInterrupt
+        if not self.deferred:
+            raise KeyboardInterrupt
 
     def check(self) -> None:
         """Raise KeyboardInterrupt when a signal was received."""
         if self.signal is not None:
             raise KeyboardInterrupt
+
+    def serve(self) -> None:
+        """The viewer serves: from now on a signal raises at once (and one received already now)."""
+        self.deferred = False
+        self.check()
 
 
 @contextlib.contextmanager
