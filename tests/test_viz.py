@@ -248,6 +248,27 @@ def test_play_main_writes_html(flight_file, tmp_path, capsys):
     assert str(out) in capsys.readouterr().out
 
 
+def test_a_signal_while_the_result_loads_stops_the_html_export(flight_file, tmp_path, capsys, monkeypatch):
+    """The handler only records a signal while play_main loads (StopRequest); the HTML
+    export acts on it before writing: Ctrl-C is not lost to a deferred handler."""
+    import os
+
+    from aerialmanip.viz import playback
+
+    load = playback.robot_for_result
+
+    def load_and_be_interrupted(result):
+        robot = load(result)
+        os.kill(os.getpid(), signal.SIGTERM)  # arrives while play_main is still loading
+        return robot
+
+    monkeypatch.setattr(playback, "robot_for_result", load_and_be_interrupted)
+    out = tmp_path / "flight.html"
+    assert viz.play_main(flight_file, html=out) == 0
+    assert not out.exists()
+    assert "aerialmanip play: stopped" in capsys.readouterr().err
+
+
 # -- refusals --------------------------------------------------------------------------------
 
 

@@ -206,6 +206,8 @@ def play_main(result_path, speed: float = 1.0, html=None, port: int | None = Non
             check_result(result, result_path)
             robot = robot_for_result(result)
             if html is not None:
+                if stop is not None:  # loaded, the imports done: a signal now stops the export at once
+                    stop.serve()
                 path = write_flight_html(result, robot, html, speed=speed)
                 print(f"wrote {path} ({path.stat().st_size / 1e6:.1f} MB): open it in a browser, no network needed")
                 return 0
