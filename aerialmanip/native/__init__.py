@@ -184,7 +184,6 @@ class BatchDynamics:
         """Per thread, the robot with its free flyer locked (the arm alone, on a fixed base)
         and its Data, for :meth:`gravity`; none for a robot that is not a free flyer with an arm."""
         self._arms = None
-        self.arm_gravity = False
         if nominal.njoints < 3 or nominal.joints[1].shortname() != "JointModelFreeFlyer" or nominal.parents[1] != 0:
             return
         arm = pin.buildReducedModel(nominal, [1], pin.neutral(nominal))
@@ -193,7 +192,11 @@ class BatchDynamics:
         self._arm_addresses = (_P * self.threads)(*(self._address(m, "model") for m in self._arms))
         self._arm_data_addresses = (_P * self.threads)(*(self._address(d, "data") for d in self._arm_datas))
         self._gravity_W = np.array(nominal.gravity.linear, dtype=float)
-        self.arm_gravity = True
+
+    @property
+    def arm_gravity(self) -> bool:
+        """True when :meth:`gravity` can serve this robot (a free flyer carrying an arm)."""
+        return self._arms is not None
 
     def _address(self, obj, kind: str) -> int:
         address = getattr(self.lib, f"am_{kind}_address")(obj)

@@ -231,20 +231,13 @@ def _put_tau(W, b, TAU, j, nv):
 
 
 @kernel
-def batch_gather_tau(W, stride, lanes, TAU, nv):
-    """Columns j of the flat column-major TAU (nv, n) <- the tau of vehicle lanes[j]'s workspace."""
-    for j in range(lanes.size):
-        _put_tau(W, lanes[j] * stride, TAU, j, nv)
-
-
-@kernel
 def batch_gather(W, stride, lanes, Q, V, TAU):
     """Columns j of the plant's flat column-major arrays Q (nq, n), V and TAU (nv, n) <- the
     (q, v, tau) of vehicle lanes[j]'s workspace."""
     nv = V.size // max(lanes.size, 1)
     for j in range(lanes.size):
         _copy_state(W, lanes[j] * stride, j, Q, V, True)
-    batch_gather_tau(W, stride, lanes, TAU, nv)
+        _put_tau(W, lanes[j] * stride, TAU, j, nv)
 
 
 @kernel

@@ -235,7 +235,6 @@ class BatchRun:
         self.A = np.zeros(count * self.nv)
         self.stage_A = np.zeros(count * self.nv)
         self.G = np.zeros(count * self.nv)
-        self._zeros = np.zeros((self.nv, count), order="F")
         self._flags = np.zeros(count, dtype=np.bool_)
         self._wrench = np.zeros(6)
         self._q_before, self._v_before = np.zeros(count * self.nq), np.zeros(count * self.nv)
@@ -291,11 +290,7 @@ class BatchRun:
         if k >= self._next_payload:
             self._attach_payloads(k, t)
             order = self.order
-        tau, force = self.TAU, "held"
-        if self._gust_window[0] <= t < self._gust_window[1]:
-            tau, force = self.TAU_GUST, "gust"
-            tau[:] = self.TAU
-            add_gusts(tau, self.nv, self.Q[Q_START], self.nq, order, self.gusts, t)
+        tau, force = self._applied_force(t)
         logged = k % self.log_every == 0
         if logged:  # kept to undo the step of a lane that runs away
             self._q_before[:], self._v_before[:] = self.Q[Q_START], self.B[0]
@@ -308,6 +303,15 @@ class BatchRun:
             self._rk4(logged, k, t, tau, force)
         if logged and kernels.runaways(self.W, self.stride, order, *self.limits, self._flags):
             self._stop_runaways(k)
+
+    def _applied_force(self, t: float):
+        """(the columns of the generalized force the plant applies at t, its name in the plant's
+        calls): the stacks' held tau, or with the gusts active at t folded into a copy."""
+        if not self._gust_window[0] <= t < self._gust_window[1]:
+            return self.TAU, "held"
+        self.TAU_GUST[:] = self.TAU
+        add_gusts(self.TAU_GUST, self.nv, self.Q[Q_START], self.nq, self.order, self.gusts, t)
+        return self.TAU_GUST, "gust"
 
     def _control(self, k: int, t: float) -> None:
         """A joint tick (and on control ticks the whole stack) for every active lane."""
@@ -340,7 +344,7 @@ class BatchRun:
             return None
         if self._native_gravity:  # the arm rows, all the joint PD reads
             return self.native.gravity(self.threads_for(count), count, self.Q[Q_START], self.G)
-        rnea, pool, zeros = pin.rneaInParallel, self._gravity_pool, self._zeros
+        rnea, pool, zeros = pin.rneaInParallel, self._gravity_pool, np.zeros((self.nv, count), order="F")
         Q, G, threads = self._columns(self.Q[Q_START], self.nq), self._columns(self.G, self.nv), self.threads_for(count)
         return lambda: rnea(threads, pool, Q, zeros, zeros, G)
 
@@ -449,11 +453,8 @@ class BatchRun:
         lanes that fly on overwrite theirs with their next sample."""
         final = self.samples > 0  # no step logs the state at the end (each logs its start)
         if final:
-            t, tau, force = k * self.dt, self.TAU, "held"
-            if self._gust_window[0] <= t < self._gust_window[1]:
-                tau, force = self.TAU_GUST, "gust"
-                tau[:] = self.TAU
-                add_gusts(tau, self.nv, self.Q[Q_START], self.nq, self.order, self.gusts, t)
+            t = k * self.dt
+            tau, force = self._applied_force(t)
             self._accelerations("start", force)
             self._log((k - 1) // self.control_every, t, tau, advance=False)
         for i in self.active:
