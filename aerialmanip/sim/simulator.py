@@ -508,7 +508,7 @@ class Simulator:
         return self._next_payload_step
 
     def attach_due_payloads(self, t: float) -> None:
-        """Attach the payloads due at t to the plant's model (the engine regroups the lane)."""
+        """Attach the payloads due at t to the plant's model (a batch engine then rereads the lane's plant)."""
         self._apply_due_payloads(t)
 
     @property
