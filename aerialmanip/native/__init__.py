@@ -160,8 +160,8 @@ class BatchDynamics:
     model with payloads added to link inertias; anything else is refused); ``aba`` and
     ``gravity`` then make calls that fill column-major arrays: Q of nq x n, V, TAU, A, G of
     nv x n (SI: m, rad; m/s, rad/s; N, N m; m/s^2, rad/s^2), with at most the ``threads``
-    it was made with.  A call is made once and called every step (its arguments are bound:
-    a ctypes call with 11 arguments costs about 2.5 us); make it again after ``set_lanes``,
+    it was made with.  A call is made once and called every step (its arguments are bound,
+    checked and converted once); make it again after ``set_lanes``,
     and after an ``update_lanes`` that returns True.
     """
 

@@ -16,7 +16,7 @@
 // that lane's inertias where lanes differ, copied number for number (mass, lever, the 6
 // numbers of the rotational inertia) from the lane's own model.  Sharing the memory this way is what keeps
 // 256 distinct payloads as fast as one: 256 models of their own, each read
-// in turn, miss the cache (the first version of this loop did that, and its aba cost 12% more).
+// in turn, miss the cache (the first version of this loop did that, and was slower).
 // am_same_but_inertias checks a lane's model against the robot's before it is used, and the
 // loader checks, on the real robot, that the results equal pin.abaInParallel and
 // pin.rneaInParallel bit for bit before the batch engine uses them.

@@ -415,7 +415,7 @@ class BatchRun:
 
     def _reload_plant(self, picked: list[int]) -> None:
         """After pick-ups, with the compiled plant: read the inertias of the lanes that picked
-        up again (regrouping every lane instead costs about 3 ms per pick-up at N = 256)."""
+        up again (regrouping would rebuild every lane's columns and calls at each pick-up)."""
         columns = np.flatnonzero(np.isin(self.order, picked))
         if self.native.update_lanes(columns):
             self._aba_calls = self._plant_calls()
