@@ -147,3 +147,42 @@ def test_a_stop_message_ends_the_session(core):
     assert core.running
     core.handle("mavlink:1", Control("stop", reason="ground station asked"))
     assert not core.running and core.stop_requested == "ground station asked"
+
+
+@pytest.mark.parametrize("mode, F_expected, T_expected", [
+    ("zero", (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+    ({"F_hat_W": (0.1, -0.2, 0.3), "T_hat_B": (0.0, 0.0, 0.05)}, (0.1, -0.2, 0.3), (0.0, 0.0, 0.05)),
+])
+def test_the_live_start_follows_the_scenarios_observer_initial_as_simulate_does(robot, mode, F_expected, T_expected):
+    """One observer-start rule (sim/observer_start.py) for simulate and teleop: the live start
+    no longer resets the stack a second time at the static reaction, overriding the scenario."""
+    from aerialmanip.sim.simulator import Simulator
+
+    scenario = live_scenario().replace(observer_initial=mode)
+    core = SessionCore(scenario, robot=robot)
+    output = core.sim.stack.output()
+    np.testing.assert_allclose(output.F_hat_W, F_expected, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(output.T_hat_B, T_expected, rtol=0, atol=1e-15)
+    alone = Simulator(scenario, robot=robot).stack.output()  # what simulate starts the same scenario with
+    np.testing.assert_array_equal(output.F_hat_W, alone.F_hat_W)
+    np.testing.assert_array_equal(output.T_hat_B, alone.T_hat_B)
+
+
+def test_a_chunk_is_one_advance_to_and_flies_as_step_by_step(robot):
+    """SessionCore.advance runs its chunk through Simulator.advance_to (one stepper call, not one
+    per physics step), and the state it reaches is the one single steps reach, bit for bit."""
+    chunked, stepped = SessionCore(live_scenario(), robot=robot), SessionCore(live_scenario(), robot=robot)
+    setpoint = Setpoint(velocity_W=(0.4, 0.0, 0.2), source="script")
+    for core in (chunked, stepped):
+        assert core.handle("me", setpoint) is None
+    calls = []
+    advance = chunked.sim.stepper.advance
+    chunked.sim.stepper.advance = lambda run, end: (calls.append(end), advance(run, end))
+    for _ in range(25):
+        chunked.advance(CHUNK)
+    steps = int(round(CHUNK / stepped.sim.config.dt))
+    for _ in range(25 * steps):
+        stepped.sim.step()
+    assert len(calls) == 25 and chunked.sim.step_index == stepped.sim.step_index == 25 * steps
+    np.testing.assert_array_equal(chunked.sim.q, stepped.sim.q)
+    np.testing.assert_array_equal(chunked.sim.v, stepped.sim.v)

@@ -305,9 +305,11 @@ def test_the_compiled_loop_flies_exactly_as_the_contract_loop(integrator, contro
 
     scenario = scenarios.get("thesis-4.1").replace(
         duration=0.6, sim=dict(dt=dt, control_dt=control_every * dt, joint_control_dt=dt, log_dt=10 * dt, integrator=integrator))
+    from aerialmanip.sim.steppers import CompiledStepper, ContractStepper
+
     compiled, generic = Simulator(scenario), Simulator(scenario)
-    assert compiled._compiled
-    generic._compiled = False  # the same stack, driven through step()/step_arm() with VehicleState copies
+    assert isinstance(compiled.stepper, CompiledStepper)
+    generic.stepper = ContractStepper()  # the same stack, driven through step()/step_arm() with VehicleState copies
     a, b = compiled.run(), generic.run()
     assert a.meta["steps"] == b.meta["steps"]
     for key, value in b.channels.items():

@@ -112,7 +112,6 @@ class SessionCore:
         self.references = OperatorReferences.for_robot(self.robot, q0, limits)
         self.sim = Simulator(scenario, robot=self.robot, references=self.references)
         self.references.measure = lambda: (self.sim.q[:3].copy(), self.sim.q[7:].copy())
-        self._start_observers_at_static_reaction()
         self._kinematics = self.robot.model.createData()
         self.operator: str | None = None
         self.commands: list[dict] = []
@@ -127,14 +126,6 @@ class SessionCore:
             raise ConfigError(f"initial q_arm has {len(q_arm)} entries, robot '{self.robot.name}' has {self.robot.n_arm} arm joints")
         return self.robot.configuration(p_WB=init.p_WB, R_WB=pin.rpy.rpyToMatrix(*init.rpy), q_arm=q_arm)
 
-    def _start_observers_at_static_reaction(self) -> None:
-        """Reset the stack with the arm's static reaction as its estimates: the first second does not sag."""
-        sim = self.sim
-        zero = np.zeros(self.robot.nv)
-        F_hat_W, T_hat_B = self.robot.disturbance_terms(sim.q, zero, zero)
-        # what the stack measures: the truth, or the sensors and estimator of the scenario's sensing
-        sim.stack.reset(sim.t, sim._stack_state(sim.t, sim.q, sim.v), F_hat_W=F_hat_W, T_hat_B=T_hat_B)
-
     # -- time --------------------------------------------------------------------------------
     @property
     def t(self) -> float:
@@ -146,13 +137,10 @@ class SessionCore:
         return not self.sim.done and not self.stop_requested
 
     def advance(self, duration: float) -> None:
-        """Simulate ``duration`` s more (whole physics steps)."""
+        """Simulate ``duration`` s more (whole physics steps, at least one), in one call of
+        :meth:`~aerialmanip.sim.simulator.Simulator.advance_to`."""
         sim = self.sim
-        end_step = sim.step_index + max(1, int(round(duration / sim.config.dt)))
-        started = time.perf_counter()
-        while sim.step_index < end_step and sim.step():
-            pass
-        sim.wall_time += time.perf_counter() - started
+        self.sim.advance_to(sim.t + max(duration, sim.config.dt))
 
     # -- inputs -------------------------------------------------------------------------------
     def handle(self, client_id: str, message) -> str | None:

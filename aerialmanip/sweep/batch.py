@@ -1,8 +1,9 @@
 """The batch engine: N vehicles in lock-step, compiled, the plant through Pinocchio's ``aba``.
 
-Each vehicle is a lane: its own :class:`~aerialmanip.sim.simulator.Simulator` is built
-(initial state, the stack's reset and observer start, references, payloads, gusts) and
-keeps its log and result; the engine steps all lanes together:
+Each vehicle is a lane: its own :class:`~aerialmanip.sim.run.Run` record is built
+(initial state, the stack's reset and observer start, references, schedule with its
+payloads and gusts) and keeps its log and result; the engine is the batch stepper that
+steps all lanes' runs together, through their public methods only:
 
 - the lanes' stack workspaces lie end to end in one vector and one compiled call ticks
   them all (:func:`~aerialmanip.stack.compiled.batch_tick`), on reference rows sampled a
@@ -23,7 +24,7 @@ keeps its log and result; the engine steps all lanes together:
   (:mod:`.kernels`), and runaways checked at log ticks.
 
 Lanes whose run a batch cannot step (sensors, motor lag or drag, 'model' compensation,
-a stack that is not compiled) run alone, each on its Simulator.  Results equal a
+a stack that is not compiled) run alone, each on a Simulator.  Results equal a
 Simulator per vehicle to rounding (tested to 1e-9).
 """
 
@@ -45,8 +46,8 @@ from ..errors import AerialManipError
 from ..sim.integrators import Q_STAGE, Q_START, RK4_ROWS, rk4_stage
 from ..sim.references import fill_references
 from ..sim.result import ExitStatus
-from ..sim.scenario import Payload
-from ..sim.simulator import Simulator, add_gusts, gust_table, log_channel_shapes
+from ..sim.run import Run, add_gusts, gust_table, log_channel_shapes
+from ..sim.simulator import Simulator
 from ..sim.summary import summarize
 from ..stack.compiled import batch_arm_tick, batch_euler_advance, batch_gather, batch_scatter, batch_tick
 from . import kernels
@@ -94,12 +95,13 @@ def _run_lanes(vehicles, threads: int, progress) -> list[dict]:
     for vehicle in vehicles:
         try:
             scenario, robot = vehicle.build(robots=robots)
-            simulator = Simulator(scenario, robot=robot)
+            run = Run(scenario, robot=robot)
+            lane = Lane(vehicle, run if run.batchable else Simulator(scenario, robot=robot),
+                        robot_key=scenario.robot or vehicle.urdf)
         except AerialManipError as error:
             rows[vehicle.index] = failed_row(vehicle, str(error))
             continue
-        lane = Lane(vehicle, simulator, robot_key=scenario.robot or vehicle.urdf)
-        (batches[lane.batch_key] if simulator.batchable else alone).append(lane)
+        (batches[lane.batch_key] if run.batchable else alone).append(lane)
     for lanes in batches.values():
         BatchRun(lanes, threads).run(progress)
     for lane in alone:
@@ -111,12 +113,12 @@ def _run_lanes(vehicles, threads: int, progress) -> list[dict]:
 
 
 class Lane:
-    """One vehicle: its Simulator (the run's pieces, log and result) and its plant's identity."""
+    """One vehicle: its run (the run's pieces, log and result; a Simulator when it runs
+    alone) and its plant's identity."""
 
-    def __init__(self, vehicle, simulator: Simulator, robot_key):
-        self.vehicle, self.sim = vehicle, simulator
+    def __init__(self, vehicle, run: Run, robot_key):
+        self.vehicle, self.sim = vehicle, run
         self.robot_key = robot_key
-        self.payloads: tuple = ()
 
     @property
     def batch_key(self):
@@ -127,7 +129,7 @@ class Lane:
 
     @property
     def model_key(self):
-        return (self.robot_key, self.payloads)
+        return (self.robot_key, self.sim.attached)
 
     def row(self) -> dict:
         return row_from_summary(self.vehicle, summarize(self.sim.result()))
@@ -147,7 +149,7 @@ class BatchRun:
         self._share_workspaces()
         self._share_logs()
         self._references_by_lane()
-        self.gusts = gust_table([lane.sim.gusts for lane in lanes])
+        self.gusts = gust_table([lane.sim.gusts for lane in lanes])  # one table: the same kernel as each run's
         self._gust_window = _window(self.gusts)
         self.inertias = np.concatenate([inertia_params(lane.sim.model.inertias[1]) for lane in lanes])
         self.masses = np.array([lane.sim.robot.base_mass for lane in lanes])
@@ -167,7 +169,7 @@ class BatchRun:
         self.stride = self.lanes[0].sim.stack.W.size
         self.W = np.zeros(self.n * self.stride)
         for i, lane in enumerate(self.lanes):
-            lane.sim.share_workspace(self.W[i * self.stride:(i + 1) * self.stride])
+            lane.sim.bind_workspace(self.W[i * self.stride:(i + 1) * self.stride])
 
     def _share_logs(self) -> None:
         """One block LOG (samples, lanes, row) that every lane's log views (log_channel_shapes).
@@ -184,7 +186,7 @@ class BatchRun:
                 size = int(np.prod(shape))
                 views[key] = self.LOG[:, i, column] if shape == () else self.LOG[:, i, column:column + size]
                 column += size
-            lane.sim.share_log(views)
+            lane.sim.log_into(views)
         self.samples = 0
 
     def _references_by_lane(self) -> None:
@@ -245,7 +247,7 @@ class BatchRun:
         batch_gather(self.W, self.stride, self.order, self.Q[Q_START], self.B[0], self.TAU)
         self._payload_steps = np.full(self.n, math.inf)  # each lane's next pick-up step (inf: none, or inactive)
         for i in self.active:
-            self._payload_steps[i] = self.lanes[i].sim.next_payload_step
+            self._payload_steps[i] = self.lanes[i].sim.next_event_step
         self._next_payload = self._payload_steps.min()
         self._next_end = min((self.lanes[i].sim.total_steps for i in self.active), default=math.inf)
 
@@ -397,13 +399,12 @@ class BatchRun:
         for i in picked:
             sim = self.lanes[i].sim
             try:
-                sim.attach_due_payloads(t)
+                sim.handle_events(k)
             except AerialManipError as error:  # checked before the run; kept for a crafted model
                 self._set_steps(i, k)
                 sim.finish(ExitStatus.DIVERGED, str(error))
                 continue
-            self._payload_steps[i] = sim.next_payload_step
-            self.lanes[i].payloads = _attached(sim, t)
+            self._payload_steps[i] = sim.next_event_step
             self.payload_mass[i] = sim.payload_mass
             o = i * INERTIA_PARAMS
             self.inertias[o:o + INERTIA_PARAMS] = inertia_params(sim.model.inertias[1])
@@ -467,9 +468,7 @@ class BatchRun:
 
     def _set_steps(self, i: int, k: int, samples: int | None = None) -> None:
         """Lane i's Simulator: k steps taken and ``samples`` (default: the batch's) in its log."""
-        sim = self.lanes[i].sim
-        sim.step_index = k
-        sim.set_log_size(self.samples if samples is None else samples)
+        self.lanes[i].sim.advanced_to(k, self.samples if samples is None else samples)
 
 
 def _window(gusts: np.ndarray) -> tuple[float, float]:
@@ -480,8 +479,3 @@ def _window(gusts: np.ndarray) -> tuple[float, float]:
         return math.inf, -math.inf
     return float(starts[real].min()), float(ends[real].max())
 
-
-def _attached(sim: Simulator, t: float):
-    """The payloads attached to a lane's plant by time t (its model's identity)."""
-    payloads = sorted((e for e in sim.scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
-    return tuple((p.mass, p.radius, p.frame) for p in payloads if p.time <= t + 1e-12)

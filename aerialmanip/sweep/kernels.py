@@ -11,14 +11,14 @@ from __future__ import annotations
 
 from ..dynamics import INERTIA_PARAMS, base_wrench_terms
 from ..jit import kernel
-from ..sim.simulator import per_unit_terms, state_measures
+from ..sim.run import per_unit_terms, state_measures
 from ..stack import layout as L
 from ..stack.compiled import workspace_offsets
 
 @kernel
 def log_sample(W, stride, lanes, ref, ref_base, ref_offset, A, TAU, inertias, masses, J_inv, payload_mass, LOG, s, t, wrench):
     """Row s of each vehicle's log, LOG[s, i, :], in the channel order of
-    :func:`~aerialmanip.sim.simulator.log_channel_shapes`: the state at the step's start,
+    :func:`~aerialmanip.sim.run.log_channel_shapes`: the state at the step's start,
     the reference row, the stack's output and the truth the observers are after.
 
     The truth: the arm's reaction on the base is what the base body's own Newton-Euler
@@ -82,7 +82,7 @@ def _copy(source, o, n, row, c):
 @kernel
 def runaways(W, stride, lanes, position, speed, angular_rate, joint_rate, flags):
     """flags[j] <- True where vehicle lanes[j]'s state is not finite or beyond a limit
-    (:class:`~aerialmanip.sim.simulator.DivergenceLimits`); returns how many are."""
+    (:class:`~aerialmanip.sim.run.DivergenceLimits`); returns how many are."""
     count = 0
     for j in range(lanes.size):
         b = lanes[j] * stride
