@@ -62,6 +62,15 @@ def rotation_from_quat_xyzw(quat_xyzw: np.ndarray) -> np.ndarray:
     return quat.toRotationMatrix()
 
 
+def world_z_of_body_z(quats_xyzw: np.ndarray) -> np.ndarray:
+    """R_WB[2, 2] (the world z component of the body's z axis, the tilt's cosine), shape (N,),
+    of N quaternions (N, 4) given as (x, y, z, w), each normalised first: Eigen's
+    ``1 - 2 (x^2 + y^2)``, as :func:`rotation_from_quat_xyzw` computes it, for a whole log at once."""
+    quats = np.asarray(quats_xyzw, dtype=float)
+    unit = quats / np.linalg.norm(quats, axis=1, keepdims=True)
+    return 1.0 - 2.0 * (unit[:, 0] * unit[:, 0] + unit[:, 1] * unit[:, 1])
+
+
 def skew(vector: np.ndarray) -> np.ndarray:
     """Skew-symmetric matrix (3, 3) with ``skew(a) @ b == a x b`` (hat map)."""
     return pin.skew(np.asarray(vector, dtype=float))

@@ -49,3 +49,36 @@ if CACHE_DIR is not None and numba.config.CACHE_DIR != os.environ["NUMBA_CACHE_D
 kernel = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy")
 """The decorator of every compiled law: nopython, cached, GIL released, IEEE division
 (x / 0 gives inf or nan as in numpy, instead of raising)."""
+
+
+def _call_packed_intrinsic():
+    """``call_packed(function, block) -> int32``: from compiled code, call the C function at
+    address ``function`` (int64) with one argument, the address ``block`` (int64) of its packed
+    argument words, e.g. :mod:`aerialmanip.native`'s plant.  Both addresses are run-time
+    values, so the kernels calling it stay cacheable (a ctypes function object would be
+    frozen into the machine code as a constant)."""
+    from llvmlite import ir
+    from numba import types
+    from numba.extending import intrinsic
+
+    @intrinsic
+    def call_packed(typingctx, function, block):
+        signature = types.int32(types.int64, types.int64)
+
+        def codegen(context, builder, sig, args):
+            words = ir.IntType(64).as_pointer()
+            pointer = builder.inttoptr(args[0], ir.FunctionType(ir.IntType(32), [words]).as_pointer())
+            return builder.call(pointer, [builder.inttoptr(args[1], words)])
+
+        return signature, codegen
+
+    return call_packed
+
+
+call_packed = _call_packed_intrinsic()
+
+
+@kernel
+def call_packed_now(function, block):
+    """:func:`call_packed` from Python (tests, one-off calls); returns the C function's int."""
+    return call_packed(function, block)

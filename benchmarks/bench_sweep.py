@@ -8,12 +8,10 @@ medians' ratios are what to read (absolute times move 2-3x with machine load):
 
 The vehicles are payload-sweep's (arm-sweep under SE(3) + observers, control and joint
 PD at 1 kHz on a 2 kHz plant, logged at 200 Hz), flown from t = 0 for ``--steps``
-physics steps.  ``engine`` is the batch engine's whole loop as a sweep runs it (stack
-ticks, the joint PD's gravity pass, references, the plant, the integrator, the log with
-its truth, runaway checks, each run's final sample; set-up not timed), with the plant
-``plant`` names: ``compiled`` (aerialmanip.native, Pinocchio's aba per vehicle in one
-call) or ``abaInParallel`` (where that cannot be built, or with ``--plant
-abaInParallel``: one call per group of vehicles sharing a model).  ``aba`` is one
+physics steps.  ``engine`` is the batch engine's whole loop as a sweep runs it (the lane
+stepper: stack ticks, the joint PD's gravity pass, references, the plant through
+aerialmanip.native, the integrator, the log with its truth, runaway checks, each run's
+final sample, one kernel call per segment; set-up not timed).  ``aba`` is one
 ``pin.abaInParallel(threads, pool, Q, V, TAU, A)`` call over the N vehicles, the target's
 unit: semi-implicit Euler needs one per step, RK4 four, so ``euler_ratio`` is engine /
 aba and ``rk4_ratio`` is engine / (4 aba).  ``picked_up`` is the Euler engine once every
@@ -26,13 +24,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import statistics
 import time
 
 import numpy as np
 import pinocchio as pin
 
+from aerialmanip.sim.run import Run
 from aerialmanip.sim.simulator import Simulator
 from aerialmanip.sweep.batch import BatchRun, Lane, cap_threads
 from aerialmanip.sweep.spec import load_spec
@@ -51,17 +49,13 @@ def lanes(n: int, integrator: str, steps: int, picked_up: bool = False) -> list[
     for vehicle in make_vehicles(spec):
         scenario, robot = vehicle.build(robots=robots)
         scenario = scenario.replace(duration=steps * scenario.sim.dt)
-        built.append(Lane(vehicle, Simulator(scenario, robot=robot), robot_key=scenario.robot))
+        built.append(Lane(vehicle, Run(scenario, robot=robot)))
     return built
-
-
-PLANTS: set = set()  # the plants the engine runs measured
 
 
 def engine_us(n: int, threads: int, integrator: str, steps: int, picked_up: bool = False) -> float:
     """Microseconds per vehicle-step of the batch engine's loop (set-up not timed)."""
     batch = BatchRun(lanes(n, integrator, steps, picked_up), threads)
-    PLANTS.add("abaInParallel" if batch.native is None else "compiled")
     started = time.perf_counter()
     batch.run()
     return (time.perf_counter() - started) / (n * steps) * 1e6
@@ -69,7 +63,7 @@ def engine_us(n: int, threads: int, integrator: str, steps: int, picked_up: bool
 
 def serial_us(n: int, steps: int) -> float:
     """Microseconds per vehicle-step of a Simulator per vehicle (the serial engine's loop), RK4."""
-    simulators = [lane.sim for lane in lanes(min(n, 16), "rk4", steps)]
+    simulators = [Simulator(lane.sim.scenario, robot=lane.sim.robot) for lane in lanes(min(n, 16), "rk4", steps)]
     started = time.perf_counter()
     for simulator in simulators:
         simulator.run()
@@ -102,7 +96,7 @@ def measure(n: int, threads: int, rounds: int, steps: int) -> dict:
         samples["serial_rk4"].append(serial_us(n, steps))
     median = {key: statistics.median(values) for key, values in samples.items()}
     return {
-        "vehicles": n, "threads": threads, "rounds": rounds, "steps_per_round": steps, "plant": "+".join(sorted(PLANTS)),
+        "vehicles": n, "threads": threads, "rounds": rounds, "steps_per_round": steps,
         "aba_us_per_vehicle_step": median["aba"],
         "engine_euler_us_per_vehicle_step": median["engine_euler"],
         "engine_rk4_us_per_vehicle_step": median["engine_rk4"],
@@ -120,17 +114,13 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="N = 256, one thread only")
     parser.add_argument("--rounds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=2000, help="physics steps per vehicle per round (1 s of flight)")
-    parser.add_argument("--plant", choices=("compiled", "abaInParallel"), default="compiled",
-                        help="the engine's plant (abaInParallel: as where the compiled one cannot be built)")
     args = parser.parse_args()
-    if args.plant == "abaInParallel":
-        os.environ["AERIALMANIP_NATIVE"] = "0"
     cases = [(256, 1)] if args.quick else [(256, 1), (256, 2), (1000, 1), (1000, 2)]
     results = []
     for n, threads in cases:
         result = measure(n, threads, args.rounds, args.steps)
         results.append(result)
-        print(f"N = {n:4d}, {threads} thread(s), {result['plant']} plant: abaInParallel {result['aba_us_per_vehicle_step']:.2f} us; "
+        print(f"N = {n:4d}, {threads} thread(s): abaInParallel {result['aba_us_per_vehicle_step']:.2f} us; "
               f"engine euler {result['engine_euler_us_per_vehicle_step']:.2f} us ({result['euler_ratio']:.2f}x one aba), "
               f"rk4 {result['engine_rk4_us_per_vehicle_step']:.2f} us ({result['rk4_ratio']:.2f}x four), "
               f"euler after the pick-ups {result['engine_picked_up_us_per_vehicle_step']:.2f} us "

@@ -50,3 +50,13 @@ def test_heading_facing_north_is_zero_in_ned_and_pi_over_2_in_enu():
 def test_body_rates_flip_with_frd():
     # Yawing left (counter-clockwise seen from above) is +z in FLU, -z (negative yaw rate) in FRD.
     np.testing.assert_allclose(frames.frd_from_flu([0.1, 0.2, 0.3]), [0.1, -0.2, -0.3])
+
+
+def test_the_tilt_cosine_of_a_whole_log_equals_each_rotation_matrix():
+    """frames.world_z_of_body_z (the summary's max tilt, vectorised) against R_WB[2, 2] of
+    frames.rotation_from_quat_xyzw quaternion by quaternion, unnormalised ones included."""
+    from aerialmanip import frames
+
+    quats = np.random.default_rng(3).normal(size=(500, 4)) * np.array([1.0, 1.0, 1.0, 3.0])
+    expected = np.array([frames.rotation_from_quat_xyzw(quat)[2, 2] for quat in quats])
+    np.testing.assert_allclose(frames.world_z_of_body_z(quats), expected, rtol=0, atol=1e-14)

@@ -143,8 +143,13 @@ def test_objects_that_are_not_pinocchio_models_are_refused(robot, dynamics_of):
         dynamics.set_lanes([robot.model, "not a model"])
 
 
-def test_without_a_compiler_the_batch_says_so_once_and_uses_abainparallel(tmp_path, monkeypatch, capsys, robot):
-    """No compiler (CXX names nothing, an empty cache): one notice line, then the fallback."""
+def test_without_a_compiler_it_says_so_once_and_runs_step_through_the_contract(tmp_path, monkeypatch, capsys, robot):
+    """No compiler (CXX names nothing, an empty cache): one notice line, then a Simulator steps
+    through the stack contract (a sweep flies each vehicle so, tests/test_sweep.py)."""
+    from aerialmanip import scenarios
+    from aerialmanip.sim.simulator import Simulator
+    from aerialmanip.sim.steppers import ContractStepper
+
     monkeypatch.setenv("AERIALMANIP_CACHE_DIR", str(tmp_path))
     monkeypatch.setenv("CXX", str(tmp_path / "no-such-compiler"))
     monkeypatch.setattr(native, "_LIBRARY", None)
@@ -154,8 +159,12 @@ def test_without_a_compiler_the_batch_says_so_once_and_uses_abainparallel(tmp_pa
     monkeypatch.setenv("CXX", "/bin/false")  # not tried again: the first failure is remembered
     assert native.batch_dynamics(robot.model, 1) is None
     lines = capsys.readouterr().err.splitlines()
-    assert len(lines) == 1 and lines[0].startswith("aerialmanip: notice: batch plant through pin.abaInParallel")
+    assert len(lines) == 1 and lines[0].startswith("aerialmanip: notice: compiled plant unavailable, runs step "
+                                                   "through the stack contract")
     assert "the C++ compiler did not run" in lines[0]
+    simulator = Simulator(scenarios.get("arm-sweep").replace(duration=0.05), robot=robot)
+    assert isinstance(simulator.stepper, ContractStepper) and simulator.run().meta["status"] == "completed"
+    assert not capsys.readouterr().err  # said once
 
 
 def test_a_compile_error_is_one_line_naming_it(tmp_path, monkeypatch, robot, native_built):
@@ -206,3 +215,25 @@ def test_other_trees_equal_abainparallel_too(make, native_built):
     dynamics.aba(1, Q, V, TAU, got)()
     np.testing.assert_array_equal(got, expected)
     assert dynamics.varying.size == min(n, model.njoints - 1)
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_packed_calls_from_compiled_code_equal_pin_aba_and_the_arm_gravity(robot, dynamics_of, threads):
+    """The lane stepper's plant: am_aba_packed / am_arm_gravity_packed through a function pointer
+    from numba (jit.call_packed), LOCAL convention: pin.aba on each lane's model bit for bit
+    (what a one-lane Simulator flew before), and the arm rows of pin.computeGeneralizedGravity."""
+    from aerialmanip.jit import call_packed_now
+
+    dynamics = dynamics_of(robot, threads)
+    models = [robot.model if k % 3 else _heavier(robot.model, 0.05 * (k + 1)) for k in range(24)]
+    Q, V, TAU = _states(robot.model, len(models), seed=7)
+    A, G = np.zeros_like(V, order="F"), np.zeros_like(V, order="F")
+    dynamics.set_lanes(models)
+    aba, gravity = dynamics.function_addresses
+    assert call_packed_now(aba, dynamics.aba_block(threads, Q, V, TAU, A, local=True).ctypes.data) == 0
+    assert call_packed_now(gravity, dynamics.gravity_block(threads, len(models), Q, G).ctypes.data) == 0
+    for k, model in enumerate(models):
+        data = model.createData()
+        np.testing.assert_array_equal(A[:, k], pin.aba(model, data, Q[:, k], V[:, k], TAU[:, k]))
+        g = pin.computeGeneralizedGravity(robot.model, robot.model.createData(), Q[:, k])
+        np.testing.assert_array_equal(G[6:, k], g[6:])

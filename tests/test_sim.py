@@ -298,17 +298,19 @@ def test_negative_gains_are_refused():
 
 @pytest.mark.parametrize("integrator, control_every", [("euler", 1), ("euler", 2), ("rk4", 2)])
 def test_the_compiled_loop_flies_exactly_as_the_contract_loop(integrator, control_every):
-    """The compiled hot loops (every-step Euler, scheduled Euler, RK4) against the generic
-    loop that drives the same stack through the ControlStack contract, tick by tick."""
+    """The compiled lane stepper (a Simulator is a one-lane batch; every-step Euler, scheduled
+    Euler, RK4) against the contract stepper that drives the same stack through the
+    ControlStack contract, tick by tick, with pin.aba, pin.rnea and Python integrators."""
     dt = 2e-4
     from aerialmanip import scenarios
 
     scenario = scenarios.get("thesis-4.1").replace(
         duration=0.6, sim=dict(dt=dt, control_dt=control_every * dt, joint_control_dt=dt, log_dt=10 * dt, integrator=integrator))
-    from aerialmanip.sim.steppers import CompiledStepper, ContractStepper
+    from aerialmanip.sim.lanes import OneLane
+    from aerialmanip.sim.steppers import ContractStepper
 
     compiled, generic = Simulator(scenario), Simulator(scenario)
-    assert isinstance(compiled.stepper, CompiledStepper)
+    assert isinstance(compiled.stepper, OneLane)
     generic.stepper = ContractStepper()  # the same stack, driven through step()/step_arm() with VehicleState copies
     a, b = compiled.run(), generic.run()
     assert a.meta["steps"] == b.meta["steps"]

@@ -88,9 +88,9 @@ def test_batch_engine_reproduces_a_simulator_per_vehicle(mixed, integrator):
 
 
 def test_two_threads_give_the_same_rows(mixed, monkeypatch):
-    from aerialmanip.sweep import batch
+    from aerialmanip.sim import lanes
 
-    monkeypatch.setattr(batch, "MIN_COLUMNS_PER_THREAD", 1)  # two lanes per group: both threads work
+    monkeypatch.setattr(lanes, "MIN_COLUMNS_PER_THREAD", 1)  # two lanes per group: both threads work
     spec = mixed.replace(vehicles=2, duration=0.1, base={}, parameters=mixed.parameters[3:])
     vehicles = make_vehicles(spec)
     assert rows_equal(run_vehicles(vehicles, engine="serial"), run_vehicles(vehicles, threads=2), RTOL, ATOL) is None
@@ -226,22 +226,23 @@ def test_large_sweeps_run_in_consecutive_batches(mixed, monkeypatch):
 
 
 def _lanes(vehicles):
-    from aerialmanip.sim.simulator import Simulator
+    from aerialmanip.sim.run import Run
     from aerialmanip.sweep.batch import Lane
 
     built, robots = [], {}
     for vehicle in vehicles:
         scenario, robot = vehicle.build(robots=robots)
-        built.append(Lane(vehicle, Simulator(scenario, robot=robot), robot_key=scenario.robot))
+        built.append(Lane(vehicle, Run(scenario, robot=robot)))
     return built
 
 
 @pytest.mark.parametrize("integrator", ["rk4", "euler"])
 def test_every_logged_channel_of_a_batch_equals_its_simulator(mixed, integrator):
     """Not only the summary rows: the compiled log (state, references, stack output, and the
-    truth from the base's Newton-Euler balance) equals the Simulator's rnea-based log, sample
-    by sample, through a pick-up (a lane changes model group) and a gust."""
+    truth from the base's Newton-Euler balance) equals the contract stepper's rnea-based log,
+    sample by sample, through a pick-up (a lane's plant changes) and a gust."""
     from aerialmanip.sim.simulator import Simulator
+    from aerialmanip.sim.steppers import ContractStepper
     from aerialmanip.sweep.batch import BatchRun
 
     spec = mixed.replace(base=dict(mixed.base, sim={"integrator": integrator}))
@@ -251,7 +252,9 @@ def test_every_logged_channel_of_a_batch_equals_its_simulator(mixed, integrator)
     for lane in lanes:
         batch = lane.sim.result()
         scenario, robot = lane.vehicle.build()
-        alone = Simulator(scenario, robot=robot).run()
+        contract = Simulator(scenario, robot=robot)
+        contract.stepper = ContractStepper()  # pin.aba, pin.rnea and the integrators' Python steps
+        alone = contract.run()
         assert batch.meta["status"] == alone.meta["status"] == "completed"
         assert batch.meta["steps"] == alone.meta["steps"]
         assert batch.channels.keys() == alone.channels.keys()
@@ -262,27 +265,30 @@ def test_every_logged_channel_of_a_batch_equals_its_simulator(mixed, integrator)
             np.testing.assert_allclose(actual, expected, rtol=1e-9, atol=1e-9 * scale, err_msg=key)
 
 
-@pytest.mark.parametrize("integrator", ["rk4", "euler"])
-def test_the_compiled_plant_and_the_modelpool_plant_fly_the_same_bits(mixed, integrator, monkeypatch, native_built):
-    """The batch's plant is Pinocchio's aba per lane in one compiled loop (aerialmanip.native),
-    or, where that cannot be built, abaInParallel per group of lanes sharing a model: every
-    logged channel is the same bit for bit, through pick-ups (lanes change model) and a gust."""
+def test_without_the_compiled_plant_every_vehicle_flies_alone_with_a_notice(mixed, monkeypatch, capsys):
+    """Where aerialmanip.native cannot be built, a sweep says so in one notice line and flies each
+    vehicle on its own Simulator through the stack contract: the same rows to 1e-9."""
+    from aerialmanip import native
     from aerialmanip.sweep import batch
 
-    spec = mixed.replace(base=dict(mixed.base, sim={"integrator": integrator}))
-    flown = {}
-    for plant in ("compiled", "modelpool"):
-        if plant == "modelpool":
-            monkeypatch.setattr(batch.native, "batch_dynamics", lambda model, threads: None)
-        lanes = _lanes(make_vehicles(spec))
-        run = batch.BatchRun(lanes, threads=1)
-        assert (run.native is None) == (plant == "modelpool")
-        run.run()
-        flown[plant] = [lane.sim.result().channels for lane in lanes]
-    assert len({float(lane_log["payload_mass"][-1]) for lane_log in flown["compiled"]}) == len(flown["compiled"])  # own models
-    for compiled, modelpool in zip(flown["compiled"], flown["modelpool"]):
-        for key in modelpool:
-            np.testing.assert_array_equal(compiled[key], modelpool[key], err_msg=key)
+    spec = mixed.replace(vehicles=3, duration=0.3)
+    vehicles = make_vehicles(spec)
+    together = run_vehicles(vehicles)
+    capsys.readouterr()
+
+    def unavailable(*args):
+        raise native.Unavailable("no C++ compiler (install g++, or set CXX)")
+
+    used = []
+    monkeypatch.setattr(native, "BatchDynamics", unavailable)
+    monkeypatch.setattr(native, "_NOTICED", set())
+    monkeypatch.setattr(batch.BatchRun, "__init__", lambda *args: used.append(args))
+    alone = run_vehicles(vehicles)
+    notices = [line for line in capsys.readouterr().err.splitlines() if "notice" in line]
+    assert notices == ["aerialmanip: notice: compiled plant unavailable, runs step through the stack contract "
+                       "(no C++ compiler (install g++, or set CXX))"]
+    assert not used  # no batch was made
+    assert rows_equal(together, alone, RTOL, ATOL) is None
 
 
 def test_runs_a_batch_cannot_step_run_alone_and_equal_their_simulator(mixed):

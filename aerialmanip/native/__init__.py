@@ -146,6 +146,8 @@ def _declare(loaded: ctypes.PyDLL) -> ctypes.PyDLL:
         "am_same_but_inertias": (int_, [_P, _P]),
         "am_aba": (int_, [long, int_, _P, _P, long, _P, _P, _P, _P, _P, _P]),
         "am_arm_gravity": (int_, [long, int_, _P, _P, long, long, _P, _P, _P]),
+        "am_aba_packed": (int_, [_P]),
+        "am_arm_gravity_packed": (int_, [_P]),
     }
     for name, (result, arguments) in signatures.items():
         function = getattr(loaded, name)
@@ -263,6 +265,36 @@ class BatchDynamics:
                 raise ValueError("batch aba: the threads' workspaces are missing or a joint index is out of range")
         return call
 
+    # -- the packed form: a compiled step loop calls the plant through function pointers ----------
+    @property
+    def function_addresses(self) -> np.ndarray:
+        """(2,) int64: the addresses of ``am_aba_packed`` and ``am_arm_gravity_packed``, each
+        taking one argument block (:meth:`aba_block`, :meth:`gravity_block`)."""
+        cast = ctypes.cast
+        return np.array([cast(self.lib.am_aba_packed, _P).value, cast(self.lib.am_arm_gravity_packed, _P).value],
+                        dtype=np.int64)
+
+    def aba_block(self, threads: int, Q, V, TAU, A, local: bool = False) -> np.ndarray:
+        """The argument block of :meth:`aba`'s call (int64 words: counts and addresses), for
+        ``am_aba_packed``; ``local``: Pinocchio's LOCAL convention (``pin.aba``'s default; WORLD
+        otherwise).  It holds the addresses of the arrays and of this object's workspaces:
+        keep both alive, and make it again after ``set_lanes`` or an ``update_lanes`` that returns True."""
+        nq, nv, n = self.nominal.nq, self.nominal.nv, self.lanes
+        words = [n, min(threads, self.threads), ctypes.addressof(self._model_addresses),
+                 ctypes.addressof(self._data_addresses), self.varying.size, self._varying.ctypes.data,
+                 self._table.ctypes.data, *_addresses(Q, V, TAU, A, rows=(nq, nv, nv, nv), n=n), int(local)]
+        return np.array(words, dtype=np.int64)
+
+    def gravity_block(self, threads: int, count: int, Q, G) -> np.ndarray:
+        """The argument block of :meth:`gravity`'s call, for ``am_arm_gravity_packed``."""
+        if not self.arm_gravity:
+            raise ValueError(f"batch gravity: robot '{self.nominal.name}' is not a free flyer carrying an arm")
+        nq, nv = self.nominal.nq, self.nominal.nv
+        words = [count, min(threads, self.threads), ctypes.addressof(self._arm_addresses),
+                 ctypes.addressof(self._arm_data_addresses), nq, nv, self._gravity_W.ctypes.data,
+                 *_addresses(Q, G, rows=(nq, nv), n=count)]
+        return np.array(words, dtype=np.int64)
+
     def gravity(self, threads: int, count: int, Q, G):
         """A call (no arguments) that sets the arm rows G[6:, k] of g(Q[:, k]) on the nominal
         model for k < count (rows 0-5 are not written).  Pinocchio's computeGeneralizedGravity
@@ -334,5 +366,6 @@ def batch_dynamics(nominal: pin.Model, threads: int) -> BatchDynamics | None:
     except Unavailable as why:
         if str(why) not in _NOTICED and str(why) != "AERIALMANIP_NATIVE=0":
             _NOTICED.add(str(why))
-            print(f"aerialmanip: notice: batch plant through pin.abaInParallel per model ({why})", file=sys.stderr)
+            print(f"aerialmanip: notice: compiled plant unavailable, runs step through the stack contract ({why})",
+                  file=sys.stderr)
         return None

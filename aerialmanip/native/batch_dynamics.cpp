@@ -91,15 +91,16 @@ int am_same_but_inertias(const Model* a, const Model* b) {
   return copy == *a ? 1 : 0;
 }
 
-// A(:, k) = aba(robot with lane k's inertias, q = Q(:, k), v = V(:, k), tau = TAU(:, k)), WORLD
-// convention as in pin.abaInParallel.  models[t], datas[t]: thread t's copy of the robot's
+// A(:, k) = aba(robot with lane k's inertias, q = Q(:, k), v = V(:, k), tau = TAU(:, k)) in the
+// given convention (WORLD as in pin.abaInParallel, LOCAL as pin.aba's default).  models[t], datas[t]: thread t's copy of the robot's
 // model and its Data.  The joints whose inertias differ between lanes are JOINTS (count
 // varying); lane k's are INERTIAS[k * varying * INERTIA_NUMBERS ...], written into the
 // thread's model before its aba (the other joints' inertias, equal in every lane, are in the
 // copies already: am_write_inertias).  Returns 0, or non-zero (nothing written) when the
 // workspaces are missing or disagree in size.
-int am_aba(long n, int threads, Model* const* models, Data* const* datas, long varying, const long* JOINTS,
-           const double* INERTIAS, const double* Q, const double* V, const double* TAU, double* A) {
+int am_aba_convention(long n, int threads, Model* const* models, Data* const* datas, long varying, const long* JOINTS,
+                      const double* INERTIAS, const double* Q, const double* V, const double* TAU, double* A,
+                      pinocchio::Convention convention) {
   if (const int status = check_workspaces(threads, models, datas)) return status;
   for (long j = 0; j < varying; ++j)
     if (JOINTS[j] < 0 || JOINTS[j] >= models[0]->njoints) return 3;
@@ -110,9 +111,24 @@ int am_aba(long n, int threads, Model* const* models, Data* const* datas, long v
     Model& model = *models[t];
     for (long j = 0; j < varying; ++j) set_inertia(model, JOINTS[j], INERTIAS + k * stride + j * INERTIA_NUMBERS);
     const Input q = ConstColumn(Q + k * nq, nq), v = ConstColumn(V + k * nv, nv), tau = ConstColumn(TAU + k * nv, nv);
-    Column(A + k * nv, nv) = pinocchio::aba(model, *datas[t], q, v, tau, pinocchio::Convention::WORLD);
+    Column(A + k * nv, nv) = pinocchio::aba(model, *datas[t], q, v, tau, convention);
   }
   return 0;
+}
+
+int am_aba(long n, int threads, Model* const* models, Data* const* datas, long varying, const long* JOINTS,
+           const double* INERTIAS, const double* Q, const double* V, const double* TAU, double* A) {
+  return am_aba_convention(n, threads, models, datas, varying, JOINTS, INERTIAS, Q, V, TAU, A,
+                           pinocchio::Convention::WORLD);
+}
+
+// am_aba with its arguments packed into one array of 64-bit words (pointers and counts), in
+// am_aba's order, then the convention (0 WORLD, 1 LOCAL): the form a compiled (numba) step
+// loop calls through a function pointer, with no Python between steps.
+int am_aba_packed(const long* a) {
+  return am_aba_convention(a[0], (int)a[1], (Model* const*)a[2], (Data* const*)a[3], a[4], (const long*)a[5],
+                           (const double*)a[6], (const double*)a[7], (const double*)a[8], (const double*)a[9],
+                           (double*)a[10], a[11] ? pinocchio::Convention::LOCAL : pinocchio::Convention::WORLD);
 }
 
 // G(6:, k) = the arm rows of g(Q(:, k)), from computeGeneralizedGravity on the arm alone:
@@ -139,6 +155,12 @@ int am_arm_gravity(long n, int threads, Model* const* arms, Data* const* datas, 
     Column(G + k * nv + 6, n_arm) = pinocchio::computeGeneralizedGravity(arm, *datas[t], q_arm);
   }
   return 0;
+}
+
+// am_arm_gravity with its arguments packed as am_aba_packed's, in am_arm_gravity's order.
+int am_arm_gravity_packed(const long* a) {
+  return am_arm_gravity(a[0], (int)a[1], (Model* const*)a[2], (Data* const*)a[3], a[4], a[5], (const double*)a[6],
+                        (const double*)a[7], (double*)a[8]);
 }
 
 }  // extern "C"

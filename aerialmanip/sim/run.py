@@ -45,8 +45,6 @@ from .result import ExitStatus, SimResult
 from .scenario import Gust, Payload, Scenario
 from .schedule import Schedule, event_step
 
-REFERENCE_CHUNK = 4096
-"""Control ticks whose references are sampled together (a fixed source's rows are kept)."""
 LOG_INITIAL_CAPACITY = 1 << 16
 """Samples the log holds before it first grows (it doubles each time it is full)."""
 
@@ -103,7 +101,6 @@ class Run:
         self.gust_table = gust_table([self.gusts])
         self.payload_mass = 0.0
         self.step_index = 0
-        self._rows_cache = None  # (first tick, packed reference rows) of a fixed reference source
         self.q, self.v = self._initial_state()
         self.tau = np.zeros(self.model.nv)
         self.sensing = _make_sensing(scenario, self.robot)  # None: the stack reads the truth
@@ -159,29 +156,6 @@ class Run:
         if self.sensing is None:
             return VehicleState(q, v)
         return VehicleState(*self.sensing.measure(t, q, v, self.last_a))
-
-    def reference_rows(self, start_step: int, end_step: int):
-        """Packed reference rows for the control ticks from the one at or before
-        ``start_step`` up to ``end_step``; and the index of the first tick.
-
-        A source that does not change while the run goes (``fixed``: a scenario's
-        profiles) is sampled a whole chunk ahead and the rows are kept across calls; a
-        live operator's is sampled for exactly the steps asked, when they are asked.
-        """
-        every, dt = self.config.control_every, self.config.dt
-        first = start_step // every
-        last = (end_step - 1) // every
-        cached = self._rows_cache
-        if cached is not None and cached[0] <= first and last < cached[0] + len(cached[1]):
-            return cached[1][first - cached[0]:], first
-        fixed = getattr(self.references, "fixed", False)
-        if fixed:
-            last = max(last, min(first + REFERENCE_CHUNK, (self.total_steps - 1) // every + 1) - 1)
-        times = np.arange(first, last + 1) * every * dt
-        rows = fill_references(self.references, times, self.robot.n_arm)
-        if fixed:
-            self._rows_cache = (first, rows)
-        return rows, first
 
     # -- events (the handlers of the schedule's events) ----------------------------------------------
     def handle_events(self, k: int) -> bool:
@@ -278,6 +252,11 @@ class Run:
         """Log into ``arrays`` (views of an engine's log block, channels as
         :func:`log_channel_shapes`), of which ``size`` samples are written."""
         self._log.use_storage(arrays, size)
+
+    @property
+    def log_size(self) -> int:
+        """Samples logged so far."""
+        return self._log.size
 
     @property
     def log_capacity(self) -> int:

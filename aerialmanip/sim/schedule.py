@@ -74,6 +74,22 @@ class Schedule:
         self._windows = sorted((max(0, math.floor(g.start / self.dt) - 1), math.ceil(g.end / self.dt) + 1)
                                for g in events if isinstance(g, Gust))
 
+    @classmethod
+    def merged(cls, schedules) -> "Schedule":
+        """The schedule of runs stepped together (a batch): their common rates, every run's
+        event steps and gust windows, the longest run's length.  Raises ValueError when the
+        rates differ."""
+        schedules = list(schedules)
+        rates = {(s.dt, s.control_every, s.joint_every, s.log_every) for s in schedules}
+        if len(rates) != 1:
+            raise ValueError(f"runs stepped together need the same rates, got {sorted(rates)}")
+        merged = cls.__new__(cls)
+        merged.dt, merged.control_every, merged.joint_every, merged.log_every = rates.pop()
+        merged.total_steps = max(s.total_steps for s in schedules)
+        merged._event_steps = sorted({step for s in schedules for step in s._event_steps})
+        merged._windows = sorted({window for s in schedules for window in s._windows})
+        return merged
+
     # -- ticks ----------------------------------------------------------------------------------
     def is_control(self, k: int) -> bool:
         return k % self.control_every == 0

@@ -70,7 +70,7 @@ def _joint_errors(result: SimResult) -> dict:
 
 
 def _attitude(result: SimResult, after: np.ndarray) -> dict:
-    tilt = [np.degrees(np.arccos(np.clip(frames.rotation_from_quat_xyzw(quat)[2, 2], -1.0, 1.0))) for quat in result.q[:, 3:7]]
+    tilt = np.degrees(np.arccos(np.clip(frames.world_z_of_body_z(result.q[:, 3:7]), -1.0, 1.0)))
     w_error = np.linalg.norm(result.v[:, 3:6] - result.w_ref_B, axis=1)
     attitude = result.channels.get("attitude_error_deg")
     extra = {}
