@@ -20,6 +20,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ConfigError
-from .trajectories import ORDERS, Profile, _held
+from .trajectories import ORDERS, Constant, Lissajous, Profile, Sinusoids, Transition, Waypoints, _held
 
 SPLINE_DEGREE = 7
 MAX_TABLE_ROWS = 1_000_000
@@ -221,3 +222,41 @@ def peak_derivatives(profile: Profile, start: float, end: float, samples: int = 
     return np.max(np.abs(np.array([profile.derivatives(t) for t in times])), axis=0)
 
 
+PROFILE_TYPES = ("waypoints", "sinusoids", "constant", "figure_eight", "tabulated")
+
+
+def profile_from_dict(data: dict, where: str = "profile", base_dir=None) -> Profile:
+    """Build a profile from its ``to_dict`` form (scenario files use this).
+
+    base_dir : where a tabulated profile's relative ``file`` is (the scenario file's folder).
+    """
+    if not isinstance(data, dict) or "type" not in data:
+        raise ConfigError(f"{where}: expected a table with a 'type' ({', '.join(PROFILE_TYPES)})")
+    kind = data["type"]
+    if kind == "tabulated":
+        return tabulated_from_dict(data, where, base_dir)
+    try:
+        if kind == "waypoints":
+            transitions = tuple(Transition(float(a), float(b), tuple(float(x) for x in target)) for a, b, target in data.get("transitions", []))
+            return Waypoints(tuple(data["initial"]), transitions, blend=data.get("blend", "septic"))
+        if kind == "sinusoids":
+            dim = len(data["amplitude"])
+            return Sinusoids(
+                tuple(data["amplitude"]),
+                tuple(data.get("frequency", [0.0] * dim)),
+                tuple(data.get("phase", [0.0] * dim)),
+                tuple(data.get("offset", [0.0] * dim)),
+            )
+        if kind == "constant":
+            return Constant(tuple(data["values"]))
+        if kind == "figure_eight":
+            stop = data.get("stop")
+            return Lissajous(
+                tuple(data["center"]), float(data["half_length"]), float(data["half_width"]), float(data["period"]),
+                float(data.get("start", 0.0)), float(data.get("ramp", 2.0)), math.inf if stop is None else float(stop),
+            )
+    except KeyError as missing:
+        raise ConfigError(f"{where}: {kind} profile needs the field {missing}") from None
+    except (TypeError, ValueError) as error:
+        raise ConfigError(f"{where}: invalid {kind} profile: {error}") from None
+    raise ConfigError(f"{where}: unknown profile type '{kind}' ({', '.join(PROFILE_TYPES)})")

@@ -98,3 +98,70 @@ def test_a_module_imports_only_its_own_layer_or_below(module):
 def test_the_checker_sees_a_violation(module, source):
     path = ROOT / (module.replace(".", "/") + ".py")
     assert _violations(module, path, source)
+
+
+def _graph(sources: dict | None = None) -> dict[str, set[str]]:
+    """module -> the package modules it imports (function-level imports included), resolved to
+    modules that exist (``from . import x`` of a package names the submodule)."""
+    graph = {}
+    for module, path in MODULES.items():
+        if not module:
+            continue
+        source = None if sources is None else sources.get(module)
+        targets = set()
+        for target in _imports(module, path, source):
+            while target and target not in MODULES:
+                target = target.rpartition(".")[0]  # a name imported from a module
+            if target and target != module:
+                targets.add(target)
+        graph[module] = targets
+    return graph
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The import cycles of ``graph``: its strongly connected components of more than one
+    module (Tarjan), each sorted.  A package's __init__ importing its own submodules is not
+    a cycle of the code's layering, so edges from a submodule to its own package are left out."""
+    index, low, stack, on_stack, found = {}, {}, [], set(), []
+
+    def edges(module):
+        return [t for t in graph.get(module, ()) if not module.startswith(t + ".")]
+
+    def visit(module):
+        index[module] = low[module] = len(index)
+        stack.append(module)
+        on_stack.add(module)
+        for target in edges(module):
+            if target not in index:
+                visit(target)
+                low[module] = min(low[module], low[target])
+            elif target in on_stack:
+                low[module] = min(low[module], index[target])
+        if low[module] == index[module]:
+            component = []
+            while True:
+                member = stack.pop()
+                on_stack.discard(member)
+                component.append(member)
+                if member == module:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    for module in sorted(graph):
+        if module not in index:
+            visit(module)
+    return found
+
+
+def test_no_import_cycle_inside_the_package_even_through_function_level_imports():
+    assert _cycles(_graph()) == []
+
+
+@pytest.mark.parametrize("module, source", [
+    ("trajectories", "from .timelines import profile_from_dict\n"),
+    ("stack.stacks", "def make():\n    from .compiled import CompiledStack\n"),
+])
+def test_the_cycle_checker_sees_a_planted_cycle(module, source):
+    original = MODULES[module].read_text()
+    assert _cycles(_graph({module: original + "\n" + source}))

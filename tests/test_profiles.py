@@ -8,7 +8,8 @@ import pytest
 
 from aerialmanip.errors import ConfigError
 from aerialmanip.timelines import Tabulated, peak_derivatives, tabulated_from_dict
-from aerialmanip.trajectories import BLENDS, Transition, Waypoints, profile_from_dict
+from aerialmanip.timelines import profile_from_dict
+from aerialmanip.trajectories import BLENDS, Transition, Waypoints
 
 # Peaks of d^k s / d tau^k on [0, 1], k = 1..4, as docs/scenarios.md states them.
 DOCUMENTED_PEAKS = {

@@ -139,7 +139,8 @@ def test_sweeps_and_live_sessions_fly_on_sensors_too(tmp_path):
 
     from aerialmanip.live.session import SessionCore
     from aerialmanip.runner import load_scenario
-    from aerialmanip.sweep.engines import rows_equal, run_vehicles
+    from aerialmanip.sweep.engines import run_vehicles
+    from aerialmanip.sweep.rows import rows_equal
     from aerialmanip.sweep.spec import load_spec
     from aerialmanip.sweep.vehicle import make_vehicles
 

@@ -11,7 +11,7 @@ import pytest
 from aerialmanip.cli import main
 from aerialmanip.errors import ConfigError
 from aerialmanip.sweep import load_spec, make_vehicles, run_vehicles
-from aerialmanip.sweep.engines import row_from_summary, rows_equal
+from aerialmanip.sweep.rows import row_from_summary, rows_equal
 from aerialmanip.sweep.spec import Parameter, SweepSpec
 
 # Every kind of parameter a spec varies, on arm-sweep (SE(3) + observers), short runs.

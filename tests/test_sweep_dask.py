@@ -10,7 +10,7 @@ import time
 import pytest
 
 from aerialmanip.sweep import make_vehicles, run_vehicles
-from aerialmanip.sweep.engines import rows_equal
+from aerialmanip.sweep.rows import rows_equal
 from aerialmanip.sweep.spec import Parameter, SweepSpec
 
 distributed = pytest.importorskip("distributed")

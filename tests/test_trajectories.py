@@ -14,8 +14,8 @@ from aerialmanip.trajectories import (
     Sinusoids,
     Transition,
     Waypoints,
-    profile_from_dict,
 )
+from aerialmanip.timelines import profile_from_dict
 
 PROFILES = {
     "waypoints": Waypoints((0.0, 1.0), (Transition(1.0, 3.0, (2.0, -1.0)), Transition(4.0, 4.5, (0.5, 0.0)))),

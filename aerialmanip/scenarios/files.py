@@ -45,7 +45,7 @@ from ..errors import AerialManipError, ConfigError
 from ..inputs import check_tree, read_text_file, yaml_safe_load
 from ..sim.scenario import Gust, InitialState, Payload, References, Scenario, SimConfig, check_event_times
 from ..timelines import JointTimelines
-from ..trajectories import profile_from_dict
+from ..timelines import profile_from_dict
 
 TOP_LEVEL_FIELDS = {f.name for f in dataclasses.fields(Scenario)}
 TABLES = {

@@ -8,7 +8,8 @@ controllers, compensations and gain sets every front end offers.
 
 from .contract import ControlStack, ReferenceSample, ReferenceSource, StackOutput, VehicleState, zero_output
 from .gains import GainSet, gain_set
-from .stacks import StackConfig, make_stack
+from .compiled import make_stack
+from .stacks import StackConfig
 
 __all__ = [
     "ControlStack", "GainSet", "ReferenceSample", "ReferenceSource", "StackConfig", "StackOutput", "VehicleState",

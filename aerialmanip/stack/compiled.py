@@ -31,6 +31,7 @@ from ..observers import force_observer_params, force_observer_step, torque_obser
 from . import layout as L
 from .contract import ReferenceSample, StackOutput, VehicleState
 from .gains import gain_set
+from .stacks import make_actuator
 
 
 # -- the fused tick ------------------------------------------------------------------------------
@@ -169,25 +170,6 @@ def euler_advance(W, b, a, ao, dt):
     integrate_free_flyer(W, q, W, v, dt, nv)
 
 
-# -- one vehicle, the fewest arguments (numba's dispatch costs ~0.05-0.1 us per argument) -------
-@kernel
-def tick_one(W, ref, ro, t, g):
-    """:func:`stack_tick` of the workspace W alone."""
-    stack_tick(W, 0, ref, ro, t, g, 0)
-
-
-@kernel
-def arm_tick_one(W, ref, ro, g):
-    """:func:`arm_tick` of the workspace W alone."""
-    arm_tick(W, 0, ref, ro, g, 0)
-
-
-@kernel
-def advance_one(W, a, dt):
-    """:func:`euler_advance` of the workspace W alone."""
-    euler_advance(W, 0, a, 0, dt)
-
-
 # -- N vehicles: the same kernels over workspaces laid end to end (sweeps) ----------------------
 # Vehicle i's workspace starts at W[i * stride]; ``lanes`` lists the vehicles to step, in the
 # order of the columns of the plant's arrays (vehicle lanes[j] is column j: its gravity at
@@ -279,8 +261,6 @@ class CompiledStack:
     """
 
     def __init__(self, config, robot, oracle=None):
-        from .stacks import make_actuator  # the same actuator choice as every stack
-
         if config.compensation == "model" and oracle is None:
             raise ConfigError("compensation 'model' needs the simulator's oracle of the true arm reaction")
         if robot.n_arm and robot.nq - 7 != robot.n_arm:
@@ -388,12 +368,6 @@ class CompiledStack:
             return pin.computeGeneralizedGravity(self.robot.model, self._gravity_data, self.q)
         return self._no_gravity
 
-    def gravity_function(self):
-        """``(function, arguments)`` computing :meth:`gravity` without a method call (the hot loop's)."""
-        if self.n_arm:
-            return pin.computeGeneralizedGravity, (self.robot.model, self._gravity_data, self.q)
-        return (lambda: self._no_gravity), ()
-
     @property
     def needs_oracle(self) -> bool:
         """True for 'model' compensation: :meth:`load_oracle` before each tick."""
@@ -434,3 +408,9 @@ def _vector3(value) -> np.ndarray:
     if array.shape != (3,) or not np.all(np.isfinite(array)):
         raise ConfigError(f"initial disturbance estimates must be finite 3-vectors, got {value!r}")
     return array
+
+
+def make_stack(config, robot, oracle=None) -> CompiledStack:
+    """The control stack a :class:`~aerialmanip.stack.stacks.StackConfig` asks for: the fused
+    compiled stack.  ``oracle(q, v) -> (F_a_W, T_B)`` serves 'model' compensation."""
+    return CompiledStack(config, robot, oracle)

@@ -123,13 +123,3 @@ def rotors_from_layout(layout: dict):
         return LAYOUTS[kind](**options)
     except (TypeError, ConfigError) as error:
         raise ConfigError(f"rotor_layout: {error}") from None
-
-
-def make_stack(config: StackConfig, robot, oracle=None):
-    """The control stack a config asks for: the fused compiled stack (:mod:`.compiled`).
-
-    ``oracle(q, v) -> (F_a_W, T_B)`` serves 'model' compensation.
-    """
-    from .compiled import CompiledStack
-
-    return CompiledStack(config, robot, oracle)

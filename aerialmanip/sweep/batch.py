@@ -27,7 +27,7 @@ from ..sim.lanes import LaneStepper, plant
 from ..sim.run import Run
 from ..sim.simulator import Simulator
 from ..sim.summary import summarize
-from .engines import failed_row, row_from_summary
+from .rows import failed_row, row_from_summary
 
 MAX_LANES = 256
 """Vehicles in lock-step at once: each keeps its whole log (about 1.3 MB for a 12 s
