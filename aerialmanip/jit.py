@@ -51,6 +51,11 @@ kernel = numba.njit(cache=CACHE_DIR is not None, nogil=True, error_model="numpy"
 (x / 0 gives inf or nan as in numpy, instead of raising)."""
 
 
+def disabled() -> bool:
+    """True when numba's JIT is off (``NUMBA_DISABLE_JIT=1``): kernels run as Python."""
+    return bool(numba.config.DISABLE_JIT)
+
+
 def _call_packed_intrinsic():
     """``call_packed(function, block) -> int32``: from compiled code, call the C function at
     address ``function`` (int64) with one argument, the address ``block`` (int64) of its packed

@@ -36,6 +36,7 @@ import numpy as np
 
 from .. import native
 from ..dynamics import INERTIA_PARAMS, base_wrench_terms, inertia_params
+from .. import jit
 from ..jit import call_packed, kernel
 from ..stack import layout as L
 from ..stack.compiled import batch_arm_tick, batch_euler_advance, batch_gather, batch_scatter, batch_tick, workspace_offsets
@@ -65,7 +66,10 @@ _PLANT_NOTICE: list = []
 
 def plant(robot_model, threads: int):
     """The compiled plant (:class:`~aerialmanip.native.BatchDynamics`) for a robot, or None
-    where it cannot be had (the reason printed once, as one notice line)."""
+    where it cannot be had (the reason printed once, as one notice line), or where numba's
+    JIT is off (``NUMBA_DISABLE_JIT=1``: the kernels could not call it)."""
+    if jit.disabled():
+        return None
     return native.batch_dynamics(robot_model, threads)
 
 

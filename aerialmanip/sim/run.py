@@ -460,24 +460,37 @@ def log_channel_shapes(n_arm: int, nq: int, nv: int, n_rotors: int) -> dict[str,
 
 
 class _Log:
-    """Preallocated time-first arrays: memory grows with duration x log rate only."""
+    """Preallocated time-first arrays: memory grows with duration x log rate only.  They are
+    made at the first sample, so a run whose log lives in a lane stepper's block
+    (:meth:`use_storage`) never allocates its own."""
 
     def __init__(self, robot, capacity: int, n_rotors: int):
-        shapes = log_channel_shapes(robot.n_arm, robot.nq, robot.nv, n_rotors)
-        self._arrays = {key: np.zeros((capacity,) + shape, dtype=bool if key in LOG_BOOLEANS else float)
-                        for key, shape in shapes.items()}
+        self._shapes = log_channel_shapes(robot.n_arm, robot.nq, robot.nv, n_rotors)
+        self._capacity = capacity
+        self._own: dict | None = None
         self._n_arm = robot.n_arm
         self.size = 0
+
+    @property
+    def _arrays(self) -> dict[str, np.ndarray]:
+        if self._own is None:
+            self._own = {key: np.zeros((self._capacity,) + shape, dtype=bool if key in LOG_BOOLEANS else float)
+                         for key, shape in self._shapes.items()}
+        return self._own
+
+    @_arrays.setter
+    def _arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        self._own = arrays
 
     def use_storage(self, arrays: dict[str, np.ndarray], size: int) -> None:
         """Log into ``arrays`` (one per channel, e.g. views of a batch engine's block), of
         which the first ``size`` samples are already written."""
-        assert arrays.keys() == self._arrays.keys()
+        assert arrays.keys() == self._shapes.keys()
         self._arrays, self.size = dict(arrays), size
 
     @property
     def capacity(self) -> int:
-        return len(self._arrays["t"])
+        return self._capacity if self._own is None else len(self._own["t"])
 
     @property
     def last_time(self) -> float:

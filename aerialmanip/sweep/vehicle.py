@@ -9,6 +9,7 @@ scenario file, so a vehicle and its exported file are the same scenario.
 from __future__ import annotations
 
 import copy
+import dataclasses
 import functools
 import hashlib
 import json
@@ -16,7 +17,7 @@ import os
 import re
 import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..errors import ConfigError
@@ -39,6 +40,9 @@ class Vehicle:
     values: dict
     scenario: dict
     urdf: str | None = None
+    checked: Scenario | None = field(default=None, compare=False, repr=False)
+    """The Scenario ``scenario`` reads as, kept from the check :func:`make_vehicles` made
+    (building a vehicle does not read its table a second time); None: read when built."""
 
     def build(self, urdf_dir: str | os.PathLike | None = None, robots: dict | None = None) -> tuple[Scenario, object]:
         """(Scenario, robot): a changed URDF is written (by content hash) into ``urdf_dir``
@@ -46,10 +50,13 @@ class Vehicle:
         source, shared by the vehicles of one run (the simulator copies the model it changes)."""
         from ..robot import load
 
-        data = copy.deepcopy(self.scenario)
-        if self.urdf is not None:
-            data["robot"] = str(write_urdf(self.urdf, urdf_dir))
-        scenario = scenario_from_dict(data, f"<vehicle {self.index}>")
+        if self.checked is not None and self.urdf is None:
+            scenario = self.checked
+        else:
+            data = copy.deepcopy(self.scenario)
+            if self.urdf is not None:
+                data["robot"] = str(write_urdf(self.urdf, urdf_dir))
+            scenario = scenario_from_dict(data, f"<vehicle {self.index}>")
         robots = {} if robots is None else robots
         if scenario.robot not in robots:
             robots[scenario.robot] = load(scenario.robot)
@@ -107,14 +114,15 @@ def make_vehicles(spec: SweepSpec, count: int | None = None, indices=None) -> li
             urdf = _changed_urdf(robot_text, robot_changes, spec.name)
         vehicle = Vehicle(index=k, values=values, scenario=scenario, urdf=urdf)
         if not robot_changes:
-            _check(vehicle, spec.name)
+            vehicle = dataclasses.replace(vehicle, checked=_check(vehicle, spec.name))
         vehicles.append(vehicle)
     return vehicles
 
 
-def _check(vehicle: Vehicle, sweep: str) -> None:
+def _check(vehicle: Vehicle, sweep: str) -> Scenario:
+    """The vehicle's Scenario, read from its table (a bad value: one ConfigError naming it)."""
     try:
-        scenario_from_dict(copy.deepcopy(vehicle.scenario), f"sweep '{sweep}' vehicle {vehicle.index}")
+        return scenario_from_dict(copy.deepcopy(vehicle.scenario), f"sweep '{sweep}' vehicle {vehicle.index}")
     except ConfigError as error:
         raise ConfigError(f"{error} (parameters {vehicle.values})") from None
 
