@@ -12,6 +12,7 @@ import sys
 import time
 
 import numpy as np
+import pinocchio as pin  # already loaded by the package; named here for --version
 
 from . import __version__
 from .errors import AerialManipError
@@ -52,7 +53,7 @@ def _parser() -> argparse.ArgumentParser:
         prog="aerialmanip",
         description="Model, control, simulate and teleoperate aerial manipulators (Pinocchio).",
     )
-    parser.add_argument("--version", action="version", version=f"aerialmanip {__version__}")
+    parser.add_argument("--version", action="version", version=f"aerialmanip {__version__} (Pinocchio {pin.__version__})")
     commands = parser.add_subparsers(dest="command", metavar="COMMAND")
 
     info = commands.add_parser("info", help="describe a robot: DoF, joints, frames, masses, inertias, limits")
