@@ -1,9 +1,13 @@
-"""Griffe extension: the docstrings' Sphinx roles as cross-references in the API reference.
+"""Griffe extension: the package's plain-text docstrings read as Markdown in the API reference.
 
-The package's docstrings name objects the Sphinx way (:class:`~aerialmanip.model.RobotModel`,
-:mod:`.registry`); Markdown would print the role.  Each becomes an optional autorefs
-reference: a link where the target is documented in the site, plain code elsewhere.
-Relative names resolve as Sphinx resolves them: from the docstring's module.
+- Roles: the docstrings name objects the Sphinx way (:class:`~aerialmanip.model.RobotModel`,
+  :mod:`.registry`), which Markdown would print.  Each becomes an optional autorefs
+  reference: a link where the target is documented in the site, plain code elsewhere.
+  Relative names resolve as Sphinx resolves them: from the docstring's module.
+- Field lines (``q : (nq,) ...``, ``tau (nv,): ...``, ``reset(t, state): ...``) start a
+  new line instead of running on in the paragraph Markdown would join them into.
+- A paragraph ending in ``::`` (reST's literal block) ends in ``:``; the indented block
+  after it is already a Markdown code block.
 """
 
 from __future__ import annotations
@@ -12,6 +16,9 @@ import re
 
 from griffe import Extension, Object
 
+NAME = r"`{0,2}[A-Za-z_][\w.]*`{0,2}"
+FIELD = re.compile(rf"^{NAME}(?:, ?{NAME})*(?: ?\([^)]*\))?`{{0,2}} ?:(?!:)(?:\s|$)")
+LITERAL_BLOCK = re.compile(r"::$", re.MULTILINE)
 ROLE = re.compile(r":(?:py:)?(?:mod|class|func|meth|attr|data|exc|obj|const):`(?P<tilde>~?)(?P<name>[\w.]+)(?:\(\))?`")
 
 
@@ -31,7 +38,18 @@ def _reference(match: re.Match, obj: Object) -> str:
     return f'<autoref identifier="{_identifier(name, obj)}" optional><code>{title}</code></autoref>'
 
 
+def _break_before_fields(text: str) -> str:
+    lines = text.split("\n")
+    for i in range(1, len(lines)):
+        prose = lines[i - 1].strip() and not lines[i - 1].startswith(" ")
+        if prose and FIELD.match(lines[i]):
+            lines[i - 1] += "<br>"
+    return "\n".join(lines)
+
+
 class SphinxRoles(Extension):
     def on_object(self, *, obj: Object, **kwargs) -> None:
-        if obj.docstring is not None and ":" in obj.docstring.value:
-            obj.docstring.value = ROLE.sub(lambda match: _reference(match, obj), obj.docstring.value)
+        if obj.docstring is None or ":" not in obj.docstring.value:
+            return
+        text = ROLE.sub(lambda match: _reference(match, obj), obj.docstring.value)
+        obj.docstring.value = _break_before_fields(LITERAL_BLOCK.sub(":", text))

@@ -66,6 +66,13 @@ def test_api_reference_documents_the_public_api(site, page, identifiers):
     assert not re.search(r":(mod|class|func|meth|attr):<code>", html), "a Sphinx role was printed instead of linked"
 
 
+def test_docstring_fields_keep_their_lines(site):
+    """``q : (nq,) ...`` and ``v : (nv,) ...`` stay two lines; reST's ``::`` is not printed."""
+    html = (site / "api" / "stack" / "index.html").read_text(encoding="utf-8")
+    assert re.search(r"q_arm \(rad\)\]</code>\.<br>\s*v : \(nv,\)", html)
+    assert "drives it:</p>" in html and "drives it::" not in html
+
+
 def test_site_loads_nothing_from_other_hosts(site):
     """No web fonts, scripts or stylesheets from a CDN: the site builds and reads offline."""
     external = re.compile(r'<(?:script|link)\b[^>]*(?:src|href)="(?:https?:)?//[^"]*"[^>]*>')
