@@ -7,7 +7,7 @@ docs_dir: docs
 site_dir: site
 exclude_docs: |
   hooks.py
-  griffe_roles.py
+  griffe_docstrings.py
 hooks:
   - docs/hooks.py
 
@@ -44,7 +44,7 @@ plugins:
         python:
           paths: [.]
           options:
-            extensions: [docs/griffe_roles.py]
+            extensions: [docs/griffe_docstrings.py]
             docstring_style: sphinx
             show_source: false
             show_root_heading: true

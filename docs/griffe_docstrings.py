@@ -47,7 +47,7 @@ def _break_before_fields(text: str) -> str:
     return "\n".join(lines)
 
 
-class SphinxRoles(Extension):
+class PlainTextDocstrings(Extension):
     def on_object(self, *, obj: Object, **kwargs) -> None:
         if obj.docstring is None or ":" not in obj.docstring.value:
             return
