@@ -34,6 +34,7 @@ def _site_path(repo_path: str) -> str:
 
 
 def _repo_path(site_path: str) -> str:
+    """The repository path of a page of the site (the inverse of _site_path for pages)."""
     for repo_path, page in PAGES_FROM_REPOSITORY.items():
         if page == site_path:
             return repo_path
@@ -41,7 +42,7 @@ def _repo_path(site_path: str) -> str:
 
 
 def _linked_files(markdown: str, site_path: str):
-    """(link target as written, repository path) of each relative link to an existing file."""
+    """(match of the link target, repository path) of each relative link to an existing file."""
     folder = posixpath.dirname(_repo_path(site_path))
     for match in LINK_TARGET.finditer(markdown):
         target = match["target"]
