@@ -86,6 +86,7 @@ def _parser() -> argparse.ArgumentParser:
                           help="what the stack reads: the plant's state (truth, default), or sensors + estimator (docs/sensing.md)")
     simulate.add_argument("--no-plots", action="store_true", help="skip the figures")
     simulate.add_argument("--html", action="store_true", help="also write DIR/flight.html, a self-contained 3D playback")
+    simulate.add_argument("--mcap", action="store_true", help="also write DIR/flight.mcap, ROS 2 messages for Foxglove and PlotJuggler (docs/export.md)")
     simulate.add_argument("--quiet", action="store_true", help="no progress line")
     simulate.set_defaults(run=_run_simulate)
 
@@ -101,8 +102,20 @@ def _parser() -> argparse.ArgumentParser:
     play.add_argument("--port", type=int, metavar="N", help="web port of the live viewer (default: the first free from 7000)")
     play.set_defaults(run=_run_play)
 
+    export = commands.add_parser(
+        "export",
+        help="write a result as an MCAP file of ROS 2 messages (Foxglove, PlotJuggler, ros2 bag)",
+        description="Write RESULT.npz as OUT.mcap: /tf, /joint_states, /odom, /reference/pose, /arm_reaction/*, "
+        "/rotors/thrust (and /imu, /fix with sensors) as ROS 2 messages, the URDF, scenario and summary (docs/export.md).",
+    )
+    export.add_argument("result", help="a result.npz written by 'aerialmanip simulate', a sweep or teleop")
+    export.add_argument("--mcap", metavar="OUT.mcap", required=True, help="the MCAP file to write")
+    export.add_argument("--robot", metavar="SOURCE", help="the robot that flew it, when the one its meta names is not found")
+    export.set_defaults(run=_run_export)
+
     from .console.command import add_teleop_parser  # the live session's command lives in its own module
-    add_teleop_parser(commands)
+    add_teleop_parser(commands).add_argument(
+        "--mcap", action="store_true", help="also write RECORD/flight.mcap when the session ends (docs/export.md)")
     from .sweep.command import add_parser as add_sweep_parser
     add_sweep_parser(commands)
     return parser
@@ -141,7 +154,7 @@ def _run_simulate(args) -> int:
     out = Path(args.out) if args.out else Path("results") / safe_name(scenario.name + ("-literal" if scenario.literal else ""))
     progress = None if args.quiet else _ProgressLine(scenario.name)
     with naming_the_input(args.scenario, args.gains):  # errors found once the robot is loaded
-        outcome = run_scenario(scenario, out, plots=not args.no_plots, html=args.html, progress=progress)
+        outcome = run_scenario(scenario, out, plots=not args.no_plots, html=args.html, progress=progress, mcap=args.mcap)
     if progress is not None:
         progress.close()
     print(format_summary(outcome.summary))
@@ -219,6 +232,14 @@ def _run_play(args) -> int:
     from .viz import play_main
 
     return play_main(args.result, speed=args.speed, html=args.html, port=args.port)
+
+
+def _run_export(args) -> int:
+    from .export.mcap_file import export_result
+
+    path = export_result(args.result, args.mcap, robot=args.robot)
+    print(f"wrote {path}")
+    return 0
 
 
 def _run_check(args) -> int:

@@ -109,10 +109,12 @@ def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:
 
 
 def run_scenario(
-    scenario: Scenario, out_dir: str | os.PathLike, plots: bool = True, html: bool = False, progress=None, robot=None
+    scenario: Scenario, out_dir: str | os.PathLike, plots: bool = True, html: bool = False, progress=None, robot=None,
+    mcap: bool = False,
 ) -> Outcome:
     """Simulate ``scenario``; write ``result.npz``, ``summary.json``, unless ``plots`` is
-    False ``fig_*.png``, and with ``html`` a self-contained ``flight.html`` into ``out_dir``."""
+    False ``fig_*.png``, with ``html`` a self-contained ``flight.html`` and with ``mcap``
+    ``flight.mcap`` (ROS 2 messages, docs/export.md) into ``out_dir``."""
     from .inputs import check_out_dir, check_run_size
     from .sim.scenario import check_events
     from .sim.simulator import Simulator
@@ -120,6 +122,10 @@ def run_scenario(
 
     out = Path(out_dir)
     check_out_dir(out)  # before the run: a long run must not be lost to a bad --out
+    if mcap:
+        from .export.mcap_file import require_mcap
+
+        require_mcap()  # likewise, to a missing optional package
     simulator = Simulator(scenario, robot=robot)
     check_run_size(scenario, simulator.robot)
     check_events(scenario, simulator.robot)
@@ -133,6 +139,10 @@ def run_scenario(
 
     summary.update(estimator_summary(result.channels, scenario.transient))
     files = [result.save(out / "result.npz"), _write_json(out / "summary.json", summary)]
+    if mcap:
+        from .export import write_mcap
+
+        files.append(write_mcap(result, out / "flight.mcap", robot=simulator.robot, summary=summary))
     try:
         if plots:
             from .plots import save_all

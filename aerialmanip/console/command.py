@@ -97,7 +97,7 @@ def run_teleop(args) -> int:
     from ..cli_input import naming_the_input
 
     with naming_the_input(args.scenario):  # errors found once the robot is loaded name the scenario file
-        session = LiveSession(scenario, record=args.record, **overrides)
+        session = LiveSession(scenario, record=args.record, mcap=getattr(args, "mcap", False), **overrides)
     robot = load(session.scenario.robot)
     front_ends = _front_ends(args, session, robot)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)

@@ -237,8 +237,8 @@ class SessionCore:
         return snapshot
 
     # -- recording ------------------------------------------------------------------------------
-    def save(self, out_dir: str | os.PathLike, reason: str = "", pacing: dict | None = None) -> Path:
-        """Write result.npz, summary.json and commands.json into ``out_dir``; returns it."""
+    def save(self, out_dir: str | os.PathLike, reason: str = "", pacing: dict | None = None, mcap: bool = False) -> Path:
+        """Write result.npz, summary.json, commands.json and with ``mcap`` flight.mcap into ``out_dir``; returns it."""
         from ..sim.summary import summarize
 
         out = Path(out_dir)
@@ -249,8 +249,13 @@ class SessionCore:
             result.meta["message"] = f"teleop session of {self.t:.4g} s ended" + (f" ({reason})" if reason else "")
         result.meta["teleop"] = {"commands": len(self.commands), "refused": self.refused, **(pacing or {})}
         result.save(out / "result.npz")
-        (out / "summary.json").write_text(json.dumps(summarize(result), indent=2, allow_nan=True) + "\n")
+        summary = summarize(result)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
         (out / "commands.json").write_text(json.dumps(self.commands, indent=1) + "\n")
+        if mcap:
+            from ..export import write_mcap
+
+            write_mcap(result, out / "flight.mcap", robot=self.sim.robot, summary=summary)
         return out
 
 
@@ -333,6 +338,7 @@ class SessionOptions:
     chunk: float = CHUNK
     state_rate: float = STATE_RATE
     quiet: bool = False
+    mcap: bool = False
 
 
 def _drain(inputs, core: SessionCore, limit: int = 200) -> None:
@@ -418,7 +424,7 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     finally:
         reason = (core.stop_requested or (stop_reason[0] if stop_reason else "")
                   or (core.sim.message if core.sim.done else "stopped"))
-        path = core.save(options.record, reason, totals)
+        path = core.save(options.record, reason, totals, mcap=options.mcap)
         status = core.sim.status.value if core.sim.status else "completed"
         events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": status, **totals})
         _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason})
@@ -430,6 +436,7 @@ class LiveSession:
     scenario : a Scenario or None (hover at 1.5 m); made open-ended by :func:`live_scenario`.
     record : where the recording goes (default ``results/teleop-TIMESTAMP``).  limits :
     :class:`CommandLimits`.  chunk : s per paced chunk.  state_rate : Hz of snapshots.
+    mcap : also write the recording as ``flight.mcap`` (ROS 2 messages, docs/export.md).
 
     >>> with LiveSession(record="out") as session:        # doctest: +SKIP
     ...     states = session.subscribe()   # before start()
@@ -439,14 +446,18 @@ class LiveSession:
     """
 
     def __init__(self, scenario: Scenario | None = None, record=None, limits: CommandLimits = CommandLimits(),
-                 chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, **overrides):
+                 chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, mcap: bool = False, **overrides):
         if not (math.isfinite(chunk) and 0.0 < chunk <= 0.05):
             raise ConfigError(f"chunk must be in (0, 0.05] s, got {chunk!r}")
         if not (math.isfinite(state_rate) and 1.0 <= state_rate <= 1000.0):
             raise ConfigError(f"state_rate must be in [1, 1000] Hz, got {state_rate!r}")
         self.scenario = live_scenario(scenario, **overrides)
         self.record = Path(record) if record is not None else default_record_dir()
-        self.options = SessionOptions(self.scenario, str(self.record), limits, chunk, state_rate, quiet)
+        if mcap:
+            from ..export.mcap_file import require_mcap
+
+            require_mcap()  # before the flight, not when it is saved
+        self.options = SessionOptions(self.scenario, str(self.record), limits, chunk, state_rate, quiet, mcap)
         self._context = multiprocessing.get_context("spawn")
         self.inputs = self._context.Queue(maxsize=1024)
         self._outputs: list = []

@@ -37,6 +37,7 @@ def add_parser(commands) -> None:
     sweep.add_argument("--engine", choices=ENGINES, default="batch", help="batch (all vehicles in lock-step, default) or serial (a Simulator per vehicle)")
     sweep.add_argument("--export", metavar="K", action="append", type=int,
                        help="write vehicle K's scenario file to DIR/vehicle_K.json (rerun it with 'aerialmanip simulate') and stop; repeatable")
+    sweep.add_argument("--mcap", action="store_true", help="with --export: also fly each exported vehicle and write DIR/vehicle_K.mcap (docs/export.md)")
     sweep.add_argument("--no-plots", action="store_true", help="skip the figures")
     sweep.add_argument("--quiet", action="store_true", help="no progress on stderr")
     sweep.set_defaults(run=run_command)
@@ -49,9 +50,21 @@ def run_command(args) -> int:
     if args.vehicles is not None:
         spec = spec.replace(vehicles=args.vehicles)
     out = Path(args.out) if args.out else Path("results") / f"sweep-{spec.name}"
+    if args.mcap and not args.export:
+        raise ConfigError("--mcap writes the flights of exported vehicles: add --export K")
     if args.export:
-        for path in export_vehicles(spec, args.export, out):
+        if args.mcap:
+            from ..export.mcap_file import require_mcap
+
+            require_mcap()
+        paths = export_vehicles(spec, args.export, out)
+        for path in paths:
             print(f"wrote {path}: rerun it alone with 'aerialmanip simulate {path}'")
+        if args.mcap:
+            from .output import write_vehicle_flights
+
+            for path in write_vehicle_flights(paths):
+                print(f"wrote {path}")
         return 0
     progress = None if args.quiet else _Progress(spec.name)
     record = run_sweep(spec, out, threads=args.threads, scheduler=args.scheduler, engine=args.engine,

@@ -1,4 +1,5 @@
-"""What a sweep writes: ``sweep.csv``, ``sweep.json`` and figures (plots imported lazily)."""
+"""What a sweep writes: ``sweep.csv``, ``sweep.json``, figures (plots imported lazily) and, for
+exported vehicles, their flights as MCAP files."""
 
 from __future__ import annotations
 
@@ -56,3 +57,17 @@ def save_figures(rows: list[dict], parameters: list[str], out: Path, name: str) 
 
     done = [row for row in rows if row.get("status") in ("completed", "diverged")]
     return sweep_figures(done, parameters, metrics, out, name)
+
+
+def write_vehicle_flights(scenario_files: list[Path]) -> list[Path]:
+    """Fly each exported vehicle's scenario file alone (the same flight as its sweep row) and
+    write ``vehicle_K.mcap`` beside it (:func:`aerialmanip.export.write_mcap`)."""
+    from ..export import write_mcap
+    from ..scenarios.files import load_scenario_file
+    from ..sim.simulator import Simulator
+
+    paths = []
+    for scenario_file in scenario_files:
+        simulator = Simulator(load_scenario_file(scenario_file))
+        paths.append(write_mcap(simulator.run(), Path(scenario_file).with_suffix(".mcap"), robot=simulator.robot))
+    return paths
