@@ -18,6 +18,8 @@ topic                 type                        content
 /odom                 nav_msgs/Odometry           pose in world, twist (v_B, w_B) in the base link
 /reference/pose       geometry_msgs/PoseStamped   p_ref_W in world (identity orientation: no attitude
                                                   reference is logged)
+/reference/           sensor_msgs/JointState      q_arm_ref (rad), positions only
+  joint_states
 /arm_reaction/true    geometry_msgs/WrenchStamped f_arm_B (N), tau_arm_B (N m) in the base link
 /arm_reaction/        geometry_msgs/WrenchStamped the observers' estimate in newtons, base link:
   estimated                                       m_B R_WB^T F_hat_W and J_B T_hat_B
@@ -225,9 +227,12 @@ def flight_streams(result, robot, summary: dict | None = None) -> list[Stream]:
         _json_stream("/aerialmanip/scenario", "aerialmanip.Scenario", result.meta.get("parameters", {}), first),
         _json_stream("/aerialmanip/summary", "aerialmanip.Summary", summary if summary is not None else flight_summary(result), first),
         Stream("/tf", "tf2_msgs/msg/TFMessage", tree.tf_rows(result.q, t_ns), t_ns),
-        Stream("/joint_states", "sensor_msgs/msg/JointState", _joint_states(result, robot, t_ns), t_ns),
+        Stream("/joint_states", "sensor_msgs/msg/JointState",
+               _joint_states(robot, t_ns, position=result.q[:, 7:], velocity=result.v[:, 6:], effort=result.tau_arm), t_ns),
         Stream("/odom", "nav_msgs/msg/Odometry", _odometry(base, result.q[:, :7], result.v[:, :6], t_ns), t_ns),
         Stream("/reference/pose", "geometry_msgs/msg/PoseStamped", _reference_pose(result, t_ns), t_ns),
+        Stream("/reference/joint_states", "sensor_msgs/msg/JointState",
+               _joint_states(robot, t_ns, position=result.q_arm_ref), t_ns),
     ]
     wrenches = body_wrenches(result, robot)
     streams += [
@@ -343,14 +348,13 @@ class LinkTree:
         return self._layout.fill(t_ns, base=q[:, :7], **{f"link{k}": links[:, k] for k in range(len(self.moving))})
 
 
-def _joint_states(result, robot, t_ns) -> np.ndarray:
+def _joint_states(robot, t_ns, **fields) -> np.ndarray:
+    """sensor_msgs/JointState of the arm joints: each of position, velocity, effort given as (N, n), the others empty."""
     names = list(robot.arm_joint_names)
-    n = len(names)
     layout = ros2.CdrLayout().header("").strings(names)
-    layout.float64_sequence("position", n).float64_sequence("velocity", n).float64_sequence("effort", n)
-    if not n:
-        return layout.fill(t_ns)
-    return layout.fill(t_ns, position=result.q[:, 7:], velocity=result.v[:, 6:], effort=result.tau_arm)
+    for name in ("position", "velocity", "effort"):
+        layout.float64_sequence(name, len(names) if name in fields else 0)
+    return layout.fill(t_ns, **{name: values for name, values in fields.items() if names})
 
 
 def _odometry(child_frame: str, pose, twist, t_ns, pose_covariance=None, twist_covariance=None) -> np.ndarray:

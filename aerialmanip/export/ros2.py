@@ -399,7 +399,7 @@ class CdrLayout:
 
     def float64_sequence(self, name: str | None, count: int, values=None) -> "CdrLayout":
         """A ``float64[]`` of ``count`` elements (its length, then the block)."""
-        return self.uint32(count).float64s(name, count, values) if count else self.uint32(0)
+        return self.uint32(count).float64s(name, count, values) if count else self.uint32(0)  # no block when empty
 
     def message(self) -> bytes:
         """The message as built (blocks and stamps as they are)."""

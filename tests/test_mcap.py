@@ -1,0 +1,471 @@
+"""MCAP export: read back with mcap's reader and mcap-ros2-support's decoder, against result.npz.
+
+Every topic's count and schema; poses, joints, wrenches equal the result's to 1e-12 at every
+sample; links by forward kinematics equal Pinocchio's; every CDR message re-encodes byte for
+byte through mcap-ros2-support's encoder; the command line's export, simulate, teleop and
+sweep paths; the Foxglove layout names only topics and fields the file has.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from collections import defaultdict
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+pytest.importorskip("mcap")
+pytest.importorskip("mcap_ros2")
+
+from mcap.decoder import DecoderFactory as McapDecoderFactory  # noqa: E402
+from mcap.reader import make_reader  # noqa: E402
+from mcap_ros2._dynamic import serialize_dynamic  # noqa: E402
+from mcap_ros2.decoder import DecoderFactory  # noqa: E402
+
+from aerialmanip.cli import main  # noqa: E402
+from aerialmanip.export import ros2, write_mcap  # noqa: E402
+from aerialmanip.export.mcap_file import body_wrenches, flight_summary  # noqa: E402
+from aerialmanip.runner import scenario_from_arguments  # noqa: E402
+from aerialmanip.sim.result import SimResult  # noqa: E402
+from aerialmanip.sim.simulator import Simulator  # noqa: E402
+from aerialmanip.viz.scene import _rotations  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+TOL = 1e-12
+PER_SAMPLE = {
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/joint_states": "sensor_msgs/msg/JointState",
+    "/odom": "nav_msgs/msg/Odometry",
+    "/reference/pose": "geometry_msgs/msg/PoseStamped",
+    "/reference/joint_states": "sensor_msgs/msg/JointState",
+    "/arm_reaction/true": "geometry_msgs/msg/WrenchStamped",
+    "/arm_reaction/estimated": "geometry_msgs/msg/WrenchStamped",
+    "/rotors/thrust": "std_msgs/msg/Float64MultiArray",
+}
+ONCE = {
+    "/robot_description": "std_msgs/msg/String",
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/aerialmanip/scenario": "aerialmanip.Scenario",
+    "/aerialmanip/summary": "aerialmanip.Summary",
+}
+
+
+class JsonDecoderFactory(McapDecoderFactory):
+    def decoder_for(self, message_encoding, schema):
+        return json.loads if message_encoding == "json" else None
+
+
+class Flight:
+    """An exported flight read back: per topic, (log_time, publish_time, decoded, raw bytes, schema, channel)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+        self.topics = defaultdict(list)
+        self.order = []
+        with open(path, "rb") as stream:
+            reader = make_reader(stream, decoder_factories=[DecoderFactory(), JsonDecoderFactory()])
+            self.summary = reader.get_summary()
+            self.metadata = {record.name: record.metadata for record in reader.iter_metadata()}
+            self.header = reader.get_header()
+            for schema, channel, message, decoded in reader.iter_decoded_messages(log_time_order=False):
+                self.topics[channel.topic].append((message.log_time, message.publish_time, decoded, message.data, schema, channel))
+                self.order.append((channel.topic, message.log_time))
+
+    def decoded(self, topic):
+        return [entry[2] for entry in self.topics[topic]]
+
+    def schemas(self) -> dict:
+        return {channel.topic: self.summary.schemas[channel.schema_id].name for channel in self.summary.channels.values()}
+
+
+def _stamp(header) -> int:
+    return header.stamp.sec * 1_000_000_000 + header.stamp.nanosec
+
+
+def _fly(tmp_path_factory, name, **overrides):
+    result = Simulator(scenario_from_arguments("thesis-4.1", **overrides)).run()
+    path = tmp_path_factory.mktemp(name) / "flight.mcap"
+    write_mcap(result, path)
+    return result, Flight(path)
+
+
+@pytest.fixture(scope="module")
+def truth(tmp_path_factory):
+    """1.2 s of thesis-4.1 on the truth: take-off with the arm moving."""
+    return _fly(tmp_path_factory, "truth", duration=1.2)
+
+
+@pytest.fixture(scope="module")
+def sensed(tmp_path_factory):
+    """0.4 s of thesis-4.1 on motion capture and an IMU."""
+    return _fly(tmp_path_factory, "sensed", duration=0.4, sensing="mocap")
+
+
+# -- the file's structure ----------------------------------------------------------------------
+
+
+def test_every_topic_has_its_schema_and_count(truth):
+    result, flight = truth
+    assert flight.schemas() == {**ONCE, **PER_SAMPLE}
+    counts = {channel.topic: flight.summary.statistics.channel_message_counts[channel_id]
+              for channel_id, channel in flight.summary.channels.items()}
+    assert counts == {**{topic: 1 for topic in ONCE}, **{topic: len(result) for topic in PER_SAMPLE}}
+    assert {topic: len(entries) for topic, entries in flight.topics.items()} == counts
+    assert flight.header.profile == "ros2"
+    for channel in flight.summary.channels.values():
+        schema = flight.summary.schemas[channel.schema_id]
+        expected = ("json", "jsonschema") if channel.topic.startswith("/aerialmanip/") else ("cdr", "ros2msg")
+        assert (channel.message_encoding, schema.encoding) == expected, channel.topic
+
+
+def test_the_urdf_comes_first_latched_and_log_time_never_goes_back(truth, robot):
+    result, flight = truth
+    assert flight.order[0] == ("/robot_description", 0)
+    assert flight.decoded("/robot_description")[0].data == Path(robot.urdf_path).read_text()
+    log_times = [t for _, t in flight.order]
+    assert all(a <= b for a, b in zip(log_times, log_times[1:]))
+    channels = {channel.topic: channel for channel in flight.summary.channels.values()}
+    for topic in ("/robot_description", "/tf_static"):
+        assert "durability: 1" in channels[topic].metadata["offered_qos_profiles"]  # transient local
+    for topic in PER_SAMPLE:
+        assert "durability: 2" in channels[topic].metadata["offered_qos_profiles"]  # volatile
+
+
+def test_stamps_are_simulation_time_and_log_time_equals_them(truth):
+    result, flight = truth
+    t_ns = np.rint(result.t * 1e9).astype(np.int64)
+    assert np.all(np.abs(t_ns * 1e-9 - result.t) <= 0.5e-9 + 1e-15)
+    for topic in PER_SAMPLE:
+        entries = flight.topics[topic]
+        assert [log for log, *_ in entries] == t_ns.tolist(), topic
+        assert [publish for _, publish, *_ in entries] == t_ns.tolist(), topic
+    for topic in ("/odom", "/reference/pose", "/joint_states", "/arm_reaction/true"):
+        assert [_stamp(m.header) for m in flight.decoded(topic)] == t_ns.tolist(), topic
+    for message in flight.decoded("/tf"):
+        assert len({_stamp(transform.header) for transform in message.transforms}) == 1
+
+
+def test_file_metadata_names_the_version_scenario_and_robot(truth, robot):
+    import aerialmanip
+
+    result, flight = truth
+    meta = flight.metadata["aerialmanip"]
+    assert meta["aerialmanip_version"] == aerialmanip.__version__
+    assert meta["scenario"] == "thesis-4.1" and meta["robot"] == robot.name
+    assert json.loads(meta["scenario_parameters"]) == json.loads(json.dumps(result.meta["parameters"]))
+    assert flight.decoded("/aerialmanip/scenario")[0] == json.loads(json.dumps(result.meta["parameters"]))
+    summary = flight.decoded("/aerialmanip/summary")[0]
+    expected = flight_summary(result)
+    assert summary["samples"] == len(result) and summary["scenario"] == "thesis-4.1"
+    assert summary["position_rmse_m"] == pytest.approx(expected["position_rmse_m"], rel=1e-12)
+
+
+# -- the values, against result.npz ------------------------------------------------------------
+
+
+def _vector(v):
+    return [v.x, v.y, v.z]
+
+
+def _pose(pose):
+    return [pose.position.x, pose.position.y, pose.position.z,
+            pose.orientation.x, pose.orientation.y, pose.orientation.z, pose.orientation.w]
+
+
+def _transform(transform):
+    return _vector(transform.translation) + [transform.rotation.x, transform.rotation.y, transform.rotation.z, transform.rotation.w]
+
+
+def test_odometry_is_the_base_pose_in_world_and_twist_in_body(truth, robot):
+    result, flight = truth
+    odometry = flight.decoded("/odom")
+    assert {(m.header.frame_id, m.child_frame_id) for m in odometry} == {("world", robot.base_link)}
+    np.testing.assert_allclose([_pose(m.pose.pose) for m in odometry], result.q[:, :7], rtol=0, atol=TOL)
+    np.testing.assert_allclose([_vector(m.twist.twist.linear) + _vector(m.twist.twist.angular) for m in odometry],
+                               result.v[:, :6], rtol=0, atol=TOL)
+    reference = flight.decoded("/reference/pose")
+    np.testing.assert_allclose([_pose(m.pose)[:3] for m in reference], result.p_ref_W, rtol=0, atol=TOL)
+    assert {tuple(_pose(m.pose)[3:]) for m in reference} == {(0.0, 0.0, 0.0, 1.0)}
+
+
+def test_joint_states_are_the_arm_positions_velocities_efforts(truth, robot):
+    result, flight = truth
+    states = flight.decoded("/joint_states")
+    assert {tuple(m.name) for m in states} == {tuple(robot.arm_joint_names)}
+    np.testing.assert_allclose([m.position for m in states], result.q[:, 7:], rtol=0, atol=TOL)
+    np.testing.assert_allclose([m.velocity for m in states], result.v[:, 6:], rtol=0, atol=TOL)
+    np.testing.assert_allclose([m.effort for m in states], result.tau_arm, rtol=0, atol=TOL)
+    references = flight.decoded("/reference/joint_states")
+    np.testing.assert_allclose([m.position for m in references], result.q_arm_ref, rtol=0, atol=TOL)
+    assert all(len(m.velocity) == 0 and len(m.effort) == 0 for m in references)
+    np.testing.assert_allclose([m.data for m in flight.decoded("/rotors/thrust")], result.rotor_thrusts, rtol=0, atol=TOL)
+    layout = flight.decoded("/rotors/thrust")[0].layout
+    assert [(d.label, d.size, d.stride) for d in layout.dim] == [("rotors", 4, 4)] and layout.data_offset == 0
+
+
+def test_wrenches_are_the_truth_and_the_observer_estimate_in_newtons(truth, robot):
+    result, flight = truth
+    true = flight.decoded("/arm_reaction/true")
+    estimated = flight.decoded("/arm_reaction/estimated")
+    assert {m.header.frame_id for m in true + estimated} == {robot.base_link}
+    wrench = lambda m: _vector(m.wrench.force) + _vector(m.wrench.torque)  # noqa: E731
+    np.testing.assert_allclose([wrench(m) for m in true], np.hstack([result.f_arm_B, result.tau_arm_B]), rtol=0, atol=TOL)
+    # docs/observers.md: F_a_W = R_WB f_arm_B / m_B (m/s^2, world), T_B = J_B^-1 tau_arm_B (rad/s^2, body)
+    R_WB = _rotations(result.q[:, 3:7])
+    m_B = result.meta["robot"]["base_mass"]
+    J_B = robot.base_inertia_B
+    force = np.array([m_B * R.T @ F for R, F in zip(R_WB, result.F_hat_W)])
+    torque = result.T_hat_B @ J_B.T
+    np.testing.assert_allclose([wrench(m) for m in estimated], np.hstack([force, torque]), rtol=0, atol=TOL)
+    # the same conversion takes the per-unit truth onto the newtons of the arm's reaction
+    converted = body_wrenches(SimResult({**result.channels, "F_hat_W": result.F_true_W, "T_hat_B": result.T_true_B},
+                                        result.meta), robot)
+    np.testing.assert_allclose(converted["force_estimate"], result.f_arm_B, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(converted["torque_estimate"], result.tau_arm_B, rtol=0, atol=1e-12)
+
+
+def test_tf_animates_every_link_by_forward_kinematics(truth, robot):
+    result, flight = truth
+    static = flight.decoded("/tf_static")[0].transforms
+    messages = flight.decoded("/tf")
+    model, data = robot.model, robot.model.createData()
+    links = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+    parents = {}
+    for transform in static:
+        parents[transform.child_frame_id] = (transform.header.frame_id, pin.XYZQUATToSE3(_transform(transform.transform)))
+    moving = {t.child_frame_id for t in messages[0].transforms}
+    assert moving | set(parents) == set(links)  # every URDF link, once
+    assert not moving & set(parents)
+    for i in range(0, len(result), 7):
+        tree = dict(parents)
+        for transform in messages[i].transforms:
+            tree[transform.child_frame_id] = (transform.header.frame_id, pin.XYZQUATToSE3(_transform(transform.transform)))
+        base = messages[i].transforms[0]
+        assert (base.header.frame_id, base.child_frame_id) == ("world", robot.base_link)
+        np.testing.assert_allclose(_transform(base.transform), result.q[i, :7], rtol=0, atol=TOL)
+        pin.framesForwardKinematics(model, data, result.q[i])
+        for link in links:
+            placement, frame = pin.SE3.Identity(), link
+            while frame != "world":
+                parent, local = tree[frame]
+                placement, frame = local * placement, parent
+            expected = data.oMf[model.getFrameId(link)]
+            np.testing.assert_allclose(placement.homogeneous, expected.homogeneous, rtol=0, atol=TOL, err_msg=link)
+
+
+def test_sensing_topics_carry_the_sensor_samples(sensed, robot):
+    result, flight = sensed
+    channels = result.channels
+    assert flight.schemas()["/imu"] == "sensor_msgs/msg/Imu"
+    assert flight.schemas()["/fix"] == "geometry_msgs/msg/PointStamped"
+    assert flight.schemas()["/estimate/odom"] == "nav_msgs/msg/Odometry"
+    imu = flight.decoded("/imu")
+    assert len(imu) == len(channels["imu_t"]) > 300
+    np.testing.assert_allclose([_vector(m.angular_velocity) for m in imu], channels["imu_gyro_B"], rtol=0, atol=TOL)
+    np.testing.assert_allclose([_vector(m.linear_acceleration) for m in imu], channels["imu_accel_B"], rtol=0, atol=TOL)
+    assert {m.orientation_covariance[0] for m in imu} == {-1.0}  # no orientation estimate (sensor_msgs/Imu)
+    assert {m.header.frame_id for m in imu} == {robot.base_link}
+    fixes = flight.topics["/fix"]
+    assert len(fixes) == len(channels["fix_t"]) > 5
+    np.testing.assert_allclose([_vector(m[2].point) for m in fixes], channels["fix_p_W"], rtol=0, atol=TOL)
+    assert [_stamp(m[2].header) for m in fixes] == np.rint(channels["fix_t"] * 1e9).astype(np.int64).tolist()
+    assert [m[0] for m in fixes] == np.rint(channels["fix_arrival_t"] * 1e9).astype(np.int64).tolist()  # logged on arrival
+    estimate = flight.decoded("/estimate/odom")
+    np.testing.assert_allclose([_pose(m.pose.pose) for m in estimate], np.hstack([channels["est_p_W"], channels["est_quat_WB"]]),
+                               rtol=0, atol=TOL)
+    log_times = [t for _, t in flight.order]
+    assert all(a <= b for a, b in zip(log_times, log_times[1:]))
+
+
+# -- the encoding ------------------------------------------------------------------------------
+
+
+def test_definitions_are_rosbag2_ros2msg_with_every_dependency(truth):
+    _, flight = truth
+    for schema in flight.summary.schemas.values():
+        if schema.encoding != "ros2msg":
+            continue
+        text = schema.data.decode()
+        parts = re.split(r"^={80}\nMSG: (\S+)\n", text, flags=re.MULTILINE)
+        assert parts[0].rstrip("\n") == ros2.MSG_DEFINITIONS[schema.name].rstrip("\n")
+        names = parts[1::2]
+        assert len(names) == len(set(names)), schema.name
+        for name, body in zip(names, parts[2::2]):
+            assert re.fullmatch(r"\w+/msg/\w+", name)
+            assert body.rstrip("\n") == ros2.MSG_DEFINITIONS[name].rstrip("\n")
+        needed, stack = set(), [schema.name]
+        while stack:
+            for dependency in ros2.dependencies(stack.pop()):
+                if dependency not in needed:
+                    needed.add(dependency)
+                    stack.append(dependency)
+        assert set(names) == needed, schema.name
+    header = ros2.MSG_DEFINITIONS["std_msgs/msg/Header"]
+    assert "builtin_interfaces/Time stamp" in header and "string frame_id" in header
+    assert "float64 w 1" in ros2.MSG_DEFINITIONS["geometry_msgs/msg/Quaternion"]
+
+
+def test_every_message_reencodes_byte_for_byte_with_mcap_ros2(truth, sensed):
+    for _, flight in (truth, sensed):
+        for topic, entries in flight.topics.items():
+            schema = entries[0][4]
+            if schema.encoding != "ros2msg":
+                continue
+            encode = serialize_dynamic(schema.name, schema.data.decode())[schema.name]
+            for _, _, decoded, raw, _, _ in entries[:: max(1, len(entries) // 25)]:
+                assert encode(decoded) == raw, topic
+
+
+def test_a_layout_fills_stamps_and_blocks_column_by_column():
+    layout = ros2.CdrLayout().header("world").float64s("point", 3)
+    rows = layout.fill([1_500_000_001, 2_000_000_000], point=[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
+    decode = __import__("mcap_ros2._dynamic", fromlist=["generate_dynamic"]).generate_dynamic(
+        "geometry_msgs/msg/PointStamped", ros2.complete_definition("geometry_msgs/msg/PointStamped"))
+    first, second = (decode["geometry_msgs/msg/PointStamped"](row.tobytes()) for row in rows)
+    assert (first.header.stamp.sec, first.header.stamp.nanosec, first.header.frame_id) == (1, 500_000_001, "world")
+    assert (second.point.x, second.point.y, second.point.z) == (4.0, 5.0, 6.0)
+    with pytest.raises(ValueError, match="point"):
+        layout.fill([0])
+
+
+# -- the command line --------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def saved_result(truth, tmp_path_factory):
+    result, _ = truth
+    folder = tmp_path_factory.mktemp("saved")
+    result.save(folder / "result.npz")
+    return folder / "result.npz"
+
+
+def test_export_writes_the_file_the_api_writes(saved_result, truth, tmp_path, capsys):
+    _, flight = truth
+    out = tmp_path / "out.mcap"
+    assert main(["export", str(saved_result), "--mcap", str(out)]) == 0
+    assert f"wrote {out}" in capsys.readouterr().out
+    exported = Flight(out)
+    assert exported.schemas() == flight.schemas()
+    for topic in PER_SAMPLE:
+        assert [entry[3] for entry in exported.topics[topic]] == [entry[3] for entry in flight.topics[topic]], topic
+    assert not list(tmp_path.glob("*.partial"))
+
+
+@pytest.mark.parametrize("arguments, message", [
+    (["{missing}", "--mcap", "{out}"], "no such result file"),
+    (["{result}", "--mcap", "{tmp}/no/such/folder/x.mcap"], "does not exist"),
+    (["{result}"], "--mcap"),
+    (["{result}", "--mcap", "{out}", "--robot", "borinot"], "but borinot"),
+])
+def test_export_refuses_bad_input_in_one_line(saved_result, tmp_path, capsys, arguments, message):
+    values = {"missing": tmp_path / "none.npz", "out": tmp_path / "o.mcap", "result": saved_result, "tmp": tmp_path}
+    assert main(["export"] + [a.format(**values) for a in arguments]) == 2
+    err = capsys.readouterr().err.strip()
+    assert message in err and len(err.splitlines()) == 1 and "Traceback" not in err
+    assert not (tmp_path / "o.mcap").exists()
+
+
+def test_without_the_mcap_package_export_says_how_to_install_it(saved_result, tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "mcap.writer", None)  # import mcap.writer raises ImportError
+    assert main(["export", str(saved_result), "--mcap", str(tmp_path / "o.mcap")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert 'pip install "aerialmanip[mcap]"' in err and len(err.splitlines()) == 1
+
+
+def test_simulate_mcap_writes_flight_mcap_beside_the_result(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "thesis-4.1", "--duration", "0.2", "--no-plots", "--quiet", "--mcap", "--out", str(out)]) == 0
+    assert f"wrote {out / 'flight.mcap'}" in capsys.readouterr().out
+    result = SimResult.load(out / "result.npz")
+    flight = Flight(out / "flight.mcap")
+    np.testing.assert_allclose([_pose(m.pose.pose) for m in flight.decoded("/odom")], result.q[:, :7], rtol=0, atol=TOL)
+    assert flight.decoded("/aerialmanip/summary")[0] == json.loads((out / "summary.json").read_text().replace("NaN", "null"))
+
+
+def test_a_teleop_recording_writes_flight_mcap(tmp_path, robot):
+    from aerialmanip.live.commands import Setpoint
+    from aerialmanip.live.session import SessionCore, live_scenario
+
+    core = SessionCore(live_scenario(), robot=robot)
+    core.handle("ws:1", Setpoint(velocity_W=(0.3, 0.0, 0.1), source="keyboard"))
+    for _ in range(50):
+        core.advance(0.004)
+    out = core.save(tmp_path / "rec", "test over", mcap=True)
+    result = SimResult.load(out / "result.npz")
+    flight = Flight(out / "flight.mcap")
+    assert len(flight.topics["/odom"]) == len(result) > 10
+    np.testing.assert_allclose([_pose(m.pose.pose) for m in flight.decoded("/odom")], result.q[:, :7], rtol=0, atol=TOL)
+    assert flight.metadata["aerialmanip"]["status"] == "completed"
+    assert not (core.save(tmp_path / "plain") / "flight.mcap").exists()
+
+
+def test_the_teleop_command_takes_mcap():
+    from aerialmanip.cli import _parser
+
+    assert _parser().parse_args(["teleop", "--mcap", "--record", "r"]).mcap is True
+
+
+SWEEP = """
+name = "pickup"
+scenario = "arm-sweep"
+vehicles = 2
+duration = 0.3
+[base]
+events = [{type = "payload", time = 0.1, mass = 0.1}]
+[[parameters]]
+path = "events[0].mass"
+values = [0.05, 0.2]
+"""
+
+
+def test_sweep_export_mcap_flies_the_exported_vehicle(tmp_path, capsys):
+    from aerialmanip.scenarios.files import load_scenario_file
+
+    spec, out = tmp_path / "pickup.toml", tmp_path / "sweep"
+    spec.write_text(SWEEP)
+    assert main(["sweep", str(spec), "--export", "1", "--mcap", "--out", str(out)]) == 0
+    assert f"wrote {out / 'vehicle_1.mcap'}" in capsys.readouterr().out
+    alone = Simulator(load_scenario_file(out / "vehicle_1.json")).run()
+    assert alone.payload_mass[-1] == 0.2
+    flight = Flight(out / "vehicle_1.mcap")
+    np.testing.assert_allclose([_pose(m.pose.pose) for m in flight.decoded("/odom")], alone.q[:, :7], rtol=0, atol=TOL)
+    np.testing.assert_allclose([_vector(m.wrench.force) for m in flight.decoded("/arm_reaction/true")], alone.f_arm_B,
+                               rtol=0, atol=TOL)
+    assert main(["sweep", str(spec), "--mcap", "--out", str(out)]) == 2
+    assert "add --export K" in capsys.readouterr().err
+
+
+# -- the Foxglove layout -----------------------------------------------------------------------
+
+
+def _resolve(message, path: str):
+    for name, index in re.findall(r"\.?(\w+)(?:\[(\d+)\])?", path):
+        message = getattr(message, name)
+        if index:
+            message = message[int(index)]
+    return message
+
+
+def test_the_foxglove_layout_plots_fields_the_file_has(truth):
+    _, flight = truth
+    layout = json.loads((ROOT / "docs" / "foxglove-layout.json").read_text())
+    panels = layout["configById"]
+
+    def leaves(node):
+        return [node] if isinstance(node, str) else leaves(node["first"]) + leaves(node["second"])
+
+    assert sorted(leaves(layout["layout"])) == sorted(panels)
+    paths = [p["value"] for config in panels.values() for p in config.get("paths", [])]
+    assert len(paths) >= 20
+    for path in paths:
+        topic = next(t for t in sorted(flight.topics, key=len, reverse=True) if path.startswith(t + "."))
+        value = _resolve(flight.decoded(topic)[-1], path[len(topic) + 1:])
+        assert isinstance(value, float), path
+    three_d = panels["3D!flight"]
+    assert three_d["followTf"] == "base_link" and three_d["layers"]["robot"]["topic"] == "/robot_description"
+    assert panels["RawMessages!summary"]["topicPath"] in flight.topics
