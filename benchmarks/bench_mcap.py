@@ -4,7 +4,9 @@
     python benchmarks/bench_mcap.py --sensing mocap   # with /imu, /fix and /estimate/odom (1 kHz)
 
 Simulates once (not timed), then writes the file ``--repeats`` times and prints the best
-wall time, the size and the message count.  The goal is under 2 s for the truth flight.
+wall time, the size and the message count.  The summary is given, as ``simulate --mcap``
+and ``export`` (which reads summary.json) give it; computing it is timed apart.  The goal
+is under 2 s for the truth flight.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import time
 from pathlib import Path
 
 from aerialmanip.export import write_mcap
+from aerialmanip.export.mcap_file import flight_summary
 from aerialmanip.runner import scenario_from_arguments
 from aerialmanip.sim.simulator import Simulator
 from aerialmanip.viz.scene import robot_for_result
@@ -32,6 +35,9 @@ def main(argv=None) -> int:
     simulator = Simulator(scenario)
     result = simulator.run()
     robot = robot_for_result(result)
+    started = time.perf_counter()
+    summary = flight_summary(result)
+    summary_time = time.perf_counter() - started
     print(f"{scenario.name}, {args.duration:g} s, sensing {args.sensing}: {len(result)} samples "
           f"({result.meta['status']})")
     with tempfile.TemporaryDirectory() as folder:
@@ -39,7 +45,7 @@ def main(argv=None) -> int:
         best = float("inf")
         for _ in range(args.repeats):
             started = time.perf_counter()
-            write_mcap(result, path, robot=robot)
+            write_mcap(result, path, robot=robot, summary=summary)
             best = min(best, time.perf_counter() - started)
         size = path.stat().st_size
         from mcap.reader import make_reader
@@ -48,6 +54,7 @@ def main(argv=None) -> int:
             statistics = make_reader(stream).get_summary().statistics
     print(f"write_mcap: {best:.3f} s (best of {args.repeats}), {size / 1e6:.2f} MB, "
           f"{statistics.message_count} messages on {statistics.channel_count} channels")
+    print(f"(the summary itself, when not given: {summary_time:.3f} s)")
     return 0
 
 

@@ -86,7 +86,8 @@ def _stamp(header) -> int:
 
 
 def _fly(tmp_path_factory, name, **overrides):
-    result = Simulator(scenario_from_arguments("thesis-4.1", **overrides)).run()
+    scenario = scenario_from_arguments("thesis-4.1", **overrides)
+    result = Simulator(scenario.replace(transient=min(scenario.transient, scenario.duration / 2))).run()
     path = tmp_path_factory.mktemp(name) / "flight.mcap"
     write_mcap(result, path)
     return result, Flight(path)
@@ -317,6 +318,74 @@ def test_every_message_reencodes_byte_for_byte_with_mcap_ros2(truth, sensed):
             encode = serialize_dynamic(schema.name, schema.data.decode())[schema.name]
             for _, _, decoded, raw, _, _ in entries[:: max(1, len(entries) // 25)]:
                 assert encode(decoded) == raw, topic
+
+
+def _with_mcap_writer(stream, channels, profile, library, metadata, chunk_size):
+    """The reference: the same channels through mcap.writer.Writer, message by message, in log-time order."""
+    from mcap.writer import Writer
+
+    writer = Writer(stream, chunk_size=chunk_size)
+    writer.start(profile=profile, library=library)
+    schema_ids, channel_ids = {}, []
+    for channel in channels:
+        key = (channel.schema_name, channel.schema_encoding, channel.schema_data)
+        if key not in schema_ids:
+            schema_ids[key] = writer.register_schema(channel.schema_name, channel.schema_encoding, channel.schema_data)
+        channel_ids.append(writer.register_channel(channel.topic, channel.message_encoding, schema_ids[key], channel.metadata))
+    messages = []
+    for k, channel in enumerate(channels):
+        payloads = [bytes(p) for p in channel.payloads]
+        messages += [(int(t), k, i, payloads[i]) for i, t in enumerate(channel.log_ns)]
+    for t, k, i, data in sorted(messages):
+        writer.add_message(channel_ids[k], t, data, t, i)
+    for name, data in metadata.items():
+        writer.add_metadata(name, data)
+    writer.finish()
+
+
+@pytest.mark.parametrize("chunk_size", [1024 * 1024, 20_000, 333])
+def test_the_bulk_container_is_byte_for_byte_mcaps_writer(truth, sensed, robot, chunk_size, monkeypatch):
+    """Chunks of 1 MiB (one chunk here), and small ones: many chunks, a chunk closed by its last message."""
+    import io
+
+    from aerialmanip.export import container
+    from aerialmanip.export.mcap_file import container_channels, flight_streams
+
+    monkeypatch.setattr(container, "CHUNK_SIZE", chunk_size)
+    monkeypatch.setattr(container._chunk_bounds, "__defaults__", (chunk_size,))
+    for result, _ in (truth, sensed):
+        channels = container_channels(flight_streams(result, robot))
+        metadata = {"aerialmanip": {"scenario": "x", "version": "1"}, "second": {}}
+        ours, theirs = io.BytesIO(), io.BytesIO()
+        container.write_container(ours, channels, "ros2", "test", metadata)
+        _with_mcap_writer(theirs, channels, "ros2", "test", metadata, chunk_size)
+        assert ours.getvalue() == theirs.getvalue()
+        with_chunks = make_reader(io.BytesIO(ours.getvalue())).get_summary().statistics.chunk_count
+        assert (with_chunks == 1) == (chunk_size == 1024 * 1024)
+
+
+def test_the_bulk_container_closes_chunks_where_the_writer_does(monkeypatch):
+    """Chunk sizes around the data's size: the last message closes its chunk, or the chunk stays open to the end."""
+    import io
+
+    from aerialmanip.export import container
+
+    rng = np.random.default_rng(5)
+    channels = [
+        container.Channel("/a", "cdr", "std_msgs/msg/String", "ros2msg", b"string data", {"k": "v"},
+                          rng.integers(0, 255, size=(7, 40), dtype=np.uint8), np.arange(7) * 10),
+        container.Channel("/b", "json", "B", "jsonschema", b"{}", {}, [b"{}", b'{"x": 1}', b"[]"], np.array([5, 10, 70])),
+    ]
+    metadata_after_last_chunk = set()
+    for chunk_size in range(400, 1000, 3):
+        monkeypatch.setattr(container._chunk_bounds, "__defaults__", (chunk_size,))
+        ours, theirs = io.BytesIO(), io.BytesIO()
+        container.write_container(ours, channels, "", "t", {"m": {"a": "b"}})
+        _with_mcap_writer(theirs, channels, "", "t", {"m": {"a": "b"}}, chunk_size)
+        assert ours.getvalue() == theirs.getvalue(), chunk_size
+        summary = make_reader(io.BytesIO(ours.getvalue())).get_summary()
+        metadata_after_last_chunk.add(summary.metadata_indexes[0].offset > summary.chunk_indexes[-1].chunk_start_offset)
+    assert metadata_after_last_chunk == {True, False}  # the last chunk closed by its last message, and left open
 
 
 def test_a_layout_fills_stamps_and_blocks_column_by_column():

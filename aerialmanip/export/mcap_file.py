@@ -79,7 +79,8 @@ transient local (latched), 2 volatile; zero durations are the defaults."""
 
 @dataclass
 class Stream:
-    """One channel's messages: payloads (N bytes objects or an (N, size) uint8 array), log times (N,) ns."""
+    """One channel's messages: payloads (N bytes objects or an (N, size) uint8 array), log times (N,) ns.
+    latched: offered as transient local (a late subscriber gets it); json: a JSON channel with ``json_schema``."""
 
     topic: str
     schema: str
@@ -97,7 +98,7 @@ def write_mcap(result, path: str | os.PathLike, robot=None, summary: dict | None
     the result).  summary : the run's summary (default: computed from the result).  The file
     is written beside ``path`` and renamed into place, so an interrupted export leaves none.
     """
-    writer_class = require_mcap()
+    require_mcap()
     if robot is None:
         from ..viz.scene import robot_for_result
 
@@ -112,8 +113,12 @@ def write_mcap(result, path: str | os.PathLike, robot=None, summary: dict | None
     streams = flight_streams(result, robot, summary)
     partial = path.with_name(path.name + ".partial")
     try:
+        from mcap.well_known import Profile
+
+        from .container import write_container
+
         with open(partial, "wb") as stream:
-            _write(writer_class(stream), streams, _file_metadata(result, robot))
+            write_container(stream, container_channels(streams), Profile.ROS2, LIBRARY, {"aerialmanip": _file_metadata(result, robot)})
         os.replace(partial, path)
     except OSError as error:
         raise ConfigError(f"--mcap {path}: cannot write it: {error.strerror or error}") from None
@@ -144,55 +149,39 @@ def _summary_beside(result_path: Path) -> dict | None:
     return summary if isinstance(summary, dict) else None
 
 
-def require_mcap():
-    """The mcap package's Writer, or one line on how to install it (checked before a long run)."""
+def require_mcap() -> None:
+    """Check that the mcap package (and its zstandard) can be imported, or say in one line how to
+    install it (checked before a long run)."""
     try:
-        from mcap.writer import Writer
+        import mcap.writer  # noqa: F401
+        import zstandard  # noqa: F401
     except ImportError:
         raise AerialManipError(
             "MCAP export needs the 'mcap' package: pip install \"aerialmanip[mcap]\" (mcap, mcap-ros2-support)"
         ) from None
-    return Writer
 
 
-def _write(writer, streams: list[Stream], metadata: dict) -> None:
-    """Schemas, channels, every message in log-time order (ties: stream order), metadata."""
-    from mcap.well_known import MessageEncoding, Profile, SchemaEncoding
+def container_channels(streams: list[Stream]) -> list:
+    """The streams as :class:`.container.Channel`: schema text, encodings and QoS (``offered_qos_profiles``)."""
+    from mcap.well_known import MessageEncoding, SchemaEncoding
 
-    writer.start(profile=Profile.ROS2, library=f"aerialmanip {__version__}")
-    schema_ids: dict[str, int] = {}
-    channel_ids = []
+    from .container import Channel
+
+    channels = []
     for stream in streams:
-        if stream.schema not in schema_ids:
-            if stream.encoding == "json":
-                schema_ids[stream.schema] = writer.register_schema(
-                    stream.schema, SchemaEncoding.JSONSchema, json.dumps(stream.json_schema).encode())
-            else:
-                schema_ids[stream.schema] = writer.register_schema(
-                    stream.schema, SchemaEncoding.ROS2, ros2.complete_definition(stream.schema).encode())
-        metadata_qos = {} if stream.encoding == "json" else {"offered_qos_profiles": _QOS.format(
-            depth=1 if stream.latched else 10, durability=1 if stream.latched else 2)}
-        channel_ids.append(writer.register_channel(
-            stream.topic, MessageEncoding.JSON if stream.encoding == "json" else MessageEncoding.CDR,
-            schema_ids[stream.schema], metadata_qos))
-    times = np.concatenate([np.asarray(s.log_ns, dtype=np.int64) for s in streams])
-    which = np.concatenate([np.full(len(s.log_ns), k, dtype=np.int64) for k, s in enumerate(streams)])
-    index = np.concatenate([np.arange(len(s.log_ns), dtype=np.int64) for s in streams])
-    order = np.lexsort((which, times))  # stable: a stream's own order is kept at equal times
-    payloads = [_as_bytes(s.payloads) for s in streams]
-    add = writer.add_message
-    for t, k, i in zip(times[order].tolist(), which[order].tolist(), index[order].tolist()):
-        add(channel_ids[k], t, payloads[k][i], t, i)
-    writer.add_metadata("aerialmanip", metadata)
-    writer.finish()
+        if stream.encoding == "json":
+            encodings = MessageEncoding.JSON, SchemaEncoding.JSONSchema, json.dumps(stream.json_schema).encode()
+            metadata = {}
+        else:
+            encodings = MessageEncoding.CDR, SchemaEncoding.ROS2, ros2.complete_definition(stream.schema).encode()
+            metadata = {"offered_qos_profiles": _QOS.format(depth=1 if stream.latched else 10, durability=1 if stream.latched else 2)}
+        channels.append(Channel(stream.topic, encodings[0], stream.schema, encodings[1], encodings[2], metadata,
+                                stream.payloads, np.asarray(stream.log_ns, dtype=np.int64)))
+    return channels
 
 
-def _as_bytes(payloads) -> list[bytes]:
-    if isinstance(payloads, np.ndarray):
-        size = payloads.shape[1]
-        flat = payloads.tobytes()
-        return [flat[i:i + size] for i in range(0, len(flat), size)]
-    return list(payloads)
+LIBRARY = f"aerialmanip {__version__}"
+"""The MCAP header's library field."""
 
 
 def _file_metadata(result, robot) -> dict:
