@@ -257,6 +257,61 @@ def test_tf_animates_every_link_by_forward_kinematics(truth, robot):
             np.testing.assert_allclose(placement.homogeneous, expected.homogeneous, rtol=0, atol=TOL, err_msg=link)
 
 
+JOINTS_URDF = """<robot name="joints">
+  <link name="body"><inertial><mass value="1"/><inertia ixx="0.1" iyy="0.1" izz="0.1" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="slider"><inertial><mass value="0.1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="wheel"><inertial><mass value="0.1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <link name="tilted"><inertial><mass value="0.1"/><inertia ixx="0.01" iyy="0.01" izz="0.01" ixy="0" ixz="0" iyz="0"/></inertial></link>
+  <joint name="slide" type="prismatic"><parent link="body"/><child link="slider"/>
+    <origin xyz="0.1 0.2 -0.3" rpy="0.3 -0.2 0.1"/><axis xyz="0.6 0 0.8"/><limit lower="-1" upper="1" effort="1" velocity="1"/></joint>
+  <joint name="spin" type="continuous"><parent link="slider"/><child link="wheel"/>
+    <origin xyz="0 0.1 0" rpy="0 0 0.5"/><axis xyz="0 1 0"/></joint>
+  <joint name="tilt" type="revolute"><parent link="body"/><child link="tilted"/>
+    <origin xyz="0 0 -0.05" rpy="1.0 0.2 -0.4"/><axis xyz="0.48 0.6 0.64"/><limit lower="-2" upper="2" effort="1" velocity="1"/></joint>
+</robot>"""
+
+
+class _ModelOnly:
+    """What LinkTree reads of a robot: its Pinocchio model, base link and neutral configuration."""
+
+    def __init__(self, model, base_link):
+        self.model, self.base_link = model, base_link
+
+    def neutral(self):
+        return pin.neutral(self.model)
+
+
+def test_links_at_once_equal_pinocchio_sample_by_sample(robot, borinot, rng):
+    """Revolute joints (any axis) and prismatic joints at once in numpy; a continuous joint (nq = 2) per sample."""
+    from aerialmanip.export.links import LinkTree, _screw_placements
+
+    custom = _ModelOnly(pin.buildModelFromXML(JOINTS_URDF, pin.JointModelFreeFlyer()), "body")
+    for model_of, vectorised in ((robot, True), (borinot, True), (custom, False)):
+        tree = LinkTree(model_of)
+        assert (tree._screws is not None) == vectorised
+        model = model_of.model
+        qs = np.array([pin.integrate(model, pin.neutral(model), rng.normal(size=model.nv) * 2) for _ in range(40)])
+        fast = tree.link_transforms(qs)
+        for q, rows in zip(qs, fast):
+            for joint, row in zip(tree.moving, rows):
+                expected = tree.placements(q, [joint])[0]
+                np.testing.assert_allclose(pin.XYZQUATToSE3(row).homogeneous, pin.XYZQUATToSE3(expected).homogeneous,
+                                           rtol=0, atol=TOL, err_msg=joint.child_name)
+    prismatic_and_revolute = LinkTree(_ModelOnly(custom.model, "body"))
+    screws = [prismatic_and_revolute._screw(joint) for joint in prismatic_and_revolute.moving]
+    assert [(s is not None and s.direction is not None, s is not None and s.axis is not None) for s in screws] == [
+        (True, False), (False, False), (False, True)]  # slide at once, spin per sample, tilt at once
+    for joint, screw in zip(prismatic_and_revolute.moving, screws):
+        if screw is None:
+            continue
+        values = qs[:, screw.index]
+        at_once = _screw_placements(screw, values)
+        for q, row in zip(qs, at_once):
+            expected = prismatic_and_revolute.placements(q, [joint])[0]
+            np.testing.assert_allclose(pin.XYZQUATToSE3(row).homogeneous, pin.XYZQUATToSE3(expected).homogeneous,
+                                       rtol=0, atol=TOL, err_msg=joint.child_name)
+
+
 def test_sensing_topics_carry_the_sensor_samples(sensed, robot):
     result, flight = sensed
     channels = result.channels

@@ -207,15 +207,17 @@ def flight_streams(result, robot, summary: dict | None = None) -> list[Stream]:
     """Every channel of :func:`write_mcap`, in the order they are registered."""
     t_ns = stamps_ns(result.t)
     first = t_ns[:1] if len(t_ns) else np.zeros(1, dtype=np.int64)
+    from .links import LinkTree
+
     tree = LinkTree(robot)
     base = robot.base_link
     urdf = Path(robot.urdf_path).read_text()
     streams = [
         Stream("/robot_description", "std_msgs/msg/String", [ros2.CdrLayout().string(urdf).message()], first, latched=True),
-        Stream("/tf_static", "tf2_msgs/msg/TFMessage", [tree.static_message()], first, latched=True),
+        Stream("/tf_static", "tf2_msgs/msg/TFMessage", [_static_tf(tree)], first, latched=True),
         _json_stream("/aerialmanip/scenario", "aerialmanip.Scenario", result.meta.get("parameters", {}), first),
         _json_stream("/aerialmanip/summary", "aerialmanip.Summary", summary if summary is not None else flight_summary(result), first),
-        Stream("/tf", "tf2_msgs/msg/TFMessage", tree.tf_rows(result.q, t_ns), t_ns),
+        Stream("/tf", "tf2_msgs/msg/TFMessage", _tf(tree, base, result.q, t_ns), t_ns),
         Stream("/joint_states", "sensor_msgs/msg/JointState",
                _joint_states(robot, t_ns, position=result.q[:, 7:], velocity=result.v[:, 6:], effort=result.tau_arm), t_ns),
         Stream("/odom", "nav_msgs/msg/Odometry", _odometry(base, result.q[:, :7], result.v[:, :6], t_ns), t_ns),
@@ -276,65 +278,23 @@ def body_wrenches(result, robot) -> dict[str, np.ndarray]:
     }
 
 
-class LinkTree:
-    """The URDF's joints as tf frames: each link relative to its parent link (robot_state_publisher's tree).
+def _static_tf(tree) -> bytes:
+    """One TFMessage of every fixed joint (stamp 0: static transforms hold at all times)."""
+    layout = ros2.CdrLayout().uint32(len(tree.static))
+    for joint, value in zip(tree.static, tree.static_placements()):
+        layout.stamp().string(joint.parent_name).string(joint.child_name).float64s(None, 7, value)
+    return layout.message()
 
-    From Pinocchio's frames: a BODY frame (a URDF link) hangs from a joint frame, which hangs
-    from the parent link's BODY frame; the free-flyer root hangs from ``world``.  Fixed joints
-    go to /tf_static, moving ones to /tf.
-    """
 
-    def __init__(self, robot):
-        import pinocchio as pin
-
-        self.robot, self.model = robot, robot.model
-        self.data = self.model.createData()
-        frames = self.model.frames
-        self.static, self.moving = [], []  # (parent frame id, child frame id, parent name, child name)
-        for child, frame in enumerate(frames):
-            if frame.type != pin.FrameType.BODY or frame.name == robot.base_link:
-                continue
-            joint = frames[frame.parentFrame]
-            parent = joint.parentFrame
-            entry = (parent, child, frames[parent].name, frame.name)
-            (self.static if joint.type == pin.FrameType.FIXED_JOINT else self.moving).append(entry)
-        self._layout = ros2.CdrLayout().uint32(1 + len(self.moving))
-        self._layout.header(WORLD_FRAME).string(robot.base_link).float64s("base", 7)
-        for k, (_, _, parent_name, child_name) in enumerate(self.moving):
-            self._layout.header(parent_name).string(child_name).float64s(f"link{k}", 7)
-
-    def placements(self, q, pairs) -> np.ndarray:
-        """(len(pairs), 7) [translation, quaternion x y z w] of child in parent at configuration q."""
-        import pinocchio as pin
-
-        pin.framesForwardKinematics(self.model, self.data, np.asarray(q, dtype=float))
-        out = np.empty((len(pairs), 7))
-        for k, (parent, child, _, _) in enumerate(pairs):
-            placement = self.data.oMf[parent].actInv(self.data.oMf[child])
-            out[k, :3] = placement.translation
-            out[k, 3:] = pin.Quaternion(placement.rotation).coeffs()
-        return out
-
-    def static_message(self) -> bytes:
-        """One TFMessage of every fixed joint (stamp 0: static transforms hold at all times)."""
-        values = self.placements(self.robot.neutral(), self.static)
-        layout = ros2.CdrLayout().uint32(len(self.static))
-        for (_, _, parent_name, child_name), value in zip(self.static, values):
-            layout.stamp().string(parent_name).string(child_name).float64s(None, 7, value)
-        return layout.message()
-
-    def link_transforms(self, q) -> np.ndarray:
-        """(N, len(moving), 7) each moving link in its parent at every configuration of q (N, nq)."""
-        q = np.asarray(q, dtype=float)
-        out = np.empty((len(q), len(self.moving), 7))
-        for i, qi in enumerate(q):
-            out[i] = self.placements(qi, self.moving)
-        return out
-
-    def tf_rows(self, q, t_ns) -> np.ndarray:
-        q = np.asarray(q, dtype=float)
-        links = self.link_transforms(q)
-        return self._layout.fill(t_ns, base=q[:, :7], **{f"link{k}": links[:, k] for k in range(len(self.moving))})
+def _tf(tree, base: str, q, t_ns) -> np.ndarray:
+    """TFMessages: world -> base (q's p_WB, quat_WB), then each moving joint's parent -> child link."""
+    q = np.asarray(q, dtype=float)
+    layout = ros2.CdrLayout().uint32(1 + len(tree.moving))
+    layout.header(WORLD_FRAME).string(base).float64s("base", 7)
+    for k, joint in enumerate(tree.moving):
+        layout.header(joint.parent_name).string(joint.child_name).float64s(f"link{k}", 7)
+    links = tree.link_transforms(q)
+    return layout.fill(t_ns, base=q[:, :7], **{f"link{k}": links[:, k] for k in range(len(tree.moving))})
 
 
 def _joint_states(robot, t_ns, **fields) -> np.ndarray:
