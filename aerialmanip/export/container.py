@@ -64,7 +64,7 @@ def write_container(stream, channels: list[Channel], profile: str, library: str,
         channel_records[-1].write(chunk)
     prefix = chunk.end()
 
-    records, lengths, times, ids = _message_records(channels)
+    messages = _message_records(channels)
     chunk_indexes, metadata_indexes = [], []
 
     def write_metadata():  # the Writer writes metadata when asked: after the chunks closed so far
@@ -74,24 +74,23 @@ def write_container(stream, channels: list[Channel], profile: str, library: str,
             metadata_indexes.append(MetadataIndex(offset=offset, length=out.records.count, name=name))
             out.flush()
 
-    for start, stop, first, full in _chunk_bounds(lengths, len(prefix)):
-        if stop == len(records) and not full:  # the chunk still open when the messages end closes in finish()
+    for start, stop, first, full in _chunk_bounds(messages.lengths, len(prefix)):
+        if stop == len(messages) and not full:  # the chunk still open when the messages end closes in finish()
             write_metadata()
-        chunk_indexes.append(out.chunk(prefix if first else b"", records[start:stop], lengths[start:stop],
-                                       times[start:stop], ids[start:stop]))
+        chunk_indexes.append(out.chunk(prefix if first else b"", messages, start, stop))
     if len(metadata_indexes) < len(metadata):
         write_metadata()
     DataEnd(0).write(out.records)
     out.flush()
 
-    counts = {}
-    for channel_id in ids.tolist():  # in the order each channel's first message came
-        counts[channel_id] = counts.get(channel_id, 0) + 1
+    channel_ids, first, count = np.unique(messages.ids, return_index=True, return_counts=True)
+    in_order = np.argsort(first)  # the Writer counts in the order each channel's first message came
+    times = messages.times
     statistics = Statistics(
-        message_count=len(records), schema_count=len(schemas), channel_count=len(channel_records), attachment_count=0,
+        message_count=len(messages), schema_count=len(schemas), channel_count=len(channel_records), attachment_count=0,
         metadata_count=len(metadata), chunk_count=len(chunk_indexes),
         message_start_time=int(times.min()) if len(times) else 0, message_end_time=int(times.max()) if len(times) else 0,
-        channel_message_counts=counts,
+        channel_message_counts=dict(zip(channel_ids[in_order].tolist(), count[in_order].tolist())),
     )
     out.summary(schemas, channel_records, statistics, chunk_indexes, metadata_indexes)
 
@@ -108,12 +107,14 @@ class _Output:
     def flush(self) -> None:
         self.stream.write(self.records.end())
 
-    def chunk(self, prefix: bytes, records: list[bytes], lengths, times, ids):
-        """One zstd Chunk record and its MessageIndex records; returns its ChunkIndex."""
+    def chunk(self, prefix: bytes, messages: "_Messages", start: int, stop: int):
+        """One zstd Chunk record of ``prefix`` and messages start..stop-1, and its MessageIndex
+        records; returns its ChunkIndex."""
         import zstandard
         from mcap.records import Chunk, ChunkIndex
 
-        data = prefix + b"".join(records)
+        lengths, times, ids = messages.lengths[start:stop], messages.times[start:stop], messages.ids[start:stop]
+        data = prefix + messages.joined(start, stop)
         compressed = zstandard.compress(data)
         start, end = int(times.min()), int(times.max())
         record = Chunk(compression="zstd", data=compressed, message_start_time=start, message_end_time=end,
@@ -166,28 +167,53 @@ class _Output:
         self.stream.write(MCAP0_MAGIC)
 
 
-def _message_records(channels: list[Channel]):
-    """Every Message record in log-time order: (records, lengths, log times, channel ids)."""
-    per_channel, times, ids, sequences = [], [], [], []
+@dataclass
+class _Messages:
+    """Every Message record of a file: one byte array (channel after channel) and, in log-time
+    order, where each record starts in it, its length, log time and channel id."""
+
+    data: np.ndarray
+    source: np.ndarray
+    lengths: np.ndarray
+    times: np.ndarray
+    ids: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.lengths)
+
+    def joined(self, start: int, stop: int) -> bytes:
+        """Records start..stop-1 end to end: byte k of the result is byte k - dest_i of record i."""
+        lengths = self.lengths[start:stop]
+        dest = np.cumsum(lengths) - lengths
+        index = np.repeat(self.source[start:stop] - dest, lengths) + np.arange(int(lengths.sum()))
+        return self.data[index].tobytes()
+
+
+def _message_records(channels: list[Channel]) -> _Messages:
+    """Every Message record, laid out per channel, ordered by log time (ties: channel order)."""
+    flats, sources, lengths, times, ids = [], [], [], [], []
+    base = 0
     for channel_id, channel in enumerate(channels, start=1):
         log_ns = np.asarray(channel.log_ns, dtype=np.int64)
-        per_channel.append(_channel_records(channel_id, channel.payloads, log_ns))
+        flat, sizes = _channel_records(channel_id, channel.payloads, log_ns)
+        flats.append(flat)
+        sources.append(base + np.cumsum(sizes) - sizes)
+        lengths.append(sizes)
         times.append(log_ns)
         ids.append(np.full(len(log_ns), channel_id, dtype=np.int64))
-        sequences.append(np.arange(len(log_ns), dtype=np.int64))
-    times, ids, sequences = np.concatenate(times), np.concatenate(ids), np.concatenate(sequences)
+        base += len(flat)
+    times, ids = np.concatenate(times), np.concatenate(ids)
     order = np.lexsort((ids, times))  # stable: a channel's own order is kept at equal times
-    records = [per_channel[k - 1][i] for k, i in zip(ids[order].tolist(), sequences[order].tolist())]
-    lengths = np.fromiter((len(r) for r in records), dtype=np.int64, count=len(records))
-    return records, lengths, times[order], ids[order]
+    return _Messages(np.concatenate(flats), np.concatenate(sources)[order], np.concatenate(lengths)[order], times[order], ids[order])
 
 
 _MESSAGE_OPCODE = 0x05
 _MESSAGE_INDEX_OPCODE = 0x07
 
 
-def _channel_records(channel_id: int, payloads, log_ns: np.ndarray) -> list[bytes]:
-    """A channel's Message records (opcode, length, channel id, sequence, log and publish time, data)."""
+def _channel_records(channel_id: int, payloads, log_ns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A channel's Message records end to end (opcode, length, channel id, sequence, log and
+    publish time, data) as uint8, and each record's length."""
     n = len(log_ns)
     if isinstance(payloads, np.ndarray) and n:
         size = payloads.shape[1]
@@ -198,10 +224,10 @@ def _channel_records(channel_id: int, payloads, log_ns: np.ndarray) -> list[byte
         rows["sequence"] = np.arange(n)
         rows["log"] = rows["publish"] = log_ns
         rows["data"] = payloads
-        flat, width = rows.tobytes(), layout.itemsize
-        return [flat[i:i + width] for i in range(0, len(flat), width)]
-    return [struct.pack("<BQHIQQ", _MESSAGE_OPCODE, 22 + len(data), channel_id, i, t, t) + bytes(data)
-            for i, (t, data) in enumerate(zip(log_ns.tolist(), payloads))]
+        return rows.view(np.uint8), np.full(n, layout.itemsize, dtype=np.int64)
+    records = [struct.pack("<BQHIQQ", _MESSAGE_OPCODE, 22 + len(data), channel_id, i, t, t) + bytes(data)
+               for i, (t, data) in enumerate(zip(log_ns.tolist(), payloads))]
+    return np.frombuffer(b"".join(records), dtype=np.uint8), np.array([len(r) for r in records], dtype=np.int64)
 
 
 def _message_index(channel_id: int, times: np.ndarray, offsets: np.ndarray) -> bytes:
