@@ -2,7 +2,9 @@
 
 :func:`write_mcap` (``aerialmanip export RESULT.npz --mcap OUT.mcap``, ``simulate --mcap``,
 ``teleop --mcap``) is in :mod:`.mcap_file`; the ROS 2 message definitions and their CDR
-encoding in :mod:`.ros2`.  The optional ``mcap`` package is imported only when a file is written.
+encoding in :mod:`.ros2`; the links' tf tree in :mod:`.links`; the MCAP container, written
+in bulk, in :mod:`.container`.  The optional ``mcap`` package is imported only when a file
+is written.
 """
 
 from __future__ import annotations
