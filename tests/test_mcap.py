@@ -528,10 +528,31 @@ def test_a_teleop_recording_writes_flight_mcap(tmp_path, robot):
     assert not (core.save(tmp_path / "plain") / "flight.mcap").exists()
 
 
-def test_the_teleop_command_takes_mcap():
-    from aerialmanip.cli import _parser
+def test_teleop_mcap_writes_the_session_when_it_stops(tmp_path):
+    """The command line's flag reaches the session's own process, which writes the file when it saves."""
+    import signal
+    import subprocess
+    import sys
+    import time
 
-    assert _parser().parse_args(["teleop", "--mcap", "--record", "r"]).mcap is True
+    record = tmp_path / "session"
+    process = subprocess.Popen([sys.executable, "-m", "aerialmanip.cli", "teleop", "--port", "0", "--record", str(record), "--mcap"],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline, flying = time.monotonic() + 120, False  # a hang guard: the session starts in a few seconds
+        while not flying and time.monotonic() < deadline:
+            flying = "flying" in process.stdout.readline()
+        assert flying, "teleop did not start"
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=120)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, err
+    result = SimResult.load(record / "result.npz")
+    flight = Flight(record / "flight.mcap")
+    assert len(flight.topics["/odom"]) == len(result) >= 1
+    np.testing.assert_allclose([_pose(m.pose.pose) for m in flight.decoded("/odom")], result.q[:, :7], rtol=0, atol=TOL)
 
 
 SWEEP = """

@@ -2,8 +2,9 @@
 
 :func:`write_mcap` turns a :class:`~aerialmanip.sim.result.SimResult` into an MCAP file with
 the ``ros2`` profile: CDR messages whose schemas are the standard ROS 2 definitions
-(:mod:`.ros2`), plus two JSON channels.  No ROS installation is needed; only the ``mcap``
-package is imported, and only here (``pip install "aerialmanip[mcap]"``).
+(:mod:`.ros2`), plus two JSON channels.  No ROS installation is needed.  Writing imports
+the ``mcap`` package (its records, :mod:`.container`) and only when a file is written;
+``mcap-ros2-support`` decodes the file back (``pip install "aerialmanip[mcap]"`` has both).
 
 Topics (frames: ``world`` is W, ENU; the base link, e.g. ``base_link``, is B, FLU):
 
