@@ -17,21 +17,19 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-pytest.importorskip("mcap")
-pytest.importorskip("mcap_ros2")
+# mcap and mcap-ros2-support are in the test extra: without them these tests fail, not skip.
+from mcap.decoder import DecoderFactory as McapDecoderFactory
+from mcap.reader import make_reader
+from mcap_ros2._dynamic import serialize_dynamic
+from mcap_ros2.decoder import DecoderFactory
 
-from mcap.decoder import DecoderFactory as McapDecoderFactory  # noqa: E402
-from mcap.reader import make_reader  # noqa: E402
-from mcap_ros2._dynamic import serialize_dynamic  # noqa: E402
-from mcap_ros2.decoder import DecoderFactory  # noqa: E402
-
-from aerialmanip.cli import main  # noqa: E402
-from aerialmanip.export import ros2, write_mcap  # noqa: E402
-from aerialmanip.export.mcap_file import body_wrenches, flight_summary  # noqa: E402
-from aerialmanip.runner import scenario_from_arguments  # noqa: E402
-from aerialmanip.sim.result import SimResult  # noqa: E402
-from aerialmanip.sim.simulator import Simulator  # noqa: E402
-from aerialmanip.viz.scene import _rotations  # noqa: E402
+from aerialmanip.cli import main
+from aerialmanip.export import ros2, write_mcap
+from aerialmanip.export.mcap_file import body_wrenches, flight_summary
+from aerialmanip.runner import scenario_from_arguments
+from aerialmanip.sim.result import SimResult
+from aerialmanip.sim.simulator import Simulator
+from aerialmanip.viz.scene import _rotations
 
 ROOT = Path(__file__).resolve().parents[1]
 TOL = 1e-12
@@ -446,8 +444,9 @@ def test_the_bulk_container_closes_chunks_where_the_writer_does(monkeypatch):
 def test_a_layout_fills_stamps_and_blocks_column_by_column():
     layout = ros2.CdrLayout().header("world").float64s("point", 3)
     rows = layout.fill([1_500_000_001, 2_000_000_000], point=[[1.0, 2.0, 3.0], [4.0, 5.0, 6.0]])
-    decode = __import__("mcap_ros2._dynamic", fromlist=["generate_dynamic"]).generate_dynamic(
-        "geometry_msgs/msg/PointStamped", ros2.complete_definition("geometry_msgs/msg/PointStamped"))
+    from mcap_ros2._dynamic import generate_dynamic
+
+    decode = generate_dynamic("geometry_msgs/msg/PointStamped", ros2.complete_definition("geometry_msgs/msg/PointStamped"))
     first, second = (decode["geometry_msgs/msg/PointStamped"](row.tobytes()) for row in rows)
     assert (first.header.stamp.sec, first.header.stamp.nanosec, first.header.frame_id) == (1, 500_000_001, "world")
     assert (second.point.x, second.point.y, second.point.z) == (4.0, 5.0, 6.0)
