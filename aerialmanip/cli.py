@@ -108,7 +108,7 @@ def _parser() -> argparse.ArgumentParser:
         description="Write RESULT.npz as OUT.mcap: /tf, /joint_states, /odom, /reference/pose, /arm_reaction/*, "
         "/rotors/thrust (and /imu, /fix with sensors) as ROS 2 messages, the URDF, scenario and summary (docs/export.md).",
     )
-    export.add_argument("result", help="a result.npz written by 'aerialmanip simulate', a sweep or teleop")
+    export.add_argument("result", help="a result.npz written by 'aerialmanip simulate' or recorded by 'aerialmanip teleop'")
     export.add_argument("--mcap", metavar="OUT.mcap", required=True, help="the MCAP file to write")
     export.add_argument("--robot", metavar="SOURCE", help="the robot that flew it, when the one its meta names is not found")
     export.set_defaults(run=_run_export)
