@@ -321,6 +321,13 @@ def test_sensing_topics_carry_the_sensor_samples(sensed, robot):
     np.testing.assert_allclose([_vector(m.angular_velocity) for m in imu], channels["imu_gyro_B"], rtol=0, atol=TOL)
     np.testing.assert_allclose([_vector(m.linear_acceleration) for m in imu], channels["imu_accel_B"], rtol=0, atol=TOL)
     assert {m.orientation_covariance[0] for m in imu} == {-1.0}  # no orientation estimate (sensor_msgs/Imu)
+    imu_parameters = result.meta["parameters"]["sensing"]["imu"]
+    for sensor, field in (("gyro", "angular_velocity_covariance"), ("accel", "linear_acceleration_covariance")):
+        variance = imu_parameters[sensor]["noise_density"] ** 2 * imu_parameters["rate"]  # a sample's white noise
+        assert variance > 0
+        np.testing.assert_allclose(getattr(imu[0], field), np.diag([variance] * 3).ravel(), rtol=1e-15, atol=0)
+    errors = channels["imu_gyro_B"] - channels["imu_w_true_B"] - channels["imu_gyro_bias_B"]  # the white part
+    assert np.var(errors) == pytest.approx(imu[0].angular_velocity_covariance[0], rel=0.1)
     assert {m.header.frame_id for m in imu} == {robot.base_link}
     fixes = flight.topics["/fix"]
     assert len(fixes) == len(channels["fix_t"]) > 5

@@ -26,7 +26,8 @@ topic                 type                        content
   estimated                                       m_B R_WB^T F_hat_W and J_B T_hat_B
 /rotors/thrust        std_msgs/Float64MultiArray  each rotor's thrust, N (dimension "rotors")
 /imu                  sensor_msgs/Imu             with sensors: gyro (rad/s), accelerometer (m/s^2),
-                                                  base link; no orientation (covariance[0] = -1)
+                                                  base link, white-noise variances on the diagonals;
+                                                  no orientation (covariance[0] = -1)
 /fix                  geometry_msgs/PointStamped  with sensors: the position fix in world, stamped at
                                                   the instant it measures, logged when it arrives
 /estimate/odom        nav_msgs/Odometry           with sensors: the filter's pose and twist
@@ -234,7 +235,7 @@ def flight_streams(result, robot, summary: dict | None = None) -> list[Stream]:
                _wrench(base, wrenches["force_estimate"], wrenches["torque_estimate"], t_ns), t_ns),
         Stream("/rotors/thrust", "std_msgs/msg/Float64MultiArray", _rotor_thrusts(result, t_ns), t_ns),
     ]
-    return streams + _sensing_streams(result.channels, base)
+    return streams + _sensing_streams(result.channels, base, result.meta.get("parameters", {}).get("sensing") or {})
 
 
 def stamps_ns(t) -> np.ndarray:
@@ -334,13 +335,27 @@ def _rotor_thrusts(result, t_ns) -> np.ndarray:
     return layout.fill(t_ns, data=thrusts) if r else layout.fill(t_ns)
 
 
-def _sensing_streams(channels: dict, base: str) -> list[Stream]:
+def imu_covariances(sensing: dict) -> tuple[np.ndarray, np.ndarray]:
+    """The gyro's and accelerometer's (9,) row-major covariances of one sample: the white noise's
+    variance N^2 f on the diagonal (density N, rate f, docs/sensing.md), as sensor_msgs/Imu asks
+    when only the variances are known; zeros ("unknown") when the scenario does not say."""
+    imu = sensing.get("imu") or {}
+    out = []
+    for sensor in ("gyro", "accel"):
+        density, rate = (imu.get(sensor) or {}).get("noise_density"), imu.get("rate")
+        known = isinstance(density, (int, float)) and isinstance(rate, (int, float))
+        out.append((np.eye(3) * (density**2 * rate if known else 0.0)).reshape(9))
+    return out[0], out[1]
+
+
+def _sensing_streams(channels: dict, base: str, sensing: dict) -> list[Stream]:
     streams = []
     if "imu_t" in channels and len(channels["imu_t"]):
         t_ns = stamps_ns(channels["imu_t"])
+        gyro_covariance, accel_covariance = imu_covariances(sensing)
         layout = ros2.CdrLayout().header(base)
         layout.float64s(None, 4, [0, 0, 0, 1]).float64s(None, 9, [-1] + [0] * 8)  # no orientation estimate
-        layout.float64s("gyro", 3).float64s(None, 9).float64s("accel", 3).float64s(None, 9)
+        layout.float64s("gyro", 3).float64s(None, 9, gyro_covariance).float64s("accel", 3).float64s(None, 9, accel_covariance)
         streams.append(Stream("/imu", "sensor_msgs/msg/Imu",
                               layout.fill(t_ns, gyro=channels["imu_gyro_B"], accel=channels["imu_accel_B"]), t_ns))
     if "fix_t" in channels and len(channels["fix_t"]):
