@@ -81,7 +81,7 @@ nav:
       - Flying on sensors: sensing.md
       - Sensing results: sensing-results.md
       - Sensing sweep: sensing-sweep.md
-  - Export to Foxglove and ROS 2: export.md   (issue 18 section 1; add when docs/export.md lands)
+  - Export to Foxglove and ROS 2: export.md
   - Performance: performance.md
   - Conventions: conventions.md
   - Errata: errata.md
