@@ -71,6 +71,7 @@ nav:
   - Scenarios:
       - Scenarios: scenarios.md
       - "Results: what the observers buy": results.md
+  - "The simulator: run, schedule, steppers": simulator.md
   - Control and observers:
       - Observers, controllers and actuation: observers.md
       - SE(3) tracking: se3.md
