@@ -41,7 +41,6 @@ import pinocchio as pin
 from .. import frames
 from ..errors import AerialManipError, ConfigError
 from ..sim.scenario import InitialState, References, Scenario, SimConfig
-from ..stack.contract import VehicleState
 from ..trajectories import Constant
 from .commands import CommandLimits, Control, OperatorReferences, Setpoint
 

@@ -22,8 +22,9 @@ every physics step of every lane with no Python in between:
 Python runs only at segment boundaries: events (a payload attaches: the lane's plant
 inertias are read again), runaways (the lane stops at its last finite state), lanes that
 complete, log growth, reference chunks.  The plant needs the compiled loop of
-:mod:`aerialmanip.native`; where it cannot be built, :func:`available` says why and runs
-are stepped through the stack contract instead (:class:`~aerialmanip.sim.steppers.ContractStepper`).
+:mod:`aerialmanip.native`; where it cannot be built, :func:`plant` says why (one notice)
+and runs are stepped through the stack contract instead
+(:class:`~aerialmanip.sim.steppers.ContractStepper`).
 """
 
 from __future__ import annotations
@@ -61,8 +62,6 @@ ABA_START_HELD, ABA_START_GUST, ABA_STAGE_HELD, ABA_STAGE_GUST, GRAVITY = range(
 # the clock's numbers (the kernel's first array)
 C_DT, C_CONTROL, C_JOINT, C_LOG, C_EULER, C_GRAVITY, C_NQ, C_NV, C_WIDTH = range(9)
 
-_PLANT_NOTICE: list = []
-
 
 def plant(robot_model, threads: int):
     """The compiled plant (:class:`~aerialmanip.native.BatchDynamics`) for a robot, or None
@@ -71,11 +70,6 @@ def plant(robot_model, threads: int):
     if jit.disabled():
         return None
     return native.batch_dynamics(robot_model, threads)
-
-
-def available(robot_model) -> bool:
-    """True when the lane stepper can step runs of this robot (its compiled plant builds)."""
-    return native.batch_dynamics(robot_model, 1) is not None
 
 
 class LaneStepper:

@@ -35,7 +35,7 @@ from ..jit import kernel
 from ..lie import rotation_of_normalised_quaternion
 from ..stack.compiled import CompiledStack
 from ..stack.contract import ControlStack, ReferenceSource, VehicleState
-from ..stack.layout import R_ARM, R_P, pack_reference, reference_size
+from ..stack.layout import R_ARM, R_P, reference_size
 from ..stack.stacks import plant_rotors
 from .integrators import make_integrator
 from .observer_start import initial_estimates

@@ -28,10 +28,8 @@ __all__ = ["DivergenceLimits", "Simulator"]
 class Simulator(Run):
     """Run a :class:`Scenario` on the coupled model: ``step()``, ``advance_to(t)``, ``run(until=...)``.
 
-    scenario : what to run.  robot : a loaded robot (default: ``load(scenario.robot)``).
-    stack : a :class:`~aerialmanip.stack.contract.ControlStack` (default: the scenario's).
-    references : a :class:`~aerialmanip.stack.contract.ReferenceSource` (default: the
-    scenario's profiles).  limits : what counts as a runaway state.
+    Made as its :class:`~aerialmanip.sim.run.Run` (the same arguments), with the stepper
+    that suits it (:func:`~aerialmanip.sim.steppers.stepper_for`) as ``stepper``.
     """
 
     def __init__(self, scenario: Scenario, robot=None, stack: ControlStack | None = None,

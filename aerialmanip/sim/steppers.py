@@ -53,7 +53,7 @@ class ContractStepper:
                 return
 
     def _segment(self, run: Run, segment) -> None:
-        schedule, stack, dt = run.schedule, run.stack, run.config.dt
+        schedule, dt = run.schedule, run.config.dt
         integrate = run.integrator.step
         effects = run.plant_effects
         q, v, k = run.q, run.v, segment.start
