@@ -193,3 +193,34 @@ def test_end_effector_target_beyond_a_joint_limit_locks_that_joint(robot):
     assert np.all(sample.q_arm <= robot.q_arm_upper - 0.02 + 1e-9)
     reached, _ = refs.ik.tip_and_jacobian(sample.p_W[0], sample.yaw[0], sample.q_arm)
     assert reached == pytest.approx(tip + np.array([0.0, 0.0, 0.3]), abs=0.01)
+
+
+@pytest.mark.parametrize("target", [(1e308, 0.0, 1.0), (1e200, 0.0, 1.0), (-1.7e308, 1.7e308, 1e308), (0.0, 0.0, -1e308)])
+def test_ik_rates_are_finite_and_aimed_for_any_finite_target(robot, target):
+    ik = EndEffectorIK(robot)
+    p_WB, yaw, q_arm = np.array([0.0, 0.0, 1.5]), 0.0, np.zeros(2)
+    velocity, yaw_rate, arm_rate = ik.rates(p_WB, yaw, q_arm, target, 0.5, robot.q_arm_lower + 0.02, robot.q_arm_upper - 0.02)
+    xdot = np.concatenate([velocity, [yaw_rate], arm_rate])
+    assert np.all(np.isfinite(xdot))
+    tip, J = ik.tip_and_jacobian(p_WB, yaw, q_arm)
+    v_ee = J @ xdot
+    direction = np.asarray(target) / 2.0 - tip / 2.0  # halved: no overflow
+    direction /= np.linalg.norm(direction / np.max(np.abs(direction))) * np.max(np.abs(direction))
+    assert 0.45 < np.linalg.norm(v_ee) <= 0.5 + 1e-9  # the tip speed limit, less the damping's share
+    assert v_ee @ direction / np.linalg.norm(v_ee) > 0.99
+
+
+def test_end_effector_target_is_clipped_into_the_geofence_and_to_the_maximum_distance(robot):
+    limits = CommandLimits()
+    refs = references(robot, limits, ik=True)
+    tip, _ = refs.ik.tip_and_jacobian(refs.p_W, refs.yaw, refs.q_arm)
+    refs.command(0.0, Setpoint(ee_target_W=(1e308, 0.0, 1.0), source="ws"))
+    target = refs.ee_target_W
+    assert np.linalg.norm(target - tip) == pytest.approx(limits.max_ee_distance, abs=1e-9)
+    assert target[0] > tip[0] + 0.9 * limits.max_ee_distance  # toward where it was asked
+    refs.command(0.0, Setpoint(ee_target_W=(tip[0], tip[1], -5.0), source="ws"))
+    assert refs.ee_target_W[2] == pytest.approx(limits.geofence_min_W[2], abs=1e-12)  # the floor of the fence
+    sample = fly(refs, Setpoint(ee_target_W=(1e200, 0.0, 1.0), source="ws"), 0.0, 1.0)
+    assert np.all(np.isfinite(sample.p_W)) and sample.p_W[1, 0] > 0.2  # flying toward +x, not ignored
+    with pytest.raises(ConfigError, match="max_ee_distance"):
+        CommandLimits(max_ee_distance=0.0)

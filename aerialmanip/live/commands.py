@@ -139,6 +139,7 @@ class CommandLimits:
     max_yaw_acceleration: float = 4.0
     max_joint_rate: float = 1.0
     max_ee_speed: float = 0.5
+    max_ee_distance: float = 2.0
     geofence_min_W: tuple = (-20.0, -20.0, 0.2)
     geofence_max_W: tuple = (20.0, 20.0, 10.0)
     stale_timeout: float = 0.5
@@ -146,7 +147,8 @@ class CommandLimits:
     def __post_init__(self):
         owner = "CommandLimits"
         object.__setattr__(self, "max_speed_W", vector3(owner, "max_speed_W", self.max_speed_W))
-        for name in ("max_acceleration", "max_yaw_rate", "max_yaw_acceleration", "max_joint_rate", "max_ee_speed", "stale_timeout"):
+        for name in ("max_acceleration", "max_yaw_rate", "max_yaw_acceleration", "max_joint_rate", "max_ee_speed",
+                     "max_ee_distance", "stale_timeout"):
             value = _finite_number(owner, name, getattr(self, name))
             if value is None or value <= 0.0:
                 raise ConfigError(f"{owner}.{name} must be positive and finite, got {show(getattr(self, name))}")
@@ -275,9 +277,20 @@ class OperatorReferences:
         elif setpoint.arm_rate is not None:
             self._arm_target = None
         if setpoint.ee_target_W is not None:
-            self._ee_target = np.array(setpoint.ee_target_W)
+            self._ee_target = self._reachable_ee_target(np.array(setpoint.ee_target_W))
         elif setpoint.velocity_W is not None or setpoint.arm_rate is not None or setpoint.position_W is not None:
             self._ee_target = None
+
+    def _reachable_ee_target(self, target_W: np.ndarray) -> np.ndarray:
+        """An end-effector target (3,) m clipped into the geofence, then to at most
+        ``max_ee_distance`` from the tip at the current references."""
+        target_W = np.clip(target_W, self._fence_low, self._fence_high)
+        tip_W, _ = self.ik.tip_and_jacobian(self._p, self._yaw, self._q_arm)
+        offset = target_W - tip_W
+        distance = float(np.linalg.norm(offset))
+        if distance > self.limits.max_ee_distance:
+            target_W = tip_W + offset * (self.limits.max_ee_distance / distance)
+        return target_W
 
     def hold(self, t: float, failsafe: bool = False) -> None:
         """Stop: commands to zero, targets dropped; the position reference brakes at the

@@ -65,11 +65,7 @@ class EndEffectorIK:
     def rates(self, p_WB, yaw: float, q_arm, target_W, max_speed: float, lower, upper):
         """(velocity_W (3,) m/s, yaw_rate rad/s, arm_rate (n,) rad/s) that move the tip toward target_W (m)."""
         p_ee_W, J = self.tip_and_jacobian(p_WB, yaw, q_arm)
-        error = np.asarray(target_W, dtype=float) - p_ee_W
-        v_ee = EE_GAIN * error
-        speed = float(np.linalg.norm(v_ee))
-        if speed > max_speed:
-            v_ee *= max_speed / speed
+        v_ee = tip_velocity(target_W, p_ee_W, max_speed)
         free = np.ones(J.shape[1], dtype=bool)
         xdot = self._solve(J, v_ee, free)
         for _ in range(self.n_arm):
@@ -93,6 +89,23 @@ class EndEffectorIK:
         tolerance = 1e-6
         blocked[4:] = ((q_arm <= np.asarray(lower) + tolerance) & (arm < 0.0)) | ((q_arm >= np.asarray(upper) - tolerance) & (arm > 0.0))
         return blocked
+
+
+def tip_velocity(target_W, p_ee_W, max_speed: float) -> np.ndarray:
+    """v_ee = EE_GAIN (target_W - p_ee_W), at most ``max_speed`` (m/s) long, (3,) m/s.
+
+    Finite for any finite input: the error is formed from halves and normalised by its
+    largest component, so neither the difference, the gain nor the norm can overflow
+    (1e308 m away is flown toward at max_speed, not turned into inf * 0 = NaN).
+    """
+    half = 0.5 * np.asarray(target_W, dtype=float) - 0.5 * np.asarray(p_ee_W, dtype=float)
+    scale = float(np.max(np.abs(half)))
+    if scale == 0.0:
+        return np.zeros(3)
+    unit = half / scale  # largest component 1: its norm is in [1, sqrt(3)]
+    length = float(np.linalg.norm(unit))
+    speed = min(max_speed, EE_GAIN * 2.0 * scale * length)  # inf for a far target: then max_speed
+    return unit * (speed / length)
 
 
 def tip_position(robot, q) -> np.ndarray:
