@@ -206,11 +206,12 @@ def safe_name(name: str) -> str:
     return cleaned[:80]
 
 
-def check_out_dir(out: Path) -> None:
-    """Refuse, before the run, an output folder that is a file or cannot be created or written."""
+def check_out_dir(out: Path, option: str = "--out") -> None:
+    """Refuse, before the run, an output folder that is a file or cannot be created or written
+    (``option``: the command-line option that named it, for the message)."""
     out = Path(out)
     if out.exists() and not out.is_dir():
-        raise ConfigError(f"--out {out}: exists and is not a directory")
+        raise ConfigError(f"{option} {out}: exists and is not a directory")
     existing = out
     while not existing.exists():
         parent = existing.parent
@@ -218,9 +219,9 @@ def check_out_dir(out: Path) -> None:
             break
         existing = parent
     if existing.exists() and not existing.is_dir():
-        raise ConfigError(f"--out {out}: {existing} is not a directory")
+        raise ConfigError(f"{option} {out}: {existing} is not a directory")
     if existing.exists() and not os.access(existing, os.W_OK | os.X_OK):
-        raise ConfigError(f"--out {out}: {existing} is not writable")
+        raise ConfigError(f"{option} {out}: {existing} is not writable")
 
 
 # -- results ----------------------------------------------------------------------------------------

@@ -9,8 +9,10 @@ reason, or fail when ``AERIALMANIP_REQUIRE_BROWSER=1`` (CI sets it).
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
+import time
 from pathlib import Path
 
 import pytest
@@ -174,5 +176,52 @@ def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip
     failed_at = state(page)["t"]
     page.wait_for_function(f"window.aerialmanipConsole.state.t > {failed_at + 1.0}", timeout=WAIT_MS)
     assert state(page)["mode"] == "failsafe"  # the idle page does not resume by itself: zeros are not fresh input
+    page.close()
+    assert errors == []
+
+
+def _session_time_passes(console, seconds: float, timeout: float = 60.0) -> None:
+    start = console.latest["t"]
+    deadline = time.monotonic() + timeout  # a hang guard: the wait itself is in session time
+    while console.latest["t"] < start + seconds and time.monotonic() < deadline:
+        time.sleep(0.05)
+
+
+def test_pages_that_close_leave_no_socket_errors_on_the_terminal(browser, console, caplog):
+    # A browser as users run it: timers throttled, so a page reads its sockets lazily and
+    # closes with unread state in them (the TCP reset that made asyncio print its line).
+    plain = browser.browser_type.launch(executable_path=shutil.which("chromium"), args=LAUNCH_FLAGS[:3])
+    try:
+        with caplog.at_level(logging.WARNING, logger="asyncio"):
+            for _ in range(3):  # before the fix, the second and third closes printed 7-15 lines each
+                page, errors = open_console(plain, console)
+                _session_time_passes(console, 0.5)
+                page.close()
+                assert errors == []
+                _session_time_passes(console, 1.0)
+    finally:
+        plain.close()
+    assert [record.getMessage() for record in caplog.records if record.name == "asyncio"] == []
+
+
+def test_the_page_says_the_session_ended_when_it_stops(browser, tmp_path):
+    import aerialmanip
+    from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.session import LiveSession
+
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    server = ConsoleServer(session, aerialmanip.load(), port=0)
+    server.start()
+    try:
+        session.start()
+        page, errors = open_console(browser, server)
+    finally:
+        saved = session.stop()  # the order of ``aerialmanip teleop`` when it stops
+        server.stop()
+    page.wait_for_function("document.getElementById('mode').textContent === 'stopped'", timeout=WAIT_MS)
+    time.sleep(2.5)  # the page retries its socket every second: the server is gone, the page still says why
+    assert page.locator("#mode").text_content() == "stopped"
+    assert f"session ended: {saved['reason']}" in page.locator("#message").text_content()
+    assert str(tmp_path / "rec") in page.locator("#message").text_content()
     page.close()
     assert errors == []

@@ -52,18 +52,43 @@ def test_a_session_flies_stops_on_ctrl_c_saves_and_plays_back(tmp_path):
         assert port is not None, "teleop printed no console URL"
         moved = asyncio.run(asyncio.wait_for(_fly_up(port), 60))
         assert moved["p_WB"][2] > 1.6
-        process.send_signal(signal.SIGINT)
+        ended = asyncio.run(asyncio.wait_for(_interrupt_while_watching(port, process), 60))
         out, err = process.communicate(timeout=60)
     finally:
         if process.poll() is None:
             process.kill()
     assert process.returncode == 0, err
     assert "wrote" in out and (record / "result.npz").is_file() and (record / "summary.json").is_file()
+    # the client heard that the session ended, where it was saved and why, before the socket closed
+    stopped, close_code = ended
+    assert stopped == {"type": "stopped", "record": str(record), "reason": "SIGINT"} and close_code == 1001
+    # summary.json's real-time factor is the session's, paced to the wall clock (the end line's)
+    summary = json.loads((record / "summary.json").read_text())
+    paced = float(re.search(r"real-time factor ([0-9.]+)", out).group(1))
+    assert summary["real_time_factor"] == pytest.approx(paced, abs=5e-4) and summary["real_time_factor"] <= 1.01
+    assert summary["compute_real_time_factor"] > 0 and summary["wall_time_s"] > 0
     commands = json.loads((record / "commands.json").read_text())
     assert any(c.get("velocity_W") == [0.0, 0.0, 0.5] for c in commands)
     html = tmp_path / "flight.html"
     assert main(["play", str(record / "result.npz"), "--html", str(html)]) == 0
     assert html.stat().st_size > 10_000
+
+
+async def _interrupt_while_watching(port: int, process) -> tuple:
+    """Ctrl-C the teleop process while a client watches; (its last message, the close code)."""
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
+
+    async with connect(f"ws://127.0.0.1:{port}/ws") as websocket:
+        await websocket.recv()  # hello
+        process.send_signal(signal.SIGINT)
+        last = None
+        try:
+            async for text in websocket:
+                last = json.loads(text)
+        except ConnectionClosed:
+            pass
+        return last, websocket.close_code
 
 
 async def _fly_up(port: int) -> dict:
@@ -79,3 +104,79 @@ async def _fly_up(port: int) -> dict:
             if state["p_WB"][2] > 1.6:
                 return state
             await websocket.send(json.dumps({"type": "command", "velocity_W": [0.0, 0.0, 0.5]}))
+
+
+def _teleop(argv, timeout=120):
+    """``aerialmanip teleop ARGV`` in a process of its own (memory bounded: the old code read
+    /dev/zero whole); (exit code, stderr).  Killed after ``timeout`` s (a hang guard)."""
+    import resource
+
+    def bounded():
+        resource.setrlimit(resource.RLIMIT_AS, (3 << 30, 3 << 30))
+
+    process = subprocess.Popen([sys.executable, "-m", "aerialmanip.cli", "teleop", "--port", "0", *argv],
+                               stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=bounded)
+    try:
+        _, err = process.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.send_signal(signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+        return None, err
+    return process.returncode, err
+
+
+def test_a_record_path_that_is_a_file_is_refused_before_the_session_starts(tmp_path):
+    taken = tmp_path / "flight"
+    taken.write_text("not a folder")
+    code, err = _teleop(["--record", str(taken)])
+    assert code == 2, err
+    assert err.strip() == f"aerialmanip teleop: error: --record {taken}: exists and is not a directory"
+    assert taken.read_text() == "not a folder"
+    code, err = _teleop(["--record", str(taken / "inside")])
+    assert code == 2 and err.strip().endswith(f"{taken} is not a directory"), err
+
+
+def test_an_endless_mavlink_key_is_refused_in_one_line_before_the_session_starts(tmp_path):
+    code, err = _teleop(["--headless", "--mavlink", "udpin:127.0.0.1:0", "--mavlink-key", "/dev/zero",
+                         "--record", str(tmp_path / "rec")])
+    assert code == 2, err
+    assert err.strip().startswith("aerialmanip teleop: error: --mavlink-key /dev/zero: ") and "\n" not in err.strip()
+    assert not (tmp_path / "rec").exists()  # nothing ran
+
+
+class _StallingCore:
+    """A stand-in for SessionCore whose every ``every``-th chunk takes ``stall`` s of wall time."""
+
+    def __init__(self, duration, every, stall):
+        self.t, self.duration, self.every, self.stall, self.chunks = 0.0, duration, every, stall, 0
+
+    @property
+    def running(self):
+        return self.t < self.duration
+
+    def advance(self, chunk):
+        self.chunks += 1
+        if self.chunks % self.every == 0:
+            time.sleep(self.stall)
+        self.t += chunk
+
+    def snapshot(self, pacing):
+        return {"type": "state", **pacing}
+
+
+def test_falling_behind_is_reported_rarely_and_with_the_factor_it_ran_at():
+    import queue
+    import threading
+
+    from aerialmanip.live.session import REPORT_EVERY, run_paced
+
+    lines = []
+    core = _StallingCore(duration=4.0, every=50, stall=0.15)  # 0.15 s lost every 0.2 s of session time
+    started = time.perf_counter()
+    totals = run_paced(core, queue.Queue(), [], threading.Event(), report=lines.append)
+    wall = time.perf_counter() - started
+    assert totals["slowdowns"] >= 10 and totals["rtf"] < 0.8
+    assert 1 <= len(lines) <= 1 + wall / REPORT_EVERY  # not once a second
+    factor = float(re.search(r"real-time factor ([0-9.]+)", lines[0]).group(1))
+    assert factor < 0.9  # what it ran at, never "1.00, slowing down"
+    assert "s behind" in lines[0]

@@ -119,6 +119,10 @@ def test_velocity_command_moves_the_vehicle_and_failsafe_brakes_it(console):
     ('{"type": "command", "source": "mavlink"}', "source"),
     ('{"type": "command", "protocol": 2}', "protocol"),
     ('{"type": "ee_target"}', "p_W"),
+    ('{"type": "command", "velocity_W": null}', "velocity_W"),
+    ('{"type": "command", "yaw_rate": null}', "yaw_rate"),
+    ('{"type": "target", "position_W": null}', "position_W"),
+    ('{"type": "ee_target", "p_W": null}', "p_W"),
     ('{"type": "command", "pad": "' + "x" * 5000 + '"}', "exceeds"),
 ])
 def test_bad_messages_are_answered_and_the_session_goes_on(console, text, problem):
@@ -199,6 +203,71 @@ def test_foreign_host_and_origin_are_refused(console):
         return refused.value.response.status_code
 
     assert run(scenario()) == 403
+
+
+@pytest.mark.parametrize("scheme, host, port, allowed", [
+    ("http", "127.0.0.1", None, True),
+    ("http", "localhost", None, True),
+    ("http", "localhost", 9999, False),  # another local web server's page
+    ("https", "localhost", None, False),  # this port, another scheme: another origin
+    ("http", "127.0.0.1", 80, False),
+    ("http", "localhost", "", False),  # no port: port 80
+])
+def test_only_this_servers_own_origin_may_open_a_websocket(console, scheme, host, port, allowed):
+    from websockets.exceptions import InvalidStatus
+
+    origin = f"{scheme}://{host}" + (f":{console.port if port is None else port}" if port != "" else "")
+
+    async def scenario():
+        try:
+            websocket, _ = await connect(console, origin=origin)
+        except InvalidStatus as refused:
+            return refused.response.status_code
+        await websocket.close()
+        return 101
+
+    assert run(scenario()) == (101 if allowed else 403), origin
+
+
+def test_a_watchers_failsafe_and_release_are_answered(console):
+    async def scenario():
+        operator, operator_id = await connect(console)
+        watcher, _ = await connect(console)
+        async with operator, watcher:
+            await operator.send(json.dumps({"type": "takeover"}))
+            await next_of(watcher, "state", lambda s: s["operator"] == operator_id)
+            replies = []
+            for kind in ("failsafe", "release"):
+                await watcher.send(json.dumps({"type": kind}))
+                replies.append(await next_of(watcher, "error"))
+            state = await next_of(watcher, "state")
+            await operator.send(json.dumps({"type": "hold"}))
+        return replies, state, operator_id
+
+    replies, state, operator_id = run(scenario())
+    for reply in replies:
+        assert f"{operator_id} has control" in reply["message"]
+    assert state["operator"] == operator_id  # nothing changed
+
+
+def test_an_end_effector_target_far_away_is_clipped_and_the_session_goes_on(console):
+    async def scenario():
+        websocket, me = await connect(console)
+        async with websocket:
+            await websocket.send(json.dumps({"type": "takeover"}))
+            start = await next_of(websocket, "state", lambda s: s["operator"] == me)
+            await websocket.send(json.dumps({"type": "ee_target", "p_W": [1e308, 0, 1]}))
+            aimed = await next_of(websocket, "state", lambda s: s["ee_target_W"] is not None)
+            later = await next_of(websocket, "state", lambda s: s["t"] > aimed["t"] + 1.0)
+            await websocket.send(json.dumps({"type": "hold"}))
+            held = await next_of(websocket, "state", lambda s: s["mode"] == "hold")
+        return start, aimed, later, held
+
+    start, aimed, later, held = run(scenario())
+    offset = np.array(aimed["ee_target_W"]) - np.array(start["p_ee_W"])
+    assert np.linalg.norm(offset) <= 2.0 + 0.01 and offset[0] > 1.5  # max_ee_distance, toward +x
+    assert later["status"] == "running" and held["status"] == "running"
+    assert later["p_ee_W"][0] > start["p_ee_W"][0] + 0.05  # the tip went toward it until the input went stale
 
 
 def test_the_viewer_script_is_served_from_the_meshcat_package_and_nothing_else(console):

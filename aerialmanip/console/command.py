@@ -10,12 +10,17 @@ subscriptions.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
+import stat
 import sys
 import time
 import webbrowser
+from pathlib import Path
 
 from ..errors import ConfigError
+
+MAX_KEY_FILE = 4096  # bytes: a MAVLink signing key file (64 hex digits, or a passphrase) is far smaller
 
 
 def add_teleop_parser(commands) -> argparse.ArgumentParser:
@@ -74,8 +79,16 @@ def _front_ends(args, session, robot) -> list:
     return front_ends
 
 
+class _Signalled(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, stopping the session as Ctrl-C does; ``name`` says which."""
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.name = name
+
+
 def _terminate_as_interrupt(number, frame):
-    raise KeyboardInterrupt
+    raise _Signalled(signal.Signals(number).name)
 
 
 def _pacing_line(saved: dict) -> str:
@@ -85,24 +98,53 @@ def _pacing_line(saved: dict) -> str:
             f"p99 {saved['lateness_p99_ms']:.2f} ms, {saved['overruns']} overruns of {saved['chunks']} chunks")
 
 
+def _check_files(args) -> Path:
+    """The record folder and the signing key, checked before anything starts (a flight
+    must not be lost at its end to a bad --record; /dev/zero is an endless key file)."""
+    from ..inputs import check_out_dir
+    from ..live.session import default_record_dir
+
+    record = Path(args.record) if args.record else default_record_dir()
+    check_out_dir(record, "--record")
+    if args.mavlink_key:
+        _check_key_file(args.mavlink_key)
+    return record
+
+
+def _check_key_file(path: str) -> None:
+    """--mavlink-key: a readable regular file of at most MAX_KEY_FILE bytes."""
+    try:
+        info = os.stat(path)
+    except OSError as error:
+        raise ConfigError(f"--mavlink-key {path}: {error.strerror}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ConfigError(f"--mavlink-key {path}: not a regular file (a key is 64 hex digits or a passphrase)")
+    if info.st_size > MAX_KEY_FILE:
+        raise ConfigError(f"--mavlink-key {path}: {info.st_size} bytes; a key file has at most {MAX_KEY_FILE}")
+    if not os.access(path, os.R_OK):
+        raise ConfigError(f"--mavlink-key {path}: not readable")
+
+
 def run_teleop(args) -> int:
     from ..live.session import LiveSession
     from ..robot import load
 
     if not 0 <= args.port <= 65535:
         raise ConfigError(f"--port must be in 0..65535, got {args.port}")
+    record = _check_files(args)
     scenario = _scenario(args)
     overrides = {} if scenario is not None else {"controller": args.controller, "compensation": args.compensation,
                                                   "gains": args.gains, "robot": args.robot}
     from ..cli_input import naming_the_input
 
     with naming_the_input(args.scenario):  # errors found once the robot is loaded name the scenario file
-        session = LiveSession(scenario, record=args.record, **overrides)
+        session = LiveSession(scenario, record=record, **overrides)
     robot = load(session.scenario.robot)
     front_ends = _front_ends(args, session, robot)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     signal.signal(signal.SIGHUP, _terminate_as_interrupt)  # the terminal closed
     started = []
+    stopped_by = ""
     try:
         for front_end in front_ends:  # ready before the vehicle flies
             front_end.start()
@@ -115,12 +157,12 @@ def run_teleop(args) -> int:
             webbrowser.open(front_ends[0].url)
         while session.alive:
             time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
+    except KeyboardInterrupt as interrupt:
+        stopped_by = getattr(interrupt, "name", "SIGINT")
     finally:
-        for front_end in started:
+        saved = session.stop(reason=stopped_by)  # saves, then announces "stopped" to the front ends ...
+        for front_end in started:  # ... which pass it on to their clients before they close
             front_end.stop()
-        saved = session.stop()
     if saved is None:
         print("aerialmanip teleop: the session ended without saving", file=sys.stderr)
         return 1

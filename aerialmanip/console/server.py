@@ -33,6 +33,7 @@ import queue
 import socket
 import threading
 import time
+import urllib.parse
 from pathlib import Path
 
 from ..errors import AerialManipError, ConfigError
@@ -45,6 +46,7 @@ RATE = 100.0  # messages/s a client may send on average ...
 BURST = 200.0  # ... and at once
 SCENE_RATE = 30.0  # Hz of scene updates sent to viewers
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
+DEFAULT_PORTS = {"http": 80, "https": 443}
 STATIC = Path(__file__).parent / "static"
 CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8"}
 
@@ -93,6 +95,9 @@ def parse_message(text) -> dict:
     unknown = set(message) - MESSAGES[kind] - {"type", "protocol"}
     if unknown:
         raise MessageError(f"unknown field(s) for {kind}: {', '.join(sorted(unknown))}")
+    for name, value in message.items():
+        if value is None and name != "id":  # null is not "missing": a program that sends it has a bug to hear of
+            raise MessageError(f"{kind}.{name} is null: give a value of the documented type or leave the field out")
     source = message.get("source", "ws")
     if source not in CLIENT_SOURCES:
         raise MessageError(f"source must be one of {', '.join(CLIENT_SOURCES)}, got {source!r}")
@@ -195,6 +200,7 @@ class ConsoleServer:
         self.requested_port = port
         self.port: int | None = None
         self.allowed = HostPolicy(host)
+        self.tls = False  # True when serving https (then the page's origin is https://...)
         self.states = session.subscribe()
         limits = getattr(getattr(session, "options", None), "limits", None)
         self.limits = dataclasses.asdict(limits) if limits is not None else None  # told to every client in "hello"
@@ -206,6 +212,7 @@ class ConsoleServer:
         self._ids = itertools.count(1)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._thread: threading.Thread | None = None
+        self._reader: threading.Thread | None = None
         self._ready = threading.Event()
         self._error: BaseException | None = None
         self._stopping = threading.Event()
@@ -234,10 +241,15 @@ class ConsoleServer:
         self._ready.wait(timeout)
         if self._error is not None:
             raise AerialManipError(f"cannot serve on {self.host}:{self.requested_port}: {self._error}")
-        threading.Thread(target=self._read_states, name="aerialmanip-console-states", daemon=True).start()
+        self._reader = threading.Thread(target=self._read_states, name="aerialmanip-console-states", daemon=True)
+        self._reader.start()
         return self
 
-    def stop(self) -> None:
+    def stop(self, end_timeout: float = 5.0) -> None:
+        """Stop serving.  After the session saved, its ``stopped`` message goes to every
+        client first (waited for at most ``end_timeout`` s), then the sockets close (1001)."""
+        if getattr(self.session, "saved", None) is not None and self._reader is not None:
+            self._reader.join(end_timeout)  # the reader ends once it has queued "stopped" for the loop
         self._stopping.set()
         if self._loop is not None and self._loop.is_running():
             self._loop.call_soon_threadsafe(self._shutdown.set)
@@ -271,10 +283,26 @@ class ConsoleServer:
         path = request.path.split("?", 1)[0]
         if path in ("/ws", "/scene"):
             origin = request.headers.get("Origin")
-            if origin is not None and not self.allowed(host_of(origin)):
-                return connection.respond(http.HTTPStatus.FORBIDDEN, f"Origin {origin!r} is not allowed\n")
+            if origin is not None and not self._own_origin(origin):
+                return connection.respond(http.HTTPStatus.FORBIDDEN, f"Origin {origin!r} is not this console's page\n")
             return None
         return self._file(connection, path)
+
+    def _own_origin(self, origin: str) -> bool:
+        """True for the Origin of this server's own page: its scheme, an allowed host name, its port.
+
+        A page of another web server on this machine (``http://localhost:9999``) or the
+        same host under another scheme is another origin, and may not fly the vehicle.
+        """
+        try:
+            parts = urllib.parse.urlsplit(origin.strip().lower())
+            port = parts.port
+        except ValueError:
+            return False
+        scheme = "https" if self.tls else "http"
+        if parts.scheme != scheme or parts.path not in ("", "/") or parts.query or parts.username or parts.password:
+            return False
+        return self.allowed(parts.hostname) and (port if port is not None else DEFAULT_PORTS[scheme]) == self.port
 
     def _file(self, connection, path: str):
         from websockets.datastructures import Headers
@@ -351,6 +379,9 @@ class ConsoleServer:
         if kind == "ping":
             return {"type": "pong", "id": message.get("id"), "t": self.latest["t"] if self.latest else 0.0}
         if kind in ("hold", "takeover", "release", "failsafe"):
+            if kind in ("release", "failsafe") and self.operator != client_id:
+                holder = f"{self.operator} has control" if self.operator else "nobody has control"
+                raise MessageError(f"{kind} is the operator's: {holder}, not {client_id}; nothing changed")
             if kind == "takeover":
                 self.operator = client_id  # until the session's next state says otherwise
             self._send(client_id, Control(kind, reason=str(message.get("reason", ""))[:200]))
@@ -398,12 +429,22 @@ class ConsoleServer:
         if state.get("type") == "state":
             self.latest = state
             self.operator = state["operator"]
-        broadcast(list(self._clients), json.dumps(state))
+        broadcast(_writable(self._clients), json.dumps(state))
         if self.scene is not None and self._viewers and state.get("type") == "state":
             now = time.monotonic()
             if now >= self._next_scene:
                 self._next_scene = now + 1.0 / SCENE_RATE
-                broadcast(list(self._viewers), self.scene.update(state))
+                broadcast(_writable(self._viewers), self.scene.update(state))
+
+
+def _writable(connections) -> list:
+    """The connections a broadcast may write to: not those whose socket is already lost.
+
+    A page that closes can reset its TCP connection before websockets learns of it; asyncio
+    then prints "socket.send() raised exception." for every further write.
+    """
+    return [connection for connection in connections
+            if connection.transport is not None and not connection.transport.is_closing()]
 
 
 async def _error(websocket, message: str) -> None:

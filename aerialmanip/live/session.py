@@ -54,6 +54,7 @@ STATE_RATE = 60.0  # Hz of state snapshots
 SPIN = 2e-4  # s spent spinning before each deadline (sleep wakes up ~0.1 ms late)
 MAX_BEHIND = 0.1  # s behind the wall clock before the session slows down (re-anchors) instead of catching up
 RTF_WINDOW = 2.0  # s of wall time the real-time factor is measured over
+REPORT_EVERY = 10.0  # s of wall time between two terminal reports that the session cannot keep up
 
 
 def hover_scenario(controller: str = "se3", compensation: str = "observer", gains: str = "default", robot: str | None = None) -> Scenario:
@@ -237,7 +238,11 @@ class SessionCore:
             result.meta["message"] = f"teleop session of {self.t:.4g} s ended" + (f" ({reason})" if reason else "")
         result.meta["teleop"] = {"commands": len(self.commands), "refused": self.refused, **(pacing or {})}
         result.save(out / "result.npz")
-        (out / "summary.json").write_text(json.dumps(summarize(result), indent=2, allow_nan=True) + "\n")
+        summary = summarize(result)
+        if pacing and "rtf" in pacing:  # paced: the factor the session ran at, and the computation's headroom apart
+            summary.update(compute_time_s=summary["wall_time_s"], compute_real_time_factor=summary["real_time_factor"],
+                           wall_time_s=pacing["wall_time_paced_s"], real_time_factor=pacing["rtf"])
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
         (out / "commands.json").write_text(json.dumps(self.commands, indent=1) + "\n")
         return out
 
@@ -256,6 +261,7 @@ class Pacer:
     sim_start: float = 0.0
     overruns: int = 0
     slowdowns: int = 0
+    behind: float = 0.0  # s of wall time given up at the slowdowns (the clock re-anchored by that much)
     lateness: list = field(default_factory=list)
     _window: deque = field(default_factory=lambda: deque(maxlen=4096))
     _sim_t: float = 0.0
@@ -271,6 +277,7 @@ class Pacer:
             self.overruns += 1
             if now - deadline > MAX_BEHIND:
                 self.slowdowns += 1
+                self.behind += now - deadline
                 self.wall_start += now - deadline
                 deadline = now
         else:
@@ -334,10 +341,11 @@ def _drain(inputs, core: SessionCore, limit: int = 200) -> None:
         core.handle(client_id, message)
 
 
-def _broadcast(outputs, snapshot: dict) -> None:
+def _broadcast(outputs, snapshot: dict, wait: float = 0.0) -> None:
+    """Put ``snapshot`` on every output; a full one is skipped (after ``wait`` s)."""
     for channel in outputs:
         try:
-            channel.put_nowait(snapshot)
+            channel.put(snapshot, timeout=wait) if wait > 0.0 else channel.put_nowait(snapshot)
         except queue.Full:
             pass  # a slow reader misses snapshots; it never slows the session
 
@@ -354,7 +362,7 @@ def run_paced(core: SessionCore, inputs, outputs, stop_event, chunk: float = CHU
     state_period = 1.0 / state_rate
     next_state = core.t
     next_check = time.perf_counter() + 1.0
-    warned = 0
+    lag = LagReport(pacer, report) if report is not None else None
     while core.running and not stop_event.is_set():
         _drain(inputs, core)
         core.advance(chunk)
@@ -366,10 +374,40 @@ def run_paced(core: SessionCore, inputs, outputs, stop_event, chunk: float = CHU
             next_check += 1.0
             if parent_alive is not None and not parent_alive():
                 core.stop_requested = "the parent process ended"
-            if report is not None and pacer.slowdowns > warned:
-                warned = pacer.slowdowns
-                report(f"cannot keep up with the wall clock: real-time factor {pacer.rtf():.2f}, slowing down")
+            if lag is not None:
+                lag.check()
     return pacer.totals()
+
+
+class LagReport:
+    """Tells the terminal when the session cannot keep up: at the first slowdown, then at
+    most once every REPORT_EVERY s, with how far it fell behind and the real-time factor it
+    ran at over that stretch (its last REPORT_EVERY s).  ``check()`` about once a second."""
+
+    def __init__(self, pacer: Pacer, report):
+        self.pacer, self.report = pacer, report
+        self.samples = deque(maxlen=int(REPORT_EVERY) + 2)  # (wall s, sim s, slowdowns, behind s), one per check
+        self.samples.append(self._sample())
+        self.next_report = -math.inf
+
+    def _sample(self) -> tuple:
+        pacer = self.pacer
+        return time.perf_counter(), pacer._sim_t or pacer.sim_start, pacer.slowdowns, pacer.behind
+
+    def check(self) -> None:
+        now = self._sample()
+        self.samples.append(now)
+        wall, sim_t, slowdowns, behind = now
+        if wall < self.next_report:
+            return
+        since = next(sample for sample in self.samples if wall - sample[0] <= REPORT_EVERY + 0.5)
+        new = slowdowns - since[2]
+        if new <= 0 or wall <= since[0]:
+            return
+        self.next_report = wall + REPORT_EVERY
+        self.report(f"cannot keep up with the wall clock: {behind - since[3]:.2f} s behind in the last {wall - since[0]:.1f} s "
+                    f"({new} slowdown{'s' if new > 1 else ''}), real-time factor {(sim_t - since[1]) / (wall - since[0]):.3f}; "
+                    "the session slows down rather than racing to catch up")
 
 
 def _session_process(options: SessionOptions, inputs, outputs, events, stop_event) -> None:
@@ -404,12 +442,19 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
         totals = run_paced(core, inputs, outputs, stop_event, options.chunk, options.state_rate,
                            parent_alive=(parent.is_alive if parent is not None else None), report=report)
     finally:
+        _drain(inputs, core)  # a "stop" sent with the stop event says why
         reason = (core.stop_requested or (stop_reason[0] if stop_reason else "")
                   or (core.sim.message if core.sim.done else "stopped"))
-        path = core.save(options.record, reason, totals)
+        try:
+            path = core.save(options.record, reason, totals)
+        except OSError as error:  # the folder went away or filled up during the flight: the flight is not lost
+            fallback = default_record_dir()
+            report(f"cannot save in {options.record} ({error.strerror or error}); saving in {fallback}")
+            path = core.save(fallback, reason, totals)
         status = core.sim.status.value if core.sim.status else "completed"
+        # Front ends first: the parent stops them once it hears "saved", and they pass "stopped" on before they close.
+        _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason}, wait=1.0)
         events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": status, **totals})
-        _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason})
 
 
 class LiveSession:
@@ -479,10 +524,13 @@ class LiveSession:
         except queue.Full:
             return False
 
-    def stop(self, timeout: float = 60.0) -> dict | None:
-        """Stop the session, wait for its recording; returns {"record": dir, pacing totals...}."""
+    def stop(self, timeout: float = 60.0, reason: str = "") -> dict | None:
+        """Stop the session, wait for its recording; returns {"record": dir, pacing totals...}.
+        ``reason`` (e.g. "SIGINT") is recorded and told to the clients in "stopped"."""
         if self._process is None:
             return self.saved
+        if reason and self.alive:
+            self.send("front end", Control("stop", reason=reason))  # read as the loop ends
         self._stop.set()
         self.wait(timeout)
         return self.saved

@@ -44,13 +44,14 @@
     socket = new WebSocket(origin(wsScheme) + "/ws");
     socket.onmessage = function (event) {
       var message = JSON.parse(event.data);
-      if (message.type === "hello") { consoleState.client = message.client; consoleState.operator = message.operator; }
+      if (message.type === "hello") { consoleState.client = message.client; consoleState.operator = message.operator; consoleState.ended = null; }
       else if (message.type === "state") { consoleState.state = message; consoleState.operator = message.operator; showState(message); }
       else if (message.type === "pong") { consoleState.latencyMs = performance.now() - message.id; }
       else if (message.type === "error") { showMessage(message.message); }
-      else if (message.type === "stopped") { showMode("stopped"); showMessage("session ended: " + message.reason); }
+      else if (message.type === "stopped") { consoleState.ended = message; showEnded(); }
     };
-    socket.onclose = function () { showMode("disconnected"); setTimeout(connect, 1000); };
+    // After "stopped" the server closes: the page keeps saying why (and retries, for the next session).
+    socket.onclose = function () { if (consoleState.ended) showEnded(); else showMode("disconnected"); setTimeout(connect, 1000); };
   }
   connect();
   function send(message) {
@@ -81,6 +82,12 @@
     $("message").textContent = text;
     clearTimeout(messageTimer);
     messageTimer = setTimeout(function () { $("message").textContent = ""; }, 4000);
+  }
+  function showEnded() {
+    var ended = consoleState.ended;
+    showMode("stopped");
+    clearTimeout(messageTimer);
+    $("message").textContent = "session ended: " + ended.reason + "; recorded in " + ended.record;
   }
   function showMode(mode) { var badge = $("mode"); badge.textContent = mode; badge.className = "badge " + mode; }
   function showState(s) {
