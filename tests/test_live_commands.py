@@ -224,3 +224,37 @@ def test_end_effector_target_is_clipped_into_the_geofence_and_to_the_maximum_dis
     assert np.all(np.isfinite(sample.p_W)) and sample.p_W[1, 0] > 0.2  # flying toward +x, not ignored
     with pytest.raises(ConfigError, match="max_ee_distance"):
         CommandLimits(max_ee_distance=0.0)
+
+
+def test_the_vehicle_supplies_most_of_the_tip_motion(robot):
+    """docs/teleop.md's figure: with weights 1 (vehicle, m), 1 (yaw, rad), 0.3 (joints, rad) the
+    vehicle makes 83-100 % of the tip's velocity at every arm pose and direction."""
+    ik = EndEffectorIK(robot)
+    shares = []
+    for q1 in np.linspace(robot.q_arm_lower[0] + 0.1, robot.q_arm_upper[0] - 0.1, 5):
+        for q2 in np.linspace(robot.q_arm_lower[1] + 0.1, robot.q_arm_upper[1] - 0.1, 5):
+            _, J = ik.tip_and_jacobian(np.array([0.0, 0.0, 1.5]), 0.0, np.array([q1, q2]))
+            for v_ee in np.vstack([np.eye(3), -np.eye(3)]) * 0.5:
+                xdot = ik._solve(J, v_ee, np.ones(J.shape[1], dtype=bool))
+                shares.append((J[:, :4] @ xdot[:4]) @ v_ee / (v_ee @ v_ee))
+    assert 0.8 < min(shares) and max(shares) < 1.0
+    assert np.median(shares) > 0.95
+
+
+def test_a_single_end_effector_target_is_flown_only_while_the_input_is_fresh(robot):
+    """docs/teleop.md: like every input, a target not repeated fails safe after stale_timeout."""
+    refs = references(robot, ik=True)
+    tip, _ = refs.ik.tip_and_jacobian(refs.p_W, refs.yaw, refs.q_arm)
+    target = tip + np.array([0.1, 0.0, 0.0])
+    refs.command(0.0, Setpoint(ee_target_W=tuple(target)))
+    t = 0.0
+    while refs.mode == "flying":
+        t += DT
+        refs.sample(t)
+    assert refs.mode == "failsafe" and t == pytest.approx(0.5 + DT, abs=1.5 * DT)
+    short, _ = refs.ik.tip_and_jacobian(refs.p_W, refs.yaw, refs.q_arm)
+    assert 0.02 < np.linalg.norm(target - short) < 0.03  # 26 mm short of 100 mm
+    refs = references(robot, ik=True)
+    sample = fly(refs, Setpoint(ee_target_W=tuple(target)), 0.0, 3.0, resend=0.1)  # repeated at 10 Hz: reached
+    reached, _ = refs.ik.tip_and_jacobian(sample.p_W[0], sample.yaw[0], sample.q_arm)
+    assert np.linalg.norm(target - reached) < 1e-3
