@@ -225,3 +225,67 @@ def test_the_page_says_the_session_ended_when_it_stops(browser, tmp_path):
     assert str(tmp_path / "rec") in page.locator("#message").text_content()
     page.close()
     assert errors == []
+
+
+@pytest.fixture(scope="module")
+def lan_consoles(tmp_path_factory):
+    """One session served beyond loopback (0.0.0.0) twice: with --https, and plain http."""
+    import aerialmanip
+    from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.session import LiveSession
+
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "lan", quiet=True)
+    robot = aerialmanip.load()
+    secure = ConsoleServer(session, robot, host="0.0.0.0", port=0, https=True, tls_dir=tmp_path_factory.mktemp("tls"),
+                           log=lambda line: None)
+    plain = ConsoleServer(session, robot, host="0.0.0.0", port=0, log=lambda line: None)
+    secure.start()
+    plain.start()
+    session.start()
+    yield secure, plain
+    secure.stop()
+    plain.stop()
+    session.stop()
+
+
+def test_a_headset_on_the_lan_gets_the_console_over_https_with_the_pinned_certificate(browser, lan_consoles):
+    secure, _ = lan_consoles
+    # Chromium told to trust exactly this certificate's key (what the user does by checking the fingerprint)
+    pinned = browser.browser_type.launch(executable_path=shutil.which("chromium"),
+                                         args=LAUNCH_FLAGS + [f"--ignore-certificate-errors-spki-list={secure.certificate.spki_sha256_base64()}"])
+    try:
+        page = pinned.new_page()
+        errors = []
+        page.on("pageerror", lambda error: errors.append(str(error)))
+        assert page.goto(secure.url.split("?")[0]).status == 403  # no token: refused
+        assert page.goto(secure.url).status == 200
+        page.wait_for_function("window.aerialmanipConsole && window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
+        assert page.evaluate("window.isSecureContext") and page.evaluate("location.protocol") == "https:"
+        # secure, but no headset here: the page says so
+        page.wait_for_function("window.aerialmanipConsole.vrUnavailable !== undefined", timeout=WAIT_MS)
+        assert page.locator("#enter-vr").text_content() == "VR unavailable: no headset"
+        page.close()
+        assert errors == []
+        # a browser that trusts nothing it was not told to refuses the certificate
+        untrusting = browser.new_page()
+        with pytest.raises(Exception, match="ERR_CERT"):
+            untrusting.goto(secure.url)
+        untrusting.close()
+    finally:
+        pinned.close()
+
+
+def test_plain_http_on_a_lan_address_says_vr_needs_a_secure_context(browser, lan_consoles):
+    from aerialmanip.console.server import lan_addresses
+
+    _, plain = lan_consoles
+    addresses = [address for address in lan_addresses() if ":" not in address]
+    if not addresses:
+        pytest.skip("this machine has no IPv4 address beyond loopback")
+    page = browser.new_page()
+    page.goto(f"http://{addresses[0]}:{plain.port}/?token={plain.token}")
+    page.wait_for_function("window.aerialmanipConsole && window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
+    assert not page.evaluate("window.isSecureContext")
+    assert page.locator("#enter-vr").text_content() == "VR unavailable: not a secure context"
+    assert "--https" in page.locator("#enter-vr").get_attribute("title")
+    page.close()

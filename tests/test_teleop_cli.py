@@ -180,3 +180,38 @@ def test_falling_behind_is_reported_rarely_and_with_the_factor_it_ran_at():
     factor = float(re.search(r"real-time factor ([0-9.]+)", lines[0]).group(1))
     assert factor < 0.9  # what it ran at, never "1.00, slowing down"
     assert "s behind" in lines[0]
+
+
+def test_serving_beyond_loopback_prints_a_warning_the_token_url_and_the_fingerprint(tmp_path):
+    import hashlib
+    import os
+    import ssl
+
+    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    process = subprocess.Popen([sys.executable, "-m", "aerialmanip.cli", "teleop", "--host", "0.0.0.0", "--https", "--port", "0",
+                                "--record", str(tmp_path / "rec")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                               env=env)
+    try:
+        lines = []
+        deadline = time.monotonic() + 120
+        while not any("flying" in line for line in lines) and time.monotonic() < deadline:
+            lines.append(process.stdout.readline())
+        printed = "".join(lines)
+        url = re.search(r"console: (https://\S+)", printed).group(1)
+        port, token = re.search(r":(\d+)/\?token=([A-Za-z0-9_-]+)", url).groups()
+        fingerprint = re.search(r"SHA-256 fingerprint ([0-9A-F:]{95})", printed).group(1)
+        assert "WARNING: serving beyond loopback on 0.0.0.0" in printed
+        cert_file = tmp_path / "cache" / "aerialmanip" / "console-tls" / "cert.pem"
+        assert cert_file.is_file()
+        context = ssl.create_default_context(cafile=str(cert_file))
+        with socket.create_connection(("127.0.0.1", int(port)), timeout=10) as raw:
+            with context.wrap_socket(raw, server_hostname="127.0.0.1") as tls:
+                served = tls.getpeercert(binary_form=True)
+        assert fingerprint == ":".join(f"{b:02X}" for b in hashlib.sha256(served).digest())
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 0, err
+    assert printed.count(token) == 2  # printed once: the page's URL and the programs' URL on the same line

@@ -11,6 +11,7 @@ from __future__ import annotations
 import asyncio
 import http.client
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -345,3 +346,104 @@ def test_the_page_loads_nothing_from_the_network(console):
         assert response.status == 200
         assert re.findall(r"(?:https?:)?//[a-z0-9.-]+\.[a-z]{2,}", text) == [], path  # no absolute URL: no CDN
     connection.close()
+
+
+# -- beyond loopback: a token, HTTPS -------------------------------------------------------------
+
+@pytest.fixture(scope="module")
+def lan_console(tmp_path_factory):
+    """A console bound beyond loopback (0.0.0.0) with --https; refusals logged into ``.refusals``."""
+    import aerialmanip
+    from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.session import LiveSession
+
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "lan", quiet=True)
+    refusals = []
+    server = ConsoleServer(session, aerialmanip.load(), host="0.0.0.0", port=0, https=True,
+                           tls_dir=tmp_path_factory.mktemp("tls"), log=refusals.append)
+    server.refusals = refusals
+    server.start()
+    session.start()
+    yield server
+    server.stop()
+    session.stop()
+
+
+def _https(server):
+    import ssl
+
+    context = ssl.create_default_context(cafile=str(server.certificate.cert_file))  # trusts this certificate only
+    return http.client.HTTPSConnection("127.0.0.1", server.port, timeout=10, context=context)
+
+
+def test_beyond_loopback_every_request_needs_the_token_and_refusals_are_logged(lan_console):
+    token = lan_console.token
+    assert token and len(token) >= 32 and f"?token={token}" in lan_console.url
+    for path in ("/", "/static/console.js", "/viewer/main.min.js", f"/?token={token[:-1]}"):
+        connection = _https(lan_console)
+        connection.request("GET", path)
+        response = connection.getresponse()
+        assert response.status == 403 and b"token" in response.read(), path
+        connection.close()
+    assert lan_console.refusals and "no valid token" in lan_console.refusals[0] and "127.0.0.1" in lan_console.refusals[0]
+    connection = _https(lan_console)
+    connection.request("GET", f"/?token={token}")
+    response = connection.getresponse()
+    assert response.status == 200 and b"aerialmanip teleop" in response.read()
+    cookie = response.getheader("Set-Cookie")
+    assert cookie.startswith(f"aerialmanip_token={token};") and "HttpOnly" in cookie and "Secure" in cookie
+    connection.request("GET", "/static/console.js", headers={"Cookie": cookie.split(";")[0]})  # the page's next request
+    assert connection.getresponse().status == 200
+    connection.close()
+
+
+def test_beyond_loopback_a_websocket_without_the_token_is_refused(lan_console):
+    import ssl
+
+    from websockets.asyncio.client import connect as ws_connect
+    from websockets.exceptions import InvalidStatus
+
+    context = ssl.create_default_context(cafile=str(lan_console.certificate.cert_file))
+    base = f"wss://127.0.0.1:{lan_console.port}/ws"
+
+    async def scenario():
+        with pytest.raises(InvalidStatus) as refused:
+            await ws_connect(base, ssl=context)
+        async with ws_connect(f"{base}?token={lan_console.token}", ssl=context,
+                              origin=f"https://127.0.0.1:{lan_console.port}") as websocket:
+            hello = json.loads(await websocket.recv())
+        with pytest.raises(InvalidStatus) as wrong_scheme:  # the http:// page of the same address is another origin
+            await ws_connect(f"{base}?token={lan_console.token}", ssl=context, origin=f"http://127.0.0.1:{lan_console.port}")
+        return refused.value.response.status_code, hello, wrong_scheme.value.response.status_code
+
+    refused, hello, wrong_scheme = run(scenario())
+    assert refused == 403 and hello["type"] == "hello" and wrong_scheme == 403
+
+
+def test_the_printed_fingerprint_is_the_served_certificates_and_it_is_cached(lan_console, tmp_path):
+    import hashlib
+    import ssl
+
+    from aerialmanip.console.tls import certificate_for
+
+    context = ssl.create_default_context(cafile=str(lan_console.certificate.cert_file))
+    with socket_to(lan_console.port) as raw, context.wrap_socket(raw, server_hostname="127.0.0.1") as tls:
+        served = tls.getpeercert(binary_form=True)
+    printed = re.search(r"SHA-256 fingerprint ([0-9A-F:]{95})", lan_console.description).group(1)
+    assert printed == ":".join(f"{b:02X}" for b in hashlib.sha256(served).digest())
+    assert "WARNING: serving beyond loopback" in lan_console.description
+    assert oct(lan_console.certificate.key_file.stat().st_mode & 0o777) == "0o600"
+    # made once, then reused; made again when a name is missing
+    first = certificate_for(["localhost", "127.0.0.1"], tmp_path)
+    assert certificate_for(["127.0.0.1"], tmp_path).fingerprint == first.fingerprint
+    assert certificate_for(["127.0.0.1", "10.1.2.3"], tmp_path).fingerprint != first.fingerprint
+
+
+def socket_to(port):
+    import socket
+
+    return socket.create_connection(("127.0.0.1", port), timeout=10)
+
+
+def test_on_loopback_no_token_is_needed_and_none_is_printed(console):
+    assert console.token is None and "token" not in console.url and "WARNING" not in console.description

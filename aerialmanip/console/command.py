@@ -44,6 +44,9 @@ def add_teleop_parser(commands) -> argparse.ArgumentParser:
     teleop.add_argument("--port", type=int, default=8765, metavar="N", help="console port (default 8765; 0: any free port)")
     teleop.add_argument("--host", default="127.0.0.1", metavar="ADDRESS",
                         help="address to serve on (default 127.0.0.1; another address exposes the console to that network)")
+    teleop.add_argument("--https", action="store_true",
+                        help="serve HTTPS with a self-signed certificate made on first use (cached; its fingerprint is printed): "
+                        "WebXR needs a secure context, which http://<LAN address> is not")
     teleop.add_argument("--record", metavar="DIR", help="where to save the session (default results/teleop-TIMESTAMP)")
     teleop.add_argument("--plots", action="store_true", help="also write the figures of 'simulate' (fig_*.png) when the session ends")
     teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
@@ -72,7 +75,8 @@ def _front_ends(args, session, robot) -> list:
 
     if args.headless and not args.mavlink:
         raise ConfigError("--headless needs a way in: add --mavlink URL (or --mavlink px4)")
-    front_ends = [] if args.headless else [ConsoleServer(session, robot, host=args.host, port=args.port)]
+    front_ends = [] if args.headless else [ConsoleServer(session, robot, host=args.host, port=args.port,
+                                                                https=args.https)]
     if args.mavlink:
         from ..live.mavlink import MavlinkFrontEnd
         front_ends.append(MavlinkFrontEnd(session, args, robot=robot))
@@ -151,7 +155,8 @@ def run_teleop(args) -> int:
             started.append(front_end)
         session.start()
         for front_end in front_ends:
-            print(f"aerialmanip teleop: {front_end.description}", flush=True)
+            for line in front_end.description.splitlines():
+                print(f"aerialmanip teleop: {line}", flush=True)
         print("aerialmanip teleop: flying; Ctrl-C to stop and save", flush=True)
         if args.open and not args.headless:
             webbrowser.open(front_ends[0].url)

@@ -25,12 +25,17 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import hmac
 import http
+import http.cookies
 import ipaddress
 import itertools
 import json
+import math
 import queue
+import secrets
 import socket
+import sys
 import threading
 import time
 import urllib.parse
@@ -47,6 +52,7 @@ BURST = 200.0  # ... and at once
 SCENE_RATE = 30.0  # Hz of scene updates sent to viewers
 LOOPBACK_NAMES = ("localhost", "127.0.0.1", "::1")
 DEFAULT_PORTS = {"http": 80, "https": 443}
+TOKEN_COOKIE = "aerialmanip_token"
 STATIC = Path(__file__).parent / "static"
 CONTENT_TYPES = {".html": "text/html; charset=utf-8", ".js": "text/javascript; charset=utf-8", ".css": "text/css; charset=utf-8"}
 
@@ -167,12 +173,68 @@ class HostPolicy:
         if self.wildcard:
             self.names |= {socket.gethostname().lower(), socket.getfqdn().lower()}
 
+    def certificate_names(self) -> list[str]:
+        """The names a certificate for this server covers: these, and for a wildcard this machine's addresses."""
+        return sorted(self.names | (set(lan_addresses()) if self.wildcard else set()) - {""})
+
     def __call__(self, name: str | None) -> bool:
         if name is None:
             return False
         if name in self.names:
             return True
         return self.wildcard and _is_ip_literal(name)
+
+
+def is_loopback(host: str) -> bool:
+    """True for an address or name only this machine reaches (127.0.0.0/8, ::1, localhost)."""
+    if host_of(host) == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host.strip("[]")).is_loopback
+    except ValueError:
+        return False
+
+
+def lan_addresses() -> list[str]:
+    """This machine's addresses on its networks (what a headset on the LAN would open).
+
+    A UDP socket "connected" to a documentation address (RFC 5737/3849) sends nothing; its
+    local address is the one the routing table picks.
+    """
+    found = []
+    for family, probe in ((socket.AF_INET, "192.0.2.1"), (socket.AF_INET6, "2001:db8::1")):
+        try:
+            with socket.socket(family, socket.SOCK_DGRAM) as probe_socket:
+                probe_socket.connect((probe, 9))
+                address = probe_socket.getsockname()[0]
+        except OSError:
+            continue
+        if not is_loopback(address) and address not in found:
+            found.append(address)
+    return found
+
+
+class RefusalLog:
+    """Reports requests refused for want of the token: one line, at most every ``every`` s
+    (the lines between are counted), so a scan cannot flood the terminal."""
+
+    def __init__(self, log, every: float = 1.0, clock=time.monotonic):
+        self.log, self.every, self.clock = log, every, clock
+        self.last, self.held = -math.inf, 0
+
+    def refused(self, remote, path: str) -> None:
+        now = self.clock()
+        if now - self.last < self.every:
+            self.held += 1
+            return
+        where = f"{remote[0]}:{remote[1]}" if isinstance(remote, tuple) and len(remote) >= 2 else str(remote)
+        more = f" ({self.held} more refused since)" if self.held else ""
+        self.log(f"refused {path} from {where}: no valid token{more}")
+        self.last, self.held = now, 0
+
+
+def _stderr(line: str) -> None:
+    print(f"aerialmanip teleop: {line}", file=sys.stderr, flush=True)
 
 
 def _is_ip_literal(name: str) -> bool:
@@ -189,9 +251,15 @@ class ConsoleServer:
     session : the LiveSession (not yet started: the server subscribes to its state).
     robot : the loaded robot (for the scene).  host : the address to bind (127.0.0.1).
     port : the port (0: any free one).  scene : False to skip the 3D feed (programs only).
+    https : serve HTTPS and WSS with the cached self-signed certificate (:mod:`.tls`,
+    kept in ``tls_dir``).  log : where refusals are reported, one line each (default stderr).
+
+    Bound beyond loopback, every request needs the session's token (``?token=`` in the
+    URL, or the cookie the page gets with it): ``self.token``, in ``self.url``.
     """
 
-    def __init__(self, session, robot=None, host: str = "127.0.0.1", port: int = 8765, scene: bool = True):
+    def __init__(self, session, robot=None, host: str = "127.0.0.1", port: int = 8765, scene: bool = True,
+                 https: bool = False, tls_dir=None, log=None):
         if not isinstance(port, int) or not 0 <= port <= 65535:
             raise ConfigError(f"--port must be in 0..65535, got {port!r}")
         self.session = session
@@ -200,7 +268,16 @@ class ConsoleServer:
         self.requested_port = port
         self.port: int | None = None
         self.allowed = HostPolicy(host)
-        self.tls = False  # True when serving https (then the page's origin is https://...)
+        self.beyond_loopback = not is_loopback(host)
+        self.token = secrets.token_urlsafe(24) if self.beyond_loopback else None  # printed once, in the URL
+        self.tls = bool(https)  # then the page's origin is https://...
+        self.certificate = None
+        if self.tls:
+            from .tls import certificate_for
+
+            self.certificate = certificate_for(self.allowed.certificate_names(), tls_dir)
+        self._log = log if log is not None else _stderr
+        self._refusals = RefusalLog(self._log)
         self.states = session.subscribe()
         limits = getattr(getattr(session, "options", None), "limits", None)
         self.limits = dataclasses.asdict(limits) if limits is not None else None  # told to every client in "hello"
@@ -223,12 +300,29 @@ class ConsoleServer:
     # -- life ------------------------------------------------------------------------------
     @property
     def url(self) -> str:
-        host = self.host if ":" not in self.host else f"[{self.host}]"
-        return f"http://{host}:{self.port}/"
+        """The page's URL (with the token when one is needed); a wildcard bind shows this machine's address."""
+        host = self.host
+        if self.allowed.wildcard:
+            host = (lan_addresses() or [socket.gethostname()])[0]
+        host = host if ":" not in host else f"[{host}]"
+        query = f"?token={self.token}" if self.token else ""
+        return f"{'https' if self.tls else 'http'}://{host}:{self.port}/{query}"
 
     @property
     def description(self) -> str:
-        return f"console: {self.url}  (programs: ws://{self.url.split('://', 1)[1]}ws)"
+        scheme, rest = self.url.split("://", 1)
+        address, _, query = rest.partition("/")
+        lines = [f"console: {self.url}  (programs: {'wss' if self.tls else 'ws'}://{address}/ws{query})"]
+        if self.certificate is not None:
+            lines.append(f"TLS certificate (self-signed, {self.certificate.cert_file}): SHA-256 fingerprint "
+                         f"{self.certificate.fingerprint}; check it in the browser's certificate details before accepting")
+        if self.beyond_loopback:
+            lines.append(f"WARNING: serving beyond loopback on {self.host}: whoever has the URL above (its token) "
+                         "can fly the vehicle; prefer 127.0.0.1 with ssh -L or adb reverse (docs/teleop.md)")
+            if not self.tls:
+                lines.append("WARNING: http:// on a network address is not a secure context: browsers offer no WebXR "
+                             "there; add --https for a headset on the LAN")
+        return "\n".join(lines)
 
     def start(self, timeout: float = 30.0) -> "ConsoleServer":
         """Bind and serve in a background thread; raises AerialManipError (one line) if it cannot bind."""
@@ -268,7 +362,8 @@ class ConsoleServer:
 
         self._loop = asyncio.get_running_loop()
         self._shutdown = asyncio.Event()
-        async with serve(self._connection, self.host, self.requested_port, process_request=self._http,
+        context = self.certificate.server_context() if self.certificate is not None else None
+        async with serve(self._connection, self.host, self.requested_port, process_request=self._http, ssl=context,
                          max_size=MAX_FRAME, ping_interval=10, ping_timeout=10, compression=None) as server:
             self.port = server.sockets[0].getsockname()[1]
             self._ready.set()
@@ -280,13 +375,32 @@ class ConsoleServer:
         host = host_of(request.headers.get("Host"))
         if not self.allowed(host):
             return connection.respond(http.HTTPStatus.FORBIDDEN, f"Host {request.headers.get('Host')!r} is not served here\n")
-        path = request.path.split("?", 1)[0]
+        path, _, query = request.path.partition("?")
+        if self.token is not None and not self._has_token(request, query):
+            self._refusals.refused(connection.remote_address, path)
+            return connection.respond(http.HTTPStatus.FORBIDDEN,
+                                      "this console needs its token: open the URL that aerialmanip teleop printed\n")
         if path in ("/ws", "/scene"):
             origin = request.headers.get("Origin")
             if origin is not None and not self._own_origin(origin):
                 return connection.respond(http.HTTPStatus.FORBIDDEN, f"Origin {origin!r} is not this console's page\n")
             return None
-        return self._file(connection, path)
+        response = self._file(connection, path)
+        if self.token is not None and response.status_code == 200:  # the page's later requests carry the cookie
+            secure = "; Secure" if self.tls else ""
+            response.headers["Set-Cookie"] = f"{TOKEN_COOKIE}={self.token}; Path=/; HttpOnly; SameSite=Strict{secure}"
+        return response
+
+    def _has_token(self, request, query: str) -> bool:
+        given = urllib.parse.parse_qs(query).get("token", [])
+        cookies = http.cookies.SimpleCookie()
+        try:
+            cookies.load(request.headers.get("Cookie", ""))
+        except http.cookies.CookieError:
+            pass
+        if TOKEN_COOKIE in cookies:
+            given.append(cookies[TOKEN_COOKIE].value)
+        return any(hmac.compare_digest(value.encode(), self.token.encode()) for value in given)
 
     def _own_origin(self, origin: str) -> bool:
         """True for the Origin of this server's own page: its scheme, an allowed host name, its port.

@@ -20,11 +20,13 @@
   // -- the 3D scene ------------------------------------------------------------------------
   var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   consoleState.viewer = viewer;
+  // The page's query (?token=... when the console serves beyond loopback) goes with its sockets too.
   function origin(scheme) { return scheme + "//" + window.location.host; }
+  function socketUrl(path) { return origin(wsScheme) + path + window.location.search; }
   var wsScheme = window.location.protocol === "https:" ? "wss:" : "ws:";
 
   function connectScene() {
-    var scene = new WebSocket(origin(wsScheme) + "/scene");
+    var scene = new WebSocket(socketUrl("/scene"));
     scene.binaryType = "arraybuffer";
     scene.onmessage = function (event) {
       var buffer = event.data, view = new DataView(buffer), offset = 0;
@@ -41,7 +43,7 @@
   // -- the protocol socket -------------------------------------------------------------------
   var socket = null;
   function connect() {
-    socket = new WebSocket(origin(wsScheme) + "/ws");
+    socket = new WebSocket(socketUrl("/ws"));
     socket.onmessage = function (event) {
       var message = JSON.parse(event.data);
       if (message.type === "hello") { consoleState.client = message.client; consoleState.operator = message.operator; consoleState.ended = null; }
@@ -255,13 +257,33 @@
   }
 
   var vrButton = $("enter-vr");
+  // Why VR is unavailable, said on the button (and its tooltip) rather than a bare greyed button.
+  function vrUnavailable(reason, detail) {
+    vrButton.disabled = true;
+    vrButton.textContent = "VR unavailable: " + reason;
+    vrButton.title = detail;
+    consoleState.vrUnavailable = reason;
+  }
   function setupXR() {
-    if (!navigator.xr || !navigator.xr.isSessionSupported) return;
+    if (!window.isSecureContext) {
+      vrUnavailable("not a secure context", "WebXR needs https:// or http://localhost; this page is " + window.location.origin +
+        ". Serve with --https, or forward the port (adb reverse tcp:PORT tcp:PORT, ssh -L): docs/teleop.md");
+      return;
+    }
+    if (!navigator.xr || !navigator.xr.isSessionSupported) {
+      vrUnavailable("no WebXR in this browser", "this browser has no navigator.xr: use Chrome or Edge (Windows, SteamVR), or the headset's browser");
+      return;
+    }
     navigator.xr.isSessionSupported("immersive-vr").then(function (supported) {
-      if (!supported) return;
+      if (!supported) {
+        vrUnavailable("no headset", "the browser has WebXR but no immersive-vr device: connect the headset and start its runtime (SteamVR, OpenXR)");
+        return;
+      }
       vrButton.disabled = false;
       vrButton.textContent = "Enter VR";
-    }).catch(function () {});
+      vrButton.title = "";
+      consoleState.vrUnavailable = null;
+    }).catch(function (error) { vrUnavailable("the check failed", String(error)); });
   }
   vrButton.addEventListener("click", function () {
     if (consoleState.xr.session) { consoleState.xr.session.end(); return; }
