@@ -175,7 +175,8 @@ class HostPolicy:
 
     def certificate_names(self) -> list[str]:
         """The names a certificate for this server covers: these, and for a wildcard this machine's addresses."""
-        return sorted(self.names | (set(lan_addresses()) if self.wildcard else set()) - {""})
+        names = self.names | (set(lan_addresses()) if self.wildcard else set())
+        return sorted(names - {"", "0.0.0.0", "::"})  # a wildcard is no address to reach
 
     def __call__(self, name: str | None) -> bool:
         if name is None:

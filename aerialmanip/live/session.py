@@ -290,6 +290,11 @@ class Pacer:
         self._window.append((now, sim_t))
         self._sim_t = sim_t
 
+    @property
+    def sim_t(self) -> float:
+        """Simulated time of the last chunk waited for, s."""
+        return self._sim_t if self.lateness else self.sim_start
+
     def rtf(self) -> float:
         """Simulated over wall time across the last RTF_WINDOW s."""
         if len(self._window) < 2:
@@ -392,7 +397,7 @@ class LagReport:
 
     def _sample(self) -> tuple:
         pacer = self.pacer
-        return time.perf_counter(), pacer._sim_t or pacer.sim_start, pacer.slowdowns, pacer.behind
+        return time.perf_counter(), pacer.sim_t, pacer.slowdowns, pacer.behind
 
     def check(self) -> None:
         now = self._sample()
