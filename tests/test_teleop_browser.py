@@ -289,3 +289,12 @@ def test_plain_http_on_a_lan_address_says_vr_needs_a_secure_context(browser, lan
     assert page.locator("#enter-vr").text_content() == "VR unavailable: not a secure context"
     assert "--https" in page.locator("#enter-vr").get_attribute("title")
     page.close()
+
+
+def test_a_browser_without_webxr_is_told_so(browser, console):
+    page, errors = open_console(browser, console, "Object.defineProperty(navigator, 'xr', {value: undefined});")
+    page.wait_for_function("window.aerialmanipConsole.vrUnavailable !== undefined", timeout=WAIT_MS)
+    assert page.locator("#enter-vr").text_content() == "VR unavailable: no WebXR in this browser"
+    assert page.locator("#enter-vr").is_disabled()
+    page.close()
+    assert errors == []
