@@ -215,3 +215,59 @@ def test_serving_beyond_loopback_prints_a_warning_the_token_url_and_the_fingerpr
             process.kill()
     assert process.returncode == 0, err
     assert printed.count(token) == 2  # printed once: the page's URL and the programs' URL on the same line
+
+
+SPIN_UP = """
+name = "spin-up"
+duration = 30.0
+
+[initial]
+p_WB = [0.0, 0.0, 1.5]
+
+[references.position]
+type = "constant"
+values = [0.0, 0.0, 1.5]
+
+[[events]]                # a torque no rotor can hold: the run diverges at 3 s of session time
+type = "gust"
+start = 3.0
+end = 4.0
+torque_B = [1e6, 0.0, 0.0]
+"""
+
+
+def test_a_session_that_diverges_tells_its_clients_before_it_closes(tmp_path):
+    scenario, record = tmp_path / "spin-up.toml", tmp_path / "rec"
+    scenario.write_text(SPIN_UP)
+    process = subprocess.Popen([sys.executable, "-m", "aerialmanip.cli", "teleop", str(scenario), "--port", "0",
+                                "--record", str(record)], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        port = None
+        deadline = time.monotonic() + 60
+        while port is None and time.monotonic() < deadline:
+            found = re.search(r"ws://127\.0\.0\.1:(\d+)/ws", process.stdout.readline())
+            port = int(found.group(1)) if found else None
+        assert port is not None, "teleop printed no console URL"
+        stopped, close_code = asyncio.run(asyncio.wait_for(_watch_until_closed(port), 120))
+        out, err = process.communicate(timeout=60)
+    finally:
+        if process.poll() is None:
+            process.kill()
+    assert process.returncode == 1, err  # diverged: what was flown is saved, exit code 1
+    assert stopped["type"] == "stopped" and stopped["record"] == str(record) and close_code == 1001
+    assert stopped["reason"].startswith("diverged at t = 3.0")
+    assert (record / "result.npz").is_file()
+
+
+async def _watch_until_closed(port: int) -> tuple:
+    from websockets.asyncio.client import connect
+    from websockets.exceptions import ConnectionClosed
+
+    async with connect(f"ws://127.0.0.1:{port}/ws") as websocket:
+        last = None
+        try:
+            async for text in websocket:
+                last = json.loads(text)
+        except ConnectionClosed:
+            pass
+        return last, websocket.close_code
