@@ -11,8 +11,11 @@ One ``websockets`` server on one port (127.0.0.1 unless the user asks otherwise)
 
 Every request's Host header must name this machine's loopback (``localhost``,
 ``127.0.0.1``, ``[::1]``) or the ``--host`` given; websocket Origins must be this
-server's own page (or absent: programs).  Anything else is refused with 403: no DNS
-rebinding.  Messages that are not valid JSON objects of a known type with known
+server's own page, scheme, host and port (or absent: programs).  Anything else is
+refused with 403: no DNS rebinding, no page of another local server.  Bound beyond
+loopback, every request also needs the session's token (``?token=``, or the cookie the
+page gets with it; refusals are logged), and ``https=True`` serves TLS with the cached
+self-signed certificate of :mod:`aerialmanip.console.tls` (WebXR needs a secure context).  Messages that are not valid JSON objects of a known type with known
 fields, finite numbers and the right lengths get ``{"type": "error"}`` and change
 nothing; so do messages over MAX_MESSAGE bytes or beyond the rate limit.
 
