@@ -76,19 +76,7 @@ def test_a_session_flies_stops_on_ctrl_c_saves_and_plays_back(tmp_path):
 
 async def _interrupt_while_watching(port: int, process) -> tuple:
     """Ctrl-C the teleop process while a client watches; (its last message, the close code)."""
-    from websockets.asyncio.client import connect
-    from websockets.exceptions import ConnectionClosed
-
-    async with connect(f"ws://127.0.0.1:{port}/ws") as websocket:
-        await websocket.recv()  # hello
-        process.send_signal(signal.SIGINT)
-        last = None
-        try:
-            async for text in websocket:
-                last = json.loads(text)
-        except ConnectionClosed:
-            pass
-        return last, websocket.close_code
+    return await _watch_until_closed(port, on_hello=lambda: process.send_signal(signal.SIGINT))
 
 
 async def _fly_up(port: int) -> dict:
@@ -259,11 +247,15 @@ def test_a_session_that_diverges_tells_its_clients_before_it_closes(tmp_path):
     assert (record / "result.npz").is_file()
 
 
-async def _watch_until_closed(port: int) -> tuple:
+async def _watch_until_closed(port: int, on_hello=None) -> tuple:
+    """Watch the session until the server closes the socket; (the last message, the close code)."""
     from websockets.asyncio.client import connect
     from websockets.exceptions import ConnectionClosed
 
     async with connect(f"ws://127.0.0.1:{port}/ws") as websocket:
+        await websocket.recv()  # hello
+        if on_hello is not None:
+            on_hello()
         last = None
         try:
             async for text in websocket:
