@@ -193,3 +193,68 @@ def test_end_effector_target_beyond_a_joint_limit_locks_that_joint(robot):
     assert np.all(sample.q_arm <= robot.q_arm_upper - 0.02 + 1e-9)
     reached, _ = refs.ik.tip_and_jacobian(sample.p_W[0], sample.yaw[0], sample.q_arm)
     assert reached == pytest.approx(tip + np.array([0.0, 0.0, 0.3]), abs=0.01)
+
+
+@pytest.mark.parametrize("target", [(1e308, 0.0, 1.0), (1e200, 0.0, 1.0), (-1.7e308, 1.7e308, 1e308), (0.0, 0.0, -1e308)])
+def test_ik_rates_are_finite_and_aimed_for_any_finite_target(robot, target):
+    ik = EndEffectorIK(robot)
+    p_WB, yaw, q_arm = np.array([0.0, 0.0, 1.5]), 0.0, np.zeros(2)
+    velocity, yaw_rate, arm_rate = ik.rates(p_WB, yaw, q_arm, target, 0.5, robot.q_arm_lower + 0.02, robot.q_arm_upper - 0.02)
+    xdot = np.concatenate([velocity, [yaw_rate], arm_rate])
+    assert np.all(np.isfinite(xdot))
+    tip, J = ik.tip_and_jacobian(p_WB, yaw, q_arm)
+    v_ee = J @ xdot
+    direction = np.asarray(target) / 2.0 - tip / 2.0  # halved: no overflow
+    direction /= np.linalg.norm(direction / np.max(np.abs(direction))) * np.max(np.abs(direction))
+    assert 0.45 < np.linalg.norm(v_ee) <= 0.5 + 1e-9  # the tip speed limit, less the damping's share
+    assert v_ee @ direction / np.linalg.norm(v_ee) > 0.99
+
+
+def test_end_effector_target_is_clipped_into_the_geofence_and_to_the_maximum_distance(robot):
+    limits = CommandLimits()
+    refs = references(robot, limits, ik=True)
+    tip, _ = refs.ik.tip_and_jacobian(refs.p_W, refs.yaw, refs.q_arm)
+    refs.command(0.0, Setpoint(ee_target_W=(1e308, 0.0, 1.0), source="ws"))
+    target = refs.ee_target_W
+    assert np.linalg.norm(target - tip) == pytest.approx(limits.max_ee_distance, abs=1e-9)
+    assert target[0] > tip[0] + 0.9 * limits.max_ee_distance  # toward where it was asked
+    refs.command(0.0, Setpoint(ee_target_W=(tip[0], tip[1], -5.0), source="ws"))
+    assert refs.ee_target_W[2] == pytest.approx(limits.geofence_min_W[2], abs=1e-12)  # the floor of the fence
+    sample = fly(refs, Setpoint(ee_target_W=(1e200, 0.0, 1.0), source="ws"), 0.0, 1.0)
+    assert np.all(np.isfinite(sample.p_W)) and sample.p_W[1, 0] > 0.2  # flying toward +x, not ignored
+    with pytest.raises(ConfigError, match="max_ee_distance"):
+        CommandLimits(max_ee_distance=0.0)
+
+
+def test_the_vehicle_supplies_most_of_the_tip_motion(robot):
+    """docs/teleop.md's figure: with weights 1 (vehicle, m), 1 (yaw, rad), 0.3 (joints, rad) the
+    vehicle makes 83-100 % of the tip's velocity at every arm pose and direction."""
+    ik = EndEffectorIK(robot)
+    shares = []
+    for q1 in np.linspace(robot.q_arm_lower[0] + 0.1, robot.q_arm_upper[0] - 0.1, 5):
+        for q2 in np.linspace(robot.q_arm_lower[1] + 0.1, robot.q_arm_upper[1] - 0.1, 5):
+            _, J = ik.tip_and_jacobian(np.array([0.0, 0.0, 1.5]), 0.0, np.array([q1, q2]))
+            for v_ee in np.vstack([np.eye(3), -np.eye(3)]) * 0.5:
+                xdot = ik._solve(J, v_ee, np.ones(J.shape[1], dtype=bool))
+                shares.append((J[:, :4] @ xdot[:4]) @ v_ee / (v_ee @ v_ee))
+    assert 0.8 < min(shares) and max(shares) < 1.0
+    assert np.median(shares) > 0.95
+
+
+def test_a_single_end_effector_target_is_flown_only_while_the_input_is_fresh(robot):
+    """docs/teleop.md: like every input, a target not repeated fails safe after stale_timeout."""
+    refs = references(robot, ik=True)
+    tip, _ = refs.ik.tip_and_jacobian(refs.p_W, refs.yaw, refs.q_arm)
+    target = tip + np.array([0.1, 0.0, 0.0])
+    refs.command(0.0, Setpoint(ee_target_W=tuple(target)))
+    t = 0.0
+    while refs.mode == "flying":
+        t += DT
+        refs.sample(t)
+    assert refs.mode == "failsafe" and t == pytest.approx(0.5 + DT, abs=1.5 * DT)
+    short, _ = refs.ik.tip_and_jacobian(refs.p_W, refs.yaw, refs.q_arm)
+    assert 0.02 < np.linalg.norm(target - short) < 0.03  # 26 mm short of 100 mm
+    refs = references(robot, ik=True)
+    sample = fly(refs, Setpoint(ee_target_W=tuple(target)), 0.0, 3.0, resend=0.1)  # repeated at 10 Hz: reached
+    reached, _ = refs.ik.tip_and_jacobian(sample.p_W[0], sample.yaw[0], sample.q_arm)
+    assert np.linalg.norm(target - reached) < 1e-3

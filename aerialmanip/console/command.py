@@ -10,12 +10,17 @@ subscriptions.
 from __future__ import annotations
 
 import argparse
+import os
 import signal
+import stat
 import sys
 import time
 import webbrowser
+from pathlib import Path
 
 from ..errors import ConfigError
+
+MAX_KEY_FILE = 4096  # bytes: a MAVLink signing key file (64 hex digits, or a passphrase) is far smaller
 
 
 def add_teleop_parser(commands) -> argparse.ArgumentParser:
@@ -39,6 +44,9 @@ def add_teleop_parser(commands) -> argparse.ArgumentParser:
     teleop.add_argument("--port", type=int, default=8765, metavar="N", help="console port (default 8765; 0: any free port)")
     teleop.add_argument("--host", default="127.0.0.1", metavar="ADDRESS",
                         help="address to serve on (default 127.0.0.1; another address exposes the console to that network)")
+    teleop.add_argument("--https", action="store_true",
+                        help="serve HTTPS with a self-signed certificate made on first use (cached; its fingerprint is printed): "
+                        "WebXR needs a secure context, which http://<LAN address> is not")
     teleop.add_argument("--record", metavar="DIR", help="where to save the session (default results/teleop-TIMESTAMP)")
     teleop.add_argument("--plots", action="store_true", help="also write the figures of 'simulate' (fig_*.png) when the session ends")
     teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
@@ -67,15 +75,24 @@ def _front_ends(args, session, robot) -> list:
 
     if args.headless and not args.mavlink:
         raise ConfigError("--headless needs a way in: add --mavlink URL (or --mavlink px4)")
-    front_ends = [] if args.headless else [ConsoleServer(session, robot, host=args.host, port=args.port)]
+    front_ends = [] if args.headless else [ConsoleServer(session, robot, host=args.host, port=args.port,
+                                                                https=args.https)]
     if args.mavlink:
         from ..live.mavlink import MavlinkFrontEnd
         front_ends.append(MavlinkFrontEnd(session, args, robot=robot))
     return front_ends
 
 
+class _Signalled(KeyboardInterrupt):
+    """SIGTERM or SIGHUP, stopping the session as Ctrl-C does; ``name`` says which."""
+
+    def __init__(self, name: str):
+        super().__init__(name)
+        self.name = name
+
+
 def _terminate_as_interrupt(number, frame):
-    raise KeyboardInterrupt
+    raise _Signalled(signal.Signals(number).name)
 
 
 def _pacing_line(saved: dict) -> str:
@@ -85,42 +102,72 @@ def _pacing_line(saved: dict) -> str:
             f"p99 {saved['lateness_p99_ms']:.2f} ms, {saved['overruns']} overruns of {saved['chunks']} chunks")
 
 
+def _check_files(args) -> Path:
+    """The record folder and the signing key, checked before anything starts (a flight
+    must not be lost at its end to a bad --record; /dev/zero is an endless key file)."""
+    from ..inputs import check_out_dir
+    from ..live.session import default_record_dir
+
+    record = Path(args.record) if args.record else default_record_dir()
+    check_out_dir(record, "--record")
+    if args.mavlink_key:
+        _check_key_file(args.mavlink_key)
+    return record
+
+
+def _check_key_file(path: str) -> None:
+    """--mavlink-key: a readable regular file of at most MAX_KEY_FILE bytes."""
+    try:
+        info = os.stat(path)
+    except OSError as error:
+        raise ConfigError(f"--mavlink-key {path}: {error.strerror}") from None
+    if not stat.S_ISREG(info.st_mode):
+        raise ConfigError(f"--mavlink-key {path}: not a regular file (a key is 64 hex digits or a passphrase)")
+    if info.st_size > MAX_KEY_FILE:
+        raise ConfigError(f"--mavlink-key {path}: {info.st_size} bytes; a key file has at most {MAX_KEY_FILE}")
+    if not os.access(path, os.R_OK):
+        raise ConfigError(f"--mavlink-key {path}: not readable")
+
+
 def run_teleop(args) -> int:
     from ..live.session import LiveSession
     from ..robot import load
 
     if not 0 <= args.port <= 65535:
         raise ConfigError(f"--port must be in 0..65535, got {args.port}")
+    record = _check_files(args)
     scenario = _scenario(args)
     overrides = {} if scenario is not None else {"controller": args.controller, "compensation": args.compensation,
                                                   "gains": args.gains, "robot": args.robot}
     from ..cli_input import naming_the_input
 
     with naming_the_input(args.scenario):  # errors found once the robot is loaded name the scenario file
-        session = LiveSession(scenario, record=args.record, mcap=getattr(args, "mcap", False), **overrides)
+        session = LiveSession(scenario, record=record, mcap=getattr(args, "mcap", False), **overrides)
     robot = load(session.scenario.robot)
     front_ends = _front_ends(args, session, robot)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
     signal.signal(signal.SIGHUP, _terminate_as_interrupt)  # the terminal closed
     started = []
+    stopped_by = ""
     try:
         for front_end in front_ends:  # ready before the vehicle flies
             front_end.start()
             started.append(front_end)
         session.start()
         for front_end in front_ends:
-            print(f"aerialmanip teleop: {front_end.description}", flush=True)
+            for line in front_end.description.splitlines():
+                print(f"aerialmanip teleop: {line}", flush=True)
         print("aerialmanip teleop: flying; Ctrl-C to stop and save", flush=True)
         if args.open and not args.headless:
             webbrowser.open(front_ends[0].url)
         while session.alive:
             time.sleep(0.2)
-    except KeyboardInterrupt:
-        pass
+    except KeyboardInterrupt as interrupt:
+        stopped_by = getattr(interrupt, "name", "SIGINT")
     finally:
-        for front_end in started:
+        saved = session.stop(reason=stopped_by)  # saves, then announces "stopped" to the front ends ...
+        for front_end in started:  # ... which pass it on to their clients before they close
             front_end.stop()
-        saved = session.stop()
     if saved is None:
         print("aerialmanip teleop: the session ended without saving", file=sys.stderr)
         return 1

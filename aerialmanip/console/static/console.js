@@ -20,11 +20,13 @@
   // -- the 3D scene ------------------------------------------------------------------------
   var viewer = new MeshCat.Viewer(document.getElementById("meshcat-pane"));
   consoleState.viewer = viewer;
+  // The page's query (?token=... when the console serves beyond loopback) goes with its sockets too.
   function origin(scheme) { return scheme + "//" + window.location.host; }
+  function socketUrl(path) { return origin(wsScheme) + path + window.location.search; }
   var wsScheme = window.location.protocol === "https:" ? "wss:" : "ws:";
 
   function connectScene() {
-    var scene = new WebSocket(origin(wsScheme) + "/scene");
+    var scene = new WebSocket(socketUrl("/scene"));
     scene.binaryType = "arraybuffer";
     scene.onmessage = function (event) {
       var buffer = event.data, view = new DataView(buffer), offset = 0;
@@ -41,16 +43,17 @@
   // -- the protocol socket -------------------------------------------------------------------
   var socket = null;
   function connect() {
-    socket = new WebSocket(origin(wsScheme) + "/ws");
+    socket = new WebSocket(socketUrl("/ws"));
     socket.onmessage = function (event) {
       var message = JSON.parse(event.data);
-      if (message.type === "hello") { consoleState.client = message.client; consoleState.operator = message.operator; }
+      if (message.type === "hello") { consoleState.client = message.client; consoleState.operator = message.operator; consoleState.ended = null; }
       else if (message.type === "state") { consoleState.state = message; consoleState.operator = message.operator; showState(message); }
       else if (message.type === "pong") { consoleState.latencyMs = performance.now() - message.id; }
       else if (message.type === "error") { showMessage(message.message); }
-      else if (message.type === "stopped") { showMode("stopped"); showMessage("session ended: " + message.reason); }
+      else if (message.type === "stopped") { consoleState.ended = message; showEnded(); }
     };
-    socket.onclose = function () { showMode("disconnected"); setTimeout(connect, 1000); };
+    // After "stopped" the server closes: the page keeps saying why (and retries, for the next session).
+    socket.onclose = function () { if (consoleState.ended) showEnded(); else showMode("disconnected"); setTimeout(connect, 1000); };
   }
   connect();
   function send(message) {
@@ -81,6 +84,12 @@
     $("message").textContent = text;
     clearTimeout(messageTimer);
     messageTimer = setTimeout(function () { $("message").textContent = ""; }, 4000);
+  }
+  function showEnded() {
+    var ended = consoleState.ended;
+    showMode("stopped");
+    clearTimeout(messageTimer);
+    $("message").textContent = "session ended: " + ended.reason + "; recorded in " + ended.record;
   }
   function showMode(mode) { var badge = $("mode"); badge.textContent = mode; badge.className = "badge " + mode; }
   function showState(s) {
@@ -248,13 +257,33 @@
   }
 
   var vrButton = $("enter-vr");
+  // Why VR is unavailable, said on the button (and its tooltip) rather than a bare greyed button.
+  function vrUnavailable(reason, detail) {
+    vrButton.disabled = true;
+    vrButton.textContent = "VR unavailable: " + reason;
+    vrButton.title = detail;
+    consoleState.vrUnavailable = reason;
+  }
   function setupXR() {
-    if (!navigator.xr || !navigator.xr.isSessionSupported) return;
+    if (!window.isSecureContext) {
+      vrUnavailable("not a secure context", "WebXR needs https:// or http://localhost; this page is " + window.location.origin +
+        ". Serve with --https, or forward the port (adb reverse tcp:PORT tcp:PORT, ssh -L): docs/teleop.md");
+      return;
+    }
+    if (!navigator.xr || !navigator.xr.isSessionSupported) {
+      vrUnavailable("no WebXR in this browser", "this browser has no navigator.xr: use Chrome or Edge (Windows, SteamVR), or the headset's browser");
+      return;
+    }
     navigator.xr.isSessionSupported("immersive-vr").then(function (supported) {
-      if (!supported) return;
+      if (!supported) {
+        vrUnavailable("no headset", "the browser has WebXR but no immersive-vr device: connect the headset and start its runtime (SteamVR, OpenXR)");
+        return;
+      }
       vrButton.disabled = false;
       vrButton.textContent = "Enter VR";
-    }).catch(function () {});
+      vrButton.title = "";
+      consoleState.vrUnavailable = null;
+    }).catch(function (error) { vrUnavailable("the check failed", String(error)); });
   }
   vrButton.addEventListener("click", function () {
     if (consoleState.xr.session) { consoleState.xr.session.end(); return; }
