@@ -26,6 +26,7 @@ from pymavlink import mavutil  # noqa: E402
 from pymavlink.dialects.v20 import common as mavlink2  # noqa: E402
 
 from aerialmanip.live import px4  # noqa: E402
+from aerialmanip.live.commands import JOINT_LIMIT_MARGIN  # noqa: E402
 from aerialmanip.live.mavlink import PX4_SITL_ORIGIN, MavlinkFrontEnd  # noqa: E402
 from aerialmanip.live.session import LiveSession  # noqa: E402
 
@@ -122,6 +123,52 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
     assert np.linalg.norm(np.subtract(state["p_WB"], state["p_ref_W"])) < 0.15
 
 
+MAVSDK_GOTO = """
+import asyncio, json, sys, time
+from mavsdk.asyncio import ComponentType, Configuration, Mavsdk
+from mavsdk.asyncio.plugins.action import ActionAsync
+from mavsdk.asyncio.plugins.telemetry import TelemetryAsync
+
+async def main(url, lat, lon, alt, yaw_deg):
+    sdk = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
+    await sdk.add_any_connection(url)
+    system = await sdk.first_autopilot(timeout_s=10)
+    telemetry, action = TelemetryAsync(system), ActionAsync(system)
+    deadline = time.monotonic() + 20
+    while not (await telemetry.health()).is_global_position_ok and time.monotonic() < deadline:
+        await asyncio.sleep(0.1)
+    await action.goto_location(lat, lon, alt, yaw_deg)
+    while time.monotonic() < deadline:  # until it is there and turned (a hang guard only)
+        heading = (await telemetry.heading()).heading_deg
+        if abs((heading - yaw_deg + 180) % 360 - 180) < 0.5 and abs((await telemetry.position()).absolute_altitude_m - alt) < 0.05:
+            break
+        await asyncio.sleep(0.05)
+    await asyncio.sleep(1.0)
+    position = await telemetry.position()
+    print(json.dumps({"lat": position.latitude_deg, "lon": position.longitude_deg, "alt": position.absolute_altitude_m,
+                      "heading_deg": (await telemetry.heading()).heading_deg}), flush=True)
+
+asyncio.run(main(sys.argv[1], *map(float, sys.argv[2:])))
+"""
+
+
+def test_mavsdk_goto_location_flies_there_and_turns_to_its_yaw(mavsdk_vehicle):
+    pytest.importorskip("mavsdk")
+    import pymap3d
+    front, port = mavsdk_vehicle
+    goal_W = np.array([-1.0, 1.5, 2.0])  # 1.5 m north, 1 m west, 2 m up (ENU)
+    lat, lon, alt = pymap3d.enu2geodetic(*goal_W, *PX4_SITL_ORIGIN)
+    yaw_deg = 225.0  # south-west; the vehicle starts facing east (090)
+    done = subprocess.run([sys.executable, "-c", MAVSDK_GOTO, f"udpin://127.0.0.1:{port}", str(lat), str(lon), str(alt), str(yaw_deg)],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
+    out = json.loads(done.stdout.strip().splitlines()[-1])
+    assert abs((out["heading_deg"] - yaw_deg + 180) % 360 - 180) < 1.0, out  # GLOBAL_POSITION_INT.hdg, cdeg
+    arrived_W = pymap3d.geodetic2enu(out["lat"], out["lon"], out["alt"], *PX4_SITL_ORIGIN)
+    np.testing.assert_allclose(arrived_W, goal_W, atol=0.1)
+    assert front.endpoint.machine.mode == px4.HOLD
+
+
 # -- the pymavlink ground station ----------------------------------------------------------------
 class GroundStation:
     """A pymavlink client on a free port the vehicle sends to (udpout on its side)."""
@@ -137,12 +184,13 @@ class GroundStation:
             self.conn.recv_match(blocking=True, timeout=0.1)
         assert self.conn.clients
 
-    def command(self, cmd: int, *params: float, timeout: float = 2.0, attempts: int = 3):
-        """COMMAND_LONG, re-sent on silence as the command protocol says (confirmation 0, 1, ...)."""
+    def command(self, cmd: int, *params: float, timeout: float = 2.0, attempts: int = 3, system: int = 1, component: int = 1):
+        """COMMAND_LONG to (system, component), re-sent on silence as the command protocol
+        says (confirmation 0, 1, ...)."""
         p = list(params) + [0.0] * (7 - len(params))
         for confirmation in range(attempts):
             self.drain()  # an unread socket overflows and would drop the ACK
-            self.conn.mav.command_long_send(1, 1, cmd, confirmation, *p)
+            self.conn.mav.command_long_send(system, component, cmd, confirmation, *p)
             ack = self.conn.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout)
             if ack is not None:
                 return ack
@@ -190,9 +238,11 @@ def test_pymavlink_example_qgc_sequence_position_mode_and_arm(gcs_vehicle):
     assert out["speed_at_release_m_s"] == pytest.approx(1.0, abs=0.2)  # the tracking transient included
     assert out["forward_m"] > 1.5  # 1 m/s for 2 s less the 0.25 m of acceleration; it stops, not jumps back
     assert abs(out["climb_m"]) < 0.15
-    # actuators 0.5, -0.5 over joint ranges (-pi/2, pi/2) and (-3pi/4, 3pi/4)
+    # actuators 0.5, -0.5 over the joint ranges the session commands: (-pi/2, pi/2) and (-3pi/4, 3pi/4),
+    # JOINT_LIMIT_MARGIN inside at each end
     assert out["set_actuator"] == px4.ACCEPTED
-    np.testing.assert_allclose(out["q_arm_target"], [math.pi / 4, -3 * math.pi / 8], atol=1e-6)
+    np.testing.assert_allclose(out["q_arm_target"], [0.5 * (math.pi / 2 - JOINT_LIMIT_MARGIN), -0.5 * (3 * math.pi / 4 - JOINT_LIMIT_MARGIN)],
+                               atol=1e-6)
     np.testing.assert_allclose(out["q_arm"], out["q_arm_target"], atol=0.03)
 
 
@@ -284,6 +334,13 @@ def _signed_link_checks(signed, ports):
         finally:
             gcs.close()
     assert signed.endpoint.dropped["bad_signature"] >= 2
+    gcs = GroundStation(ports[1], key=KEY)  # MAVLink 1 carries no signature: refused on a signed link
+    try:
+        gcs.conn.mav.command_long_send(1, 1, mavlink2.MAV_CMD_REQUEST_MESSAGE, 0, 148, 0, 0, 0, 0, 0, 0, force_mavlink1=True)
+        assert gcs.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=1.0) is None
+    finally:
+        gcs.close()
+    assert signed.endpoint.dropped["bad_signature"] >= 3
     gcs = GroundStation(ports[1], key=KEY)
     try:
         ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148)

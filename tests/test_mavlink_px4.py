@@ -178,3 +178,51 @@ def test_a_refused_mode_change_does_not_take_control(machine):
     assert machine.take_commands() == []
     assert machine.set_mode(1.0, px4.HOLD) == px4.ACCEPTED
     assert machine.take_commands()[0] == ("takeover", {})
+
+
+def test_after_a_failsafe_set_actuator_holds_and_keeps_re_sending_the_arm_target(machine):
+    machine.offboard_setpoint(0.0, {"velocity_W": np.zeros(3)})
+    assert machine.set_mode(0.0, px4.OFFBOARD) == px4.ACCEPTED
+    machine.update(1.5, view(t=1.5))  # COM_OF_LOSS_T passed: the session's failsafe hold
+    assert ("hold", {}) in machine.take_commands()
+    assert machine.set_arm_target(1.6, [1.0, -1.0]) == px4.ACCEPTED
+    machine.take_commands()
+    for t in np.arange(1.7, 5.0, 0.02):  # long after AUTO_TIMEOUT, the target is still being sent
+        machine.update(t, view(p_W=(0.1, 0.0, 1.5), t=t))
+    sent = setpoints(machine)
+    assert len(sent) >= 3.0 / px4.RESEND_PERIOD * 0.9
+    np.testing.assert_allclose(sent[-1]["arm_target"], [UPPER[0], LOWER[1]])
+    np.testing.assert_allclose(sent[-1]["position_W"], [0.0, 0.0, 1.5])  # where it was when the failsafe hit
+    assert sent[-1]["timeout"] == pytest.approx(px4.AUTO_TIMEOUT)
+    assert machine.mode == px4.HOLD
+
+
+def test_set_mode_hold_in_a_failsafe_hold_holds_where_the_session_holds(machine):
+    machine.offboard_setpoint(0.0, {"velocity_W": np.zeros(3)})
+    machine.set_mode(0.0, px4.OFFBOARD)
+    machine.update(1.5, view(t=1.5))
+    machine.take_commands()
+    held = view(p_W=(0.3, 0.0, 1.5), t=1.6)
+    held.p_ref_W = np.array([0.25, 0.0, 1.5])  # the session's frozen reference
+    machine.update(1.6, held)
+    assert setpoints(machine) == []  # a failsafe hold: nothing re-sent
+    assert machine.set_mode(1.7, px4.HOLD) == px4.ACCEPTED
+    machine.update(1.9, held)
+    sent = setpoints(machine)
+    assert sent and all(np.allclose(s["position_W"], [0.25, 0.0, 1.5]) for s in sent)
+
+
+def test_takeoff_in_the_air_to_a_lower_altitude_stays_there(machine):
+    assert machine.takeoff(0.0, 0.5) == px4.ACCEPTED  # 0.5 m above home, the vehicle is at 1.3 m above it
+    assert "already higher" in machine.events[-2].reason and machine.events[-1].reason == "takeoff done"
+    machine.update(0.5, view())
+    targets = [s["position_W"][2] for s in setpoints(machine)]
+    assert targets and min(targets) == pytest.approx(1.5)
+    assert machine.mode == px4.HOLD
+
+
+def test_go_to_turns_to_the_yaw_given(machine):
+    assert machine.go_to(0.0, np.array([1.0, 2.0, 1.5]), yaw=-2.0) == px4.ACCEPTED
+    assert setpoints(machine)[-1]["yaw"] == pytest.approx(-2.0)
+    machine.update(0.2, view())
+    assert setpoints(machine)[-1]["yaw"] == pytest.approx(-2.0)

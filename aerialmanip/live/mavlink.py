@@ -78,6 +78,21 @@ IGNORE_VELOCITY = IGNORE_VX | IGNORE_VY | IGNORE_VZ
 IGNORE_ACCELERATION = IGNORE_AX | IGNORE_AY | IGNORE_AZ
 
 INT16_MAX = 32767
+INT32_MAX = 2**31 - 1
+"""COMMAND_INT x and y both INT32_MAX: latitude and longitude unset (keep the current)."""
+
+MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 0, 3, 5, 6
+MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 10, 11
+ALTITUDE_AMSL_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT)
+ALTITUDE_ABOVE_HOME_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                              MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+"""The terrain frames are "above the ground": the ground is flat at home's height here."""
+POSITIONAL_COMMANDS = (22, 192)
+"""MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_REPOSITION: their x, y, z are a place, read in the COMMAND_INT's frame."""
+BROADCAST_COMMANDS = (519, 520)
+"""REQUEST_PROTOCOL_VERSION, REQUEST_AUTOPILOT_CAPABILITIES: PX4 takes them for system 0 too, any component."""
+MAV_COMP_ID_MISSIONPLANNER = 190
+"""PX4's mission protocol also answers messages for this component."""
 
 
 class SessionPort(Protocol):
@@ -210,7 +225,8 @@ class MavlinkEndpoint:
     """The vehicle side of MAVLink for one live session (module doc).
 
     port : the session (:class:`SessionPort`).  urls : pymavlink connection strings (or ``px4``).
-    q_arm_lower, q_arm_upper (n_arm,) rad: the joint ranges actuators 1..n_arm map onto.
+    q_arm_lower, q_arm_upper (n_arm,) rad: the joint ranges actuators 1..n_arm map onto (the
+    session commands the joints only this far: pass its range, :class:`MavlinkFrontEnd` does).
     origin : geodetic origin of W.  key : MAVLink 2 signing key (32 bytes) or None.
     params : overrides of :data:`aerialmanip.live.px4.PARAMS` by name.  ground_z : the ground, m (W).
     """
@@ -352,12 +368,9 @@ class MavlinkEndpoint:
         self.received[kind] += 1
         if msg.get_srcSystem() == SYSTEM_ID and msg.get_srcComponent() == COMPONENT_ID:
             return  # our own echo (a loopback udp link)
-        target = getattr(msg, "target_system", 0)
-        if target not in (0, SYSTEM_ID):
-            return  # for another vehicle
         handler = self._HANDLERS.get(kind)
-        if handler is not None:
-            handler(self, link, msg)
+        if handler is not None and (kind in ("COMMAND_LONG", "COMMAND_INT") or _addressed_to_us(msg)):
+            handler(self, link, msg)  # (commands: PX4's own rule, in _command)
 
     def _absurd(self, what: str) -> None:
         self.dropped["absurd_" + what] += 1
@@ -367,17 +380,40 @@ class MavlinkEndpoint:
         self._command(link, msg, msg.command, params)
 
     def _on_command_int(self, link: _Link, msg) -> None:
-        params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.x * 1e-7, msg.y * 1e-7, msg.z]
-        self._command(link, msg, msg.command, params)
+        """COMMAND_INT: x, y in 1e-7 deg (both INT32_MAX: unset, NaN); for a command whose
+        x, y, z are a place, z is turned into AMSL from the message's frame (COMMAND_LONG's)."""
+        unset = msg.x == INT32_MAX and msg.y == INT32_MAX
+        params = [msg.param1, msg.param2, msg.param3, msg.param4, math.nan if unset else msg.x * 1e-7,
+                  math.nan if unset else msg.y * 1e-7, msg.z]
+        result = None
+        if msg.command in POSITIONAL_COMMANDS:
+            home_amsl = self._home_amsl()
+            if msg.frame not in ALTITUDE_AMSL_FRAMES + ALTITUDE_ABOVE_HOME_FRAMES:
+                result = px4.UNSUPPORTED_MAV_FRAME
+            elif msg.frame in ALTITUDE_ABOVE_HOME_FRAMES and math.isfinite(msg.z):
+                if home_amsl is None:
+                    result = px4.TEMPORARILY_REJECTED  # no state yet: no home
+                else:
+                    params[6] = msg.z + home_amsl
+        self._command(link, msg, msg.command, params, result)
 
-    def _command(self, link: _Link, msg, command: int, params: list[float]) -> None:
+    def _home_amsl(self) -> float | None:
+        home_W = self.machine.home_W
+        return None if home_W is None else self.origin.geodetic(home_W)[2]
+
+    def _command(self, link: _Link, msg, command: int, params: list[float], result: int | None = None) -> None:
+        """Run a command (or answer ``result`` without running it) and send its COMMAND_ACK."""
         now = time.monotonic()
-        if any(math.isinf(p) for p in params):
+        self._replies = []
+        if not _command_for_us(command, msg):
+            result = px4.FAILED  # PX4: a command for another system or component is answered, not run
+        elif result is not None:
+            pass
+        elif any(math.isinf(p) for p in params):
             self._absurd("command")
             result = px4.DENIED
         else:
             handler = self._COMMANDS.get(command)
-            self._replies = []
             result = px4.UNSUPPORTED if handler is None else handler(self, link, now, params)
         link.send(link.conn.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
         for reply in self._replies:  # what a command asked for follows its ACK
@@ -517,8 +553,10 @@ class MavlinkEndpoint:
 
     def _cmd_takeoff(self, link, now, p) -> int:
         # param7: altitude AMSL (NaN: MIS_TAKEOFF_ALT above home)
-        altitude = p[6] - self.origin.alt_m - self.machine.ground_z if math.isfinite(p[6]) else math.nan
-        return self.machine.takeoff(now, altitude)
+        home_amsl = self._home_amsl()
+        if home_amsl is None:
+            return px4.TEMPORARILY_REJECTED
+        return self.machine.takeoff(now, p[6] - home_amsl if math.isfinite(p[6]) else math.nan)
 
     def _cmd_land(self, link, now, p) -> int:
         return self.machine.land(now)
@@ -576,16 +614,18 @@ class MavlinkEndpoint:
         return px4.ACCEPTED
 
     def _cmd_reposition(self, link, now, p) -> int:
-        """MAV_CMD_DO_REPOSITION (QGC's "go to"): lat, lon (deg), alt AMSL; NaN keeps the current."""
+        """MAV_CMD_DO_REPOSITION (QGC's "go to"): lat, lon (deg), alt AMSL; NaN keeps the current.
+        param4: the heading, NED yaw in rad as PX4 reads it (and MAVSDK sends it); NaN keeps it."""
         view = self.machine.view
         if view is None or not self.machine.armed or self.machine.landed:
             return px4.DENIED
         lat, lon, alt = self.origin.geodetic(view.p_W)
         goal = self.origin.enu(p[4] if math.isfinite(p[4]) else lat, p[5] if math.isfinite(p[5]) else lon,
                                p[6] if math.isfinite(p[6]) else alt)
-        if not _bounded(goal, LIMIT_POSITION_M):
+        if not _bounded(goal, LIMIT_POSITION_M) or (math.isfinite(p[3]) and not _bounded([p[3]], LIMIT_ANGLE_RAD)):
             return px4.DENIED
-        return self.machine.go_to(now, goal)
+        yaw = frames.yaw_enu_from_ned(p[3]) if math.isfinite(p[3]) else None
+        return self.machine.go_to(now, goal, yaw)
 
     _COMMANDS = {
         400: _cmd_arm,  # MAV_CMD_COMPONENT_ARM_DISARM
@@ -800,16 +840,34 @@ def _sys_status(mav, prearm_ok: bool, dropped: dict):
 
 
 def _base_mode(machine: px4.Px4Machine) -> int:
+    """HEARTBEAT.base_mode as PX4's get_mavlink_navigation_mode sets it."""
     mode = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if machine.armed:
         mode |= 128  # SAFETY_ARMED
     if machine.mode == px4.POSITION:
-        mode |= 64 | 16  # MANUAL_INPUT | STABILIZE
-    elif machine.mode == px4.OFFBOARD:
-        mode |= 8 | 16  # GUIDED | STABILIZE
-    else:
+        mode |= 64 | 16 | 8  # MANUAL_INPUT | STABILIZE | GUIDED
+    else:  # Offboard and the AUTO modes
         mode |= 4 | 8 | 16  # AUTO | GUIDED | STABILIZE
     return mode
+
+
+def _addressed_to_us(msg) -> bool:
+    """MAVLink routing for a message that is not a command: for every system (target 0) or
+    ours, and then every component (0) or ours; MANUAL_CONTROL names its system ``target``;
+    PX4's mission protocol also takes the mission planner's component."""
+    system = msg.target if msg.get_type() == "MANUAL_CONTROL" else getattr(msg, "target_system", 0)
+    if system == 0:
+        return True
+    components = (0, COMPONENT_ID, MAV_COMP_ID_MISSIONPLANNER) if msg.get_type().startswith("MISSION_") else (0, COMPONENT_ID)
+    return system == SYSTEM_ID and getattr(msg, "target_component", 0) in components
+
+
+def _command_for_us(command: int, msg) -> bool:
+    """PX4's evaluate_target_ok: this system and component 0 or ours; a few requests also
+    for system 0 and any component."""
+    if command in BROADCAST_COMMANDS:
+        return msg.target_system in (0, SYSTEM_ID)
+    return msg.target_system == SYSTEM_ID and msg.target_component in (0, COMPONENT_ID)
 
 
 def _px4_mode(custom: int) -> tuple[int, int]:
@@ -937,6 +995,7 @@ class MavlinkFrontEnd:
     def __init__(self, session, args=None, *, robot=None, urls: list[str] | None = None, key: bytes | None = None,
                  origin: GeodeticOrigin | None = None, params: dict | None = None):
         from ..robot import load
+        from .commands import JOINT_LIMIT_MARGIN
         _require_libraries()
         if args is not None:
             urls = args.mavlink
@@ -946,7 +1005,8 @@ class MavlinkFrontEnd:
         robot = robot if robot is not None else load(session.scenario.robot)
         ground_z = float(session.options.limits.geofence_min_W[2])
         self.link = SessionLink(session)
-        self.endpoint = MavlinkEndpoint(self.link, urls, robot.q_arm_lower, robot.q_arm_upper,
+        # actuator -1 / +1: the extremes the session commands, JOINT_LIMIT_MARGIN inside the limits
+        self.endpoint = MavlinkEndpoint(self.link, urls, robot.q_arm_lower + JOINT_LIMIT_MARGIN, robot.q_arm_upper - JOINT_LIMIT_MARGIN,
                                         origin=origin or GeodeticOrigin(), key=key, params=params, ground_z=ground_z)
 
     @property

@@ -51,6 +51,8 @@ MODE_NAMES = {POSITION: "POSITION", OFFBOARD: "OFFBOARD", TAKEOFF: "TAKEOFF", HO
 
 # COMMAND_ACK results (MAV_RESULT)
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
+UNSUPPORTED_MAV_FRAME = 9
+"""MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (common.xml, newer than pymavlink 2.4.50's dialect)."""
 
 # EXTENDED_SYS_STATE.landed_state (MAV_LANDED_STATE)
 ON_GROUND, IN_AIR, TAKING_OFF, LANDING = 1, 2, 3, 4
@@ -126,7 +128,8 @@ class VehicleView:
 
     t: session time, s.  p_W (3,) m, R_WB (3, 3), v_W (3,) m/s, w_B (3,) rad/s,
     q_arm (n_arm,) rad, F_hat_W (3,) m/s^2, T_hat_B (3,) rad/s^2 (the arm-reaction
-    estimates), mode: the session's reference mode ("flying" | "hold" | "failsafe").
+    estimates), mode: the session's reference mode ("flying" | "hold" | "failsafe"),
+    p_ref_W (3,) m: the session's position reference (None if not broadcast).
     """
 
     t: float
@@ -140,6 +143,7 @@ class VehicleView:
     mode: str = "flying"
     rotor_saturated: bool = False
     operator: str | None = None
+    p_ref_W: np.ndarray | None = None
 
     @classmethod
     def from_state(cls, state: dict) -> "VehicleView":
@@ -150,6 +154,7 @@ class VehicleView:
             F_hat_W=np.asarray(state.get("F_hat_W", np.zeros(3)), float), T_hat_B=np.asarray(state.get("T_hat_B", np.zeros(3)), float),
             mode=str(state.get("mode", "flying")), rotor_saturated=bool(state.get("rotor_saturated", False)),
             operator=state.get("operator"),
+            p_ref_W=None if state.get("p_ref_W") is None else np.asarray(state["p_ref_W"], float),
         )
 
     @property
@@ -310,7 +315,7 @@ class Px4Machine:
 
     def set_mode(self, now: float, mode: tuple[int, int]) -> int:
         """A mode change (an explicit command: an accepted one takes control)."""
-        if mode == self.mode and self.has_control():
+        if mode == self.mode and self.has_control() and not self._holding_for_another():
             return ACCEPTED
         if mode == OFFBOARD:
             if now - self._last_offboard > self.params["COM_OF_LOSS_T"]:
@@ -327,7 +332,10 @@ class Px4Machine:
             return ACCEPTED
         if mode == HOLD:
             self._take_control()
-            self._enter_hold(now, "set mode")
+            if self._holding_for_another():
+                self._hold_actively(now)  # a failsafe's or a takeover's hold: MAVLink's own again
+            else:
+                self._enter_hold(now, "set mode")
             return ACCEPTED
         if mode == TAKEOFF:
             return self.takeoff(now, math.nan)
@@ -338,7 +346,8 @@ class Px4Machine:
         return UNSUPPORTED
 
     def takeoff(self, now: float, altitude_above_home: float) -> int:
-        """Climb to ``altitude_above_home`` m (NaN: MIS_TAKEOFF_ALT), then Hold."""
+        """Climb to ``altitude_above_home`` m (NaN: MIS_TAKEOFF_ALT), then Hold.  In the air
+        and already higher, it stays at its altitude (PX4: "Already higher than takeoff altitude")."""
         if not self.armed or self.view is None:
             return DENIED
         if not math.isfinite(altitude_above_home):
@@ -349,7 +358,10 @@ class Px4Machine:
         home_z = self.home_W[2] if self.home_W is not None else self.ground_z
         p = self.view.p_W
         goal = np.array([p[0], p[1], home_z + altitude_above_home])
-        self._enter(now, TAKEOFF, "takeoff")
+        higher = not self.landed and p[2] > goal[2]
+        if higher:
+            goal[2] = p[2]
+        self._enter(now, TAKEOFF, "takeoff" + (": already higher than takeoff altitude" if higher else ""))
         self._hold_yaw = self.view.yaw
         self._ramps = [_Ramp(p.copy(), goal, self.params["MPC_TKO_SPEED"], now)]
         self.landed = False
@@ -391,14 +403,15 @@ class Px4Machine:
         self._fly_ramp(now)
         return ACCEPTED
 
-    def go_to(self, now: float, goal_W: np.ndarray) -> int:
-        """Fly to goal_W (3,) m and hold there (QGC's "go to location")."""
+    def go_to(self, now: float, goal_W: np.ndarray, yaw: float | None = None) -> int:
+        """Fly to goal_W (3,) m and hold there, turned to ``yaw`` (ENU, rad; None: as it
+        is) (QGC's "go to location", MAVSDK's goto_location)."""
         if not self.armed or self.landed or self.view is None:
             return DENIED
         self._take_control()
         self._enter(now, HOLD, "go to")
         self._hold_W = np.array([goal_W[0], goal_W[1], max(goal_W[2], self.ground_z + LAND_DETECT_HEIGHT)])
-        self._hold_yaw = self.view.yaw
+        self._hold_yaw = self.view.yaw if yaw is None else float(yaw)
         self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
         return ACCEPTED
 
@@ -419,7 +432,10 @@ class Px4Machine:
                 target[i] = self.q_arm_lower[i] + 0.5 * (a + 1.0) * (self.q_arm_upper[i] - self.q_arm_lower[i])
         self._arm_target = target
         self._take_control()
-        self.outbox.append(("setpoint", {"arm_target": target.copy(), "timeout": AUTO_TIMEOUT}))
+        if self._holding_for_another():
+            self._hold_actively(now)  # nothing would re-send the target: hold, and re-send both
+        else:
+            self.outbox.append(("setpoint", {"arm_target": target.copy(), "timeout": AUTO_TIMEOUT}))
         return ACCEPTED
 
     @property
@@ -500,6 +516,22 @@ class Px4Machine:
                 self._hold_W[2] = self.ground_z
             self._hold_yaw = self.view.yaw
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+
+    def _holding_for_another(self) -> bool:
+        """In Hold with no target of its own: the session's failsafe hold, or another
+        operator's; the machine re-sends nothing."""
+        return self.mode == HOLD and self._hold_W is None
+
+    def _hold_actively(self, now: float) -> None:
+        """From :meth:`_holding_for_another`: hold where the session holds, and re-send that
+        (with the arm's target) from now on."""
+        if self.view is None:
+            return
+        self._hold_W = (self.view.p_W if self.view.p_ref_W is None else self.view.p_ref_W).copy()
+        if self.landed:
+            self._hold_W[2] = self.ground_z
+        self._hold_yaw = self.view.yaw
+        self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
 
     def _failsafe(self, now: float, reason: str) -> None:
         """Operator lost: the session's hold (position and arm frozen), reported as Hold."""
