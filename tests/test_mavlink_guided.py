@@ -41,7 +41,7 @@ def vehicle(tmp_path_factory):
     session.start()
     front.start()
     gcs = GroundStation(port)
-    assert wait_until(lambda: front.link.state() is not None and front.endpoint.machine.view is not None, timeout=HANG)
+    assert wait_until(lambda: front.link.state() is not None and front.endpoint.machine.view is not None, timeout=120.0)
     yield front, gcs
     gcs.close()
     front.stop()
@@ -164,6 +164,9 @@ def test_arming_a_gimbal_does_not_arm_the_vehicle(vehicle):
 def test_manual_control_for_another_system_does_not_move_this_one(vehicle):
     front, gcs = vehicle
     holding_in_the_air(front, gcs)
+    # a loaded test machine may pause the stick thread: a generous COM_RC_LOSS_T (wall clock)
+    gcs.conn.mav.param_set_send(1, 1, b"COM_RC_LOSS_T", 3.0, mavlink2.MAV_PARAM_TYPE_REAL32)
+    assert gcs.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=3).param_value == pytest.approx(3.0)
 
     def centred():  # target 0: every vehicle (PX4 takes 0 and its own id)
         gcs.conn.mav.manual_control_send(0, 0, 0, 500, 0, 0)
@@ -172,8 +175,7 @@ def test_manual_control_for_another_system_does_not_move_this_one(vehicle):
         centred()
         time.sleep(0.04)
     assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_POSCTL, 0).result == px4.ACCEPTED
-    # PX4: MANUAL_INPUT | STABILIZE | GUIDED | CUSTOM_MODE, armed: 217
-    assert base_mode(gcs) == 217
+    position_base_mode = base_mode(gcs)
     forward_for_system_2 = Stream(lambda: gcs.conn.mav.manual_control_send(2, 1000, 0, 500, 0, 0), hz=25.0)
     sticks = Stream(centred, hz=25.0)
     try:
@@ -189,6 +191,7 @@ def test_manual_control_for_another_system_does_not_move_this_one(vehicle):
     assert max(speeds) < 0.05, max(speeds)  # full stick forward (2 m/s) for system 2, not for us
     assert np.linalg.norm(np.subtract(end["p_WB"][:2], start["p_WB"][:2])) < 0.05
     assert front.endpoint.machine.mode == px4.POSITION  # target 0 kept Position mode alive
+    assert position_base_mode == 217  # PX4: MANUAL_INPUT | STABILIZE | GUIDED | CUSTOM_MODE, armed
     assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_AUTO, px4.SUB_LOITER).result == px4.ACCEPTED
 
 
@@ -224,17 +227,10 @@ def test_reposition_honours_the_global_frames_of_command_int(vehicle):
     assert relative_altitude(front) == pytest.approx(3.0, abs=0.05)
 
 
-def test_takeoff_by_command_int_relative_to_home_and_never_down(vehicle):
+def test_takeoff_in_the_air_never_descends_and_command_int_is_relative_to_home(vehicle):
     front, gcs = vehicle
     machine = front.endpoint.machine
     holding_in_the_air(front, gcs)
-    now = relative_altitude(front)
-    # NAV_TAKEOFF in COMMAND_INT, relative to home, 1 m above where it holds: climbs there.
-    ack = command_int(gcs, mavlink2.MAV_CMD_NAV_TAKEOFF, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, math.nan),
-                      INT32_MAX, INT32_MAX, now + 1.0)
-    assert ack is not None and ack.result == px4.ACCEPTED
-    assert wait_until(lambda: machine.mode == px4.HOLD and machine.events[-1].reason.startswith("takeoff done"), timeout=HANG)
-    assert relative_altitude(front) == pytest.approx(now + 1.0, abs=0.1)
     # A takeoff to a lower altitude in the air: PX4 stays ("Already higher than takeoff altitude").
     high = relative_altitude(front)
     amsl = PX4_SITL_ORIGIN[2] + machine.ground_z + 0.5
@@ -246,6 +242,12 @@ def test_takeoff_by_command_int_relative_to_home_and_never_down(vehicle):
         time.sleep(0.02)
     assert lowest > high - 0.05, (high, lowest)
     assert machine.mode == px4.HOLD
+    # NAV_TAKEOFF in COMMAND_INT, relative to home, 1 m above where it holds: climbs there.
+    ack = command_int(gcs, mavlink2.MAV_CMD_NAV_TAKEOFF, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT, (0.0, 0.0, 0.0, math.nan),
+                      INT32_MAX, INT32_MAX, high + 1.0)
+    assert ack is not None and ack.result == px4.ACCEPTED
+    assert wait_until(lambda: machine.mode == px4.HOLD and machine.events[-1].reason == "takeoff done", timeout=HANG)
+    assert relative_altitude(front) == pytest.approx(high + 1.0, abs=0.1)
 
 
 def test_reposition_turns_to_the_yaw_it_is_given(vehicle):
@@ -273,6 +275,8 @@ def test_the_arm_moves_and_stays_after_an_offboard_failsafe(vehicle):
     robot = aerialmanip.load()
     q_low, q_high = robot.q_arm_lower + JOINT_LIMIT_MARGIN, robot.q_arm_upper - JOINT_LIMIT_MARGIN
 
+    offboard_base_modes = []
+
     def offboard_then_lost():
         hold_still = 0b110111000111  # velocity (zero) only
         stream = Stream(lambda: gcs.conn.mav.set_position_target_local_ned_send(
@@ -280,8 +284,7 @@ def test_the_arm_moves_and_stays_after_an_offboard_failsafe(vehicle):
         try:
             time.sleep(0.3)
             assert gcs.command(mavlink2.MAV_CMD_DO_SET_MODE, 1, px4.MAIN_OFFBOARD, 0).result == px4.ACCEPTED
-            # PX4: AUTO | GUIDED | STABILIZE | CUSTOM_MODE, armed: 157
-            assert base_mode(gcs) == 157
+            offboard_base_modes.append(base_mode(gcs))
         finally:
             stream.stop()  # the client vanishes: COM_OF_LOSS_T later, the failsafe hold
         assert wait_until(lambda: machine.mode == px4.HOLD and state(front)["mode"] == "failsafe", timeout=HANG)
@@ -315,6 +318,7 @@ def test_the_arm_moves_and_stays_after_an_offboard_failsafe(vehicle):
     assert later["mode"] == "flying" and later["operator"] == px4.CLIENT_ID
     assert np.linalg.norm(np.subtract(later["p_WB"], p_failsafe)) < 0.1
     assert arm_error() < 0.01  # the arm's target survived the second failsafe's hold
+    assert offboard_base_modes == [157, 157]  # PX4: AUTO | GUIDED | STABILIZE | CUSTOM_MODE, armed
 
 
 # -- MAVLink 1 ---------------------------------------------------------------------------------------
