@@ -89,3 +89,33 @@ def closed_stdout() -> None:
     with contextlib.suppress(OSError, ValueError):
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, sys.stdout.fileno())
+
+
+def add_mavlink_arguments(parser) -> None:
+    """``--mavlink URL`` (repeatable), ``--mavlink-key FILE``, ``--mavlink-origin LAT,LON,ALT``
+    on the ``teleop`` parser (docs/mavlink.md)."""
+    group = parser.add_argument_group("MAVLink (docs/mavlink.md)")
+    group.add_argument("--mavlink", action="append", default=[], metavar="URL",
+                       help="a MAVLink link, pymavlink connection string (udpout:127.0.0.1:14550, udpin:127.0.0.1:14540, "
+                            "tcpin:127.0.0.1:5760); 'px4' = udpout 14540 + 14550 like PX4 SITL; repeatable")
+    group.add_argument("--mavlink-key", metavar="FILE", default=None,
+                       help="MAVLink 2 signing key (64 hex digits, or a passphrase): unsigned or wrongly signed input is dropped")
+    group.add_argument("--mavlink-origin", metavar="LAT,LON,ALT", default=None,
+                       help="geodetic origin of the world frame (default PX4 SITL's: 47.397742,8.545594,488)")
+
+
+def mavlink_options(args) -> dict:
+    """The MAVLink front end's ``urls``, ``key`` and ``origin`` from the parsed ``teleop``
+    arguments; a bad one is a ConfigError of one line naming the option."""
+    from .errors import ConfigError
+    from .live.mavlink_link import GeodeticOrigin, expand_urls, load_signing_key
+
+    origin = GeodeticOrigin()
+    if args.mavlink_origin is not None:
+        try:
+            lat, lon, alt = (float(x) for x in args.mavlink_origin.split(","))
+        except ValueError:
+            raise ConfigError(f"--mavlink-origin {args.mavlink_origin!r}: expected LAT,LON,ALT (degrees, degrees, metres)") from None
+        origin = GeodeticOrigin(lat, lon, alt)
+    return {"urls": expand_urls(args.mavlink), "key": load_signing_key(args.mavlink_key) if args.mavlink_key else None,
+            "origin": origin}

@@ -147,13 +147,13 @@ def test_position_targets_in_each_mavlink_frame():
     """SET_POSITION_TARGET_LOCAL_NED's frames, converted to ENU setpoint fields."""
     from pymavlink.dialects.v20 import common as mavlink2
 
-    from aerialmanip.live import mavlink as endpoint
+    from aerialmanip.live import mavlink_receiver as receiver
 
     facing_north = view(p_W=(1.0, 2.0, 3.0), yaw=math.pi / 2)  # body x = north, body y (right) = east
 
     def target(frame, mask, x=0.0, y=0.0, z=0.0, vx=0.0, vy=0.0, vz=0.0, yaw=0.0, yaw_rate=0.0):
         msg = mavlink2.MAVLink_set_position_target_local_ned_message(0, 1, 1, frame, mask, x, y, z, vx, vy, vz, 0, 0, 0, yaw, yaw_rate)
-        return endpoint._target_fields(msg, facing_north, not mask & 7, not mask & 56)
+        return receiver.target_fields(msg, facing_north, not mask & 7, not mask & 56)
 
     position_only = 8 | 16 | 32 | 448 | 2048  # ignore velocity, acceleration, yaw rate
     velocity_only = 7 | 448 | 2048

@@ -43,7 +43,7 @@ def add_teleop_parser(commands) -> argparse.ArgumentParser:
     teleop.add_argument("--plots", action="store_true", help="also write the figures of 'simulate' (fig_*.png) when the session ends")
     teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
     teleop.add_argument("--headless", action="store_true", help="no console server (fly through --mavlink)")
-    from ..live.mavlink import add_mavlink_arguments
+    from ..cli_input import add_mavlink_arguments
     add_mavlink_arguments(teleop)
     teleop.set_defaults(run=run_teleop)
     return teleop
@@ -69,8 +69,9 @@ def _front_ends(args, session, robot) -> list:
         raise ConfigError("--headless needs a way in: add --mavlink URL (or --mavlink px4)")
     front_ends = [] if args.headless else [ConsoleServer(session, robot, host=args.host, port=args.port)]
     if args.mavlink:
+        from ..cli_input import mavlink_options
         from ..live.mavlink import MavlinkFrontEnd
-        front_ends.append(MavlinkFrontEnd(session, args, robot=robot))
+        front_ends.append(MavlinkFrontEnd(session, robot=robot, **mavlink_options(args)))
     return front_ends
 
 

@@ -1,0 +1,432 @@
+"""MAVLink's receiver for the live vehicle: one handler per message, one per command.
+
+Every message goes through :meth:`Receiver.handle`: garbage and bad signatures are
+counted (``BAD_DATA``), then the message is checked for its addressee (MAVLink's routing
+rule, PX4's for commands) and for absurd fields, and handed to the flight-mode machine
+(:mod:`aerialmanip.live.px4`) in its own terms (ENU, SI).  Every command gets its
+COMMAND_ACK, and what it asked for follows the ACK.  The receiver holds no state of its
+own: it reads and writes the endpoint's (machine, counters, stream periods).
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+import time
+
+import numpy as np
+import pinocchio as pin
+
+from .. import frames
+from . import px4
+from .mavlink_link import COMPONENT_ID, SYSTEM_ID, Link
+from .mavlink_streams import INT16_MAX, STREAMS, TICK_HZ, autopilot_version
+
+LIMIT_POSITION_M = 1e4
+LIMIT_SPEED_M_S = 100.0
+LIMIT_ANGLE_RAD = 4.0 * math.pi
+LIMIT_RATE_RAD_S = 100.0
+
+MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED = 1, 7, 8, 9
+# SET_POSITION_TARGET_LOCAL_NED type_mask bits: a set bit means "ignore this field"
+IGNORE_X, IGNORE_Y, IGNORE_Z, IGNORE_VX, IGNORE_VY, IGNORE_VZ = 1, 2, 4, 8, 16, 32
+IGNORE_AX, IGNORE_AY, IGNORE_AZ, FORCE_SET, IGNORE_YAW, IGNORE_YAW_RATE = 64, 128, 256, 512, 1024, 2048
+IGNORE_POSITION = IGNORE_X | IGNORE_Y | IGNORE_Z
+IGNORE_VELOCITY = IGNORE_VX | IGNORE_VY | IGNORE_VZ
+IGNORE_ACCELERATION = IGNORE_AX | IGNORE_AY | IGNORE_AZ
+
+INT32_MAX = 2**31 - 1
+"""COMMAND_INT x and y both INT32_MAX: latitude and longitude unset (keep the current)."""
+
+MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_INT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT = 0, 3, 5, 6
+MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT = 10, 11
+ALTITUDE_AMSL_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT)
+ALTITUDE_ABOVE_HOME_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
+                              MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
+"""The terrain frames are "above the ground": the ground is flat at home's height here."""
+POSITIONAL_COMMANDS = (22, 192)
+"""MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_REPOSITION: their x, y, z are a place, read in the COMMAND_INT's frame."""
+BROADCAST_COMMANDS = (519, 520)
+"""REQUEST_PROTOCOL_VERSION, REQUEST_AUTOPILOT_CAPABILITIES: PX4 takes them for system 0 too, any component."""
+MAV_COMP_ID_MISSIONPLANNER = 190
+"""PX4's mission protocol also answers messages for this component."""
+
+class Receiver:
+    """The handlers of the endpoint ``endpoint`` (a :class:`~aerialmanip.live.mavlink.MavlinkEndpoint`):
+    it uses its ``machine``, ``origin``, ``links``, ``view``, ``dropped`` and ``received``,
+    ``telemetry(name, now)`` and ``set_period(name, s)``."""
+
+    def __init__(self, endpoint):
+        self.endpoint = endpoint
+        self._mav = endpoint.links[0].conn.mav  # an encoder (any link's: encoding does not depend on it)
+        self._replies: list = []
+
+    def handle(self, link: Link, msg) -> None:
+        """One message from ``link``: counted, checked, handled (or dropped and counted)."""
+        kind = msg.get_type()
+        if kind == "BAD_DATA":
+            reason = str(getattr(msg, "reason", ""))
+            self.endpoint.dropped["bad_signature" if "signature" in reason.lower() else "bad_data"] += 1
+            return
+        self.endpoint.received[kind] += 1
+        if msg.get_srcSystem() == SYSTEM_ID and msg.get_srcComponent() == COMPONENT_ID:
+            return  # our own echo (a loopback udp link)
+        handler = self._HANDLERS.get(kind)
+        if handler is not None and (kind in ("COMMAND_LONG", "COMMAND_INT") or addressed_to_us(msg)):
+            handler(self, link, msg)  # (commands: PX4's own rule, in _command)
+
+    def _absurd(self, what: str) -> None:
+        self.endpoint.dropped["absurd_" + what] += 1
+
+    def _on_command_long(self, link: Link, msg) -> None:
+        params = [msg.param1, msg.param2, msg.param3, msg.param4, msg.param5, msg.param6, msg.param7]
+        self._command(link, msg, msg.command, params)
+
+    def _on_command_int(self, link: Link, msg) -> None:
+        """COMMAND_INT: x, y in 1e-7 deg (both INT32_MAX: unset, NaN); for a command whose
+        x, y, z are a place, z is turned into AMSL from the message's frame (COMMAND_LONG's)."""
+        unset = msg.x == INT32_MAX and msg.y == INT32_MAX
+        params = [msg.param1, msg.param2, msg.param3, msg.param4, math.nan if unset else msg.x * 1e-7,
+                  math.nan if unset else msg.y * 1e-7, msg.z]
+        result = None
+        if msg.command in POSITIONAL_COMMANDS:
+            home_amsl = self._home_amsl()
+            if msg.frame not in ALTITUDE_AMSL_FRAMES + ALTITUDE_ABOVE_HOME_FRAMES:
+                result = px4.UNSUPPORTED_MAV_FRAME
+            elif msg.frame in ALTITUDE_ABOVE_HOME_FRAMES and math.isfinite(msg.z):
+                if home_amsl is None:
+                    result = px4.TEMPORARILY_REJECTED  # no state yet: no home
+                else:
+                    params[6] = msg.z + home_amsl
+        self._command(link, msg, msg.command, params, result)
+
+    def _home_amsl(self) -> float | None:
+        home_W = self.endpoint.machine.home_W
+        return None if home_W is None else self.endpoint.origin.geodetic(home_W)[2]
+
+    def _command(self, link: Link, msg, command: int, params: list[float], result: int | None = None) -> None:
+        """Run a command (or answer ``result`` without running it) and send its COMMAND_ACK."""
+        now = time.monotonic()
+        self._replies = []
+        if not command_for_us(command, msg):
+            result = px4.FAILED  # PX4: a command for another system or component is answered, not run
+        elif result is not None:
+            pass
+        elif any(math.isinf(p) for p in params):
+            self._absurd("command")
+            result = px4.DENIED
+        else:
+            handler = self._COMMANDS.get(command)
+            result = px4.UNSUPPORTED if handler is None else handler(self, link, now, params)
+        link.send(link.conn.mav.command_ack_encode(command, result, 0, 0, msg.get_srcSystem(), msg.get_srcComponent()))
+        for reply in self._replies:  # what a command asked for follows its ACK
+            link.send(reply)
+        self._replies = []
+
+    def _on_set_mode(self, link: Link, msg) -> None:
+        self.endpoint.machine.set_mode(time.monotonic(), _px4_mode(msg.custom_mode))
+
+    def _on_position_target(self, link: Link, msg) -> None:
+        fields = self._setpoint_fields(msg)
+        if fields is None:
+            return
+        self.endpoint.machine.offboard_setpoint(time.monotonic(), fields)
+
+    def _setpoint_fields(self, msg) -> dict | None:
+        """SET_POSITION_TARGET_LOCAL_NED -> setpoint fields (ENU); None (counted) if unusable."""
+        usable = self._usable_target(msg)
+        if usable is None or self.endpoint.view is None:
+            return None
+        use_position, use_velocity = usable
+        return target_fields(msg, self.endpoint.view, use_position, use_velocity)
+
+    def _usable_target(self, msg) -> tuple[bool, bool] | None:
+        """(position used, velocity used) of a target whose mask, frame and values make sense."""
+        mask = msg.type_mask
+        use_position, use_velocity = not mask & IGNORE_POSITION, not mask & IGNORE_VELOCITY
+        partial = (mask & IGNORE_POSITION) not in (0, IGNORE_POSITION) or (mask & IGNORE_VELOCITY) not in (0, IGNORE_VELOCITY)
+        if partial or mask & FORCE_SET or not (use_position or use_velocity or not mask & IGNORE_YAW_RATE):
+            self._absurd("type_mask")  # PX4 also rejects per-axis mixes it cannot fly
+            return None
+        if msg.coordinate_frame not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+            self._absurd("frame")
+            return None
+        if (use_position and not _bounded([msg.x, msg.y, msg.z], LIMIT_POSITION_M)) or (
+                use_velocity and not _bounded([msg.vx, msg.vy, msg.vz], LIMIT_SPEED_M_S)):
+            self._absurd("setpoint")
+            return None
+        if (not mask & IGNORE_YAW and not _bounded([msg.yaw], LIMIT_ANGLE_RAD)) or (
+                not mask & IGNORE_YAW_RATE and not _bounded([msg.yaw_rate], LIMIT_RATE_RAD_S)):
+            self._absurd("yaw")
+            return None
+        return use_position, use_velocity
+
+    def _on_manual_control(self, link: Link, msg) -> None:
+        axes = []
+        for value in (msg.x, msg.y, msg.z, msg.r):
+            if value == INT16_MAX:
+                value = 0 if len(axes) != 2 else 500  # axis absent (MAVLink): centred
+            if not -1000 <= value <= 1000:
+                self._absurd("manual_control")
+                return
+            axes.append(value / 1000.0)
+        forward, right, throttle, yaw_right = axes
+        # PX4 maps z 0..1000 to throttle -1..1, centre 500: the climb-rate stick of Position mode
+        up = 2.0 * throttle - 1.0
+        dead = 0.05
+        sticks = [0.0 if abs(a) < dead else a for a in (forward, right, up, yaw_right)]
+        self.endpoint.machine.manual_control(time.monotonic(), *sticks)
+
+    def _on_param_request_list(self, link: Link, msg) -> None:
+        names = self.endpoint.machine.params.names()
+        for index, name in enumerate(names):
+            link.send(self._param_value(name, index))
+
+    def _on_param_request_read(self, link: Link, msg) -> None:
+        names = self.endpoint.machine.params.names()
+        name = _param_name(msg.param_id) if msg.param_index < 0 else (names[msg.param_index] if msg.param_index < len(names) else None)
+        if name in names:
+            link.send(self._param_value(name, names.index(name)))
+
+    def _on_param_set(self, link: Link, msg) -> None:
+        name = _param_name(msg.param_id)
+        params = self.endpoint.machine.params
+        if name not in params.specs:
+            self._absurd("param")
+            return
+        value = _decode_param(msg.param_value, params.specs[name].is_int)
+        if not params.set(name, value):
+            self._absurd("param")  # the echo carries the unchanged value: the protocol's refusal
+        names = params.names()
+        for each in self.endpoint.links:
+            each.send(self._param_value(name, names.index(name)))
+
+    def _param_value(self, name: str, index: int):
+        params = self.endpoint.machine.params
+        spec = params.specs[name]
+        kind = 6 if spec.is_int else 9  # MAV_PARAM_TYPE_INT32 / REAL32
+        return self._mav.param_value_encode(name.encode(), _encode_param(params[name], spec.is_int), kind, len(params.names()), index)
+
+    def _on_mission_request_list(self, link: Link, msg) -> None:
+        mission_type = getattr(msg, "mission_type", 0)
+        link.send(link.conn.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, mission_type))
+
+    def _on_mission_count(self, link: Link, msg) -> None:
+        # No missions here: an empty upload is fine, anything else is refused.
+        result = 0 if msg.count == 0 else 3  # MAV_MISSION_ACCEPTED / MAV_MISSION_UNSUPPORTED
+        self._mission_ack(link, msg, result)
+
+    def _on_mission_clear_all(self, link: Link, msg) -> None:
+        self._mission_ack(link, msg, 0)
+
+    def _on_mission_request_item(self, link: Link, msg) -> None:
+        self._mission_ack(link, msg, 13)  # MAV_MISSION_INVALID_SEQUENCE: the mission is empty
+
+    def _mission_ack(self, link: Link, msg, result: int) -> None:
+        mission_type = getattr(msg, "mission_type", 0)
+        link.send(link.conn.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result, mission_type))
+
+    def _on_timesync(self, link: Link, msg) -> None:
+        if msg.tc1 == 0:
+            link.send(link.conn.mav.timesync_encode(time.monotonic_ns(), msg.ts1))
+
+    _HANDLERS = {
+        "COMMAND_LONG": _on_command_long,
+        "COMMAND_INT": _on_command_int,
+        "SET_MODE": _on_set_mode,
+        "SET_POSITION_TARGET_LOCAL_NED": _on_position_target,
+        "MANUAL_CONTROL": _on_manual_control,
+        "PARAM_REQUEST_LIST": _on_param_request_list,
+        "PARAM_REQUEST_READ": _on_param_request_read,
+        "PARAM_SET": _on_param_set,
+        "MISSION_REQUEST_LIST": _on_mission_request_list,
+        "MISSION_COUNT": _on_mission_count,
+        "MISSION_CLEAR_ALL": _on_mission_clear_all,
+        "MISSION_REQUEST_INT": _on_mission_request_item,
+        "MISSION_REQUEST": _on_mission_request_item,
+        "TIMESYNC": _on_timesync,
+    }
+
+    # -- commands (MAV_CMD_*): each returns a MAV_RESULT --------------------------------------------
+    def _cmd_arm(self, link, now, p) -> int:
+        if math.isnan(p[0]) or p[0] not in (0.0, 1.0):
+            return px4.DENIED
+        return self.endpoint.machine.arm(now, p[0] == 1.0)
+
+    def _cmd_takeoff(self, link, now, p) -> int:
+        # param7: altitude AMSL (NaN: MIS_TAKEOFF_ALT above home)
+        home_amsl = self._home_amsl()
+        if home_amsl is None:
+            return px4.TEMPORARILY_REJECTED
+        return self.endpoint.machine.takeoff(now, p[6] - home_amsl if math.isfinite(p[6]) else math.nan)
+
+    def _cmd_land(self, link, now, p) -> int:
+        return self.endpoint.machine.land(now)
+
+    def _cmd_rtl(self, link, now, p) -> int:
+        return self.endpoint.machine.rtl(now)
+
+    def _cmd_set_mode(self, link, now, p) -> int:
+        if math.isnan(p[1]):
+            return px4.DENIED
+        sub = 0 if math.isnan(p[2]) else int(p[2])
+        return self.endpoint.machine.set_mode(now, (int(p[1]), sub))
+
+    def _cmd_set_actuator(self, link, now, p) -> int:
+        if math.isfinite(p[6]) and p[6] != 0.0:
+            return px4.UNSUPPORTED  # only actuator set 0 (actuators 1..6) exists
+        return self.endpoint.machine.set_arm_target(now, p[:6])
+
+    def _cmd_message_interval(self, link, now, p) -> int:
+        name = _message_name(p[0])
+        if name not in STREAMS or math.isnan(p[1]):
+            return px4.UNSUPPORTED if name not in STREAMS else px4.DENIED
+        interval_us = p[1]
+        if interval_us == 0:
+            period = 1.0 / STREAMS[name].default_hz
+        elif interval_us < 0:
+            period = math.inf
+        else:
+            period = max(interval_us * 1e-6, 1.0 / TICK_HZ)
+        self.endpoint.set_period(name, period)
+        return px4.ACCEPTED
+
+    def _cmd_request_message(self, link, now, p) -> int:
+        name = _message_name(p[0])
+        if name == "AUTOPILOT_VERSION":
+            self._replies.append(autopilot_version(link.conn.mav))
+            return px4.ACCEPTED
+        if name in STREAMS:
+            message = self.endpoint.telemetry(name, now)
+            for each in message if isinstance(message, list) else [message]:
+                if each is not None:
+                    self._replies.append(each)
+            return px4.ACCEPTED
+        return px4.UNSUPPORTED  # PROTOCOL_VERSION, COMPONENT_INFORMATION, AVAILABLE_MODES, ...
+
+    def _cmd_autopilot_capabilities(self, link, now, p) -> int:
+        self._replies.append(autopilot_version(link.conn.mav))
+        return px4.ACCEPTED
+
+    def _cmd_get_home(self, link, now, p) -> int:
+        message = self.endpoint.telemetry("HOME_POSITION", now)
+        if message is None:
+            return px4.TEMPORARILY_REJECTED
+        self._replies.append(message)
+        return px4.ACCEPTED
+
+    def _cmd_reposition(self, link, now, p) -> int:
+        """MAV_CMD_DO_REPOSITION (QGC's "go to"): lat, lon (deg), alt AMSL; NaN keeps the current.
+        param4: the heading, NED yaw in rad as PX4 reads it (and MAVSDK sends it); NaN keeps it."""
+        view = self.endpoint.machine.view
+        if view is None or not self.endpoint.machine.armed or self.endpoint.machine.landed:
+            return px4.DENIED
+        lat, lon, alt = self.endpoint.origin.geodetic(view.p_W)
+        goal = self.endpoint.origin.enu(p[4] if math.isfinite(p[4]) else lat, p[5] if math.isfinite(p[5]) else lon,
+                               p[6] if math.isfinite(p[6]) else alt)
+        if not _bounded(goal, LIMIT_POSITION_M) or (math.isfinite(p[3]) and not _bounded([p[3]], LIMIT_ANGLE_RAD)):
+            return px4.DENIED
+        yaw = frames.yaw_enu_from_ned(p[3]) if math.isfinite(p[3]) else None
+        return self.endpoint.machine.go_to(now, goal, yaw)
+
+    _COMMANDS = {
+        400: _cmd_arm,  # MAV_CMD_COMPONENT_ARM_DISARM
+        22: _cmd_takeoff,  # MAV_CMD_NAV_TAKEOFF
+        21: _cmd_land,  # MAV_CMD_NAV_LAND
+        20: _cmd_rtl,  # MAV_CMD_NAV_RETURN_TO_LAUNCH
+        176: _cmd_set_mode,  # MAV_CMD_DO_SET_MODE
+        187: _cmd_set_actuator,  # MAV_CMD_DO_SET_ACTUATOR
+        192: _cmd_reposition,  # MAV_CMD_DO_REPOSITION
+        410: _cmd_get_home,  # MAV_CMD_GET_HOME_POSITION
+        511: _cmd_message_interval,  # MAV_CMD_SET_MESSAGE_INTERVAL
+        512: _cmd_request_message,  # MAV_CMD_REQUEST_MESSAGE
+        520: _cmd_autopilot_capabilities,  # MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
+    }
+
+
+
+def target_fields(msg, view: px4.VehicleView, use_position: bool, use_velocity: bool) -> dict:
+    """A checked SET_POSITION_TARGET_LOCAL_NED as setpoint fields (ENU, SI).
+
+    MAVLink's frames: LOCAL_NED absolute; LOCAL_OFFSET_NED positions relative to the
+    vehicle; BODY_NED positions as LOCAL_NED, velocities along the heading (x forward,
+    y right); BODY_OFFSET_NED both along the heading, positions relative to the vehicle.
+    """
+    frame = msg.coordinate_frame
+    R_heading = pin.rpy.rpyToMatrix(0.0, 0.0, frames.yaw_ned_from_enu(view.yaw))
+    fields: dict = {}
+    if use_position:
+        p_NED = np.array([msg.x, msg.y, msg.z], float)
+        if frame == MAV_FRAME_BODY_OFFSET_NED:
+            p_NED = R_heading @ p_NED
+        if frame in (MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_OFFSET_NED):
+            p_NED = p_NED + frames.ned_from_enu(view.p_W)
+        fields["position_W"] = frames.enu_from_ned(p_NED)
+    elif use_velocity:  # (with a position, PX4's velocity is a feed-forward: the target rules)
+        v_NED = np.array([msg.vx, msg.vy, msg.vz], float)
+        if frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+            v_NED = R_heading @ v_NED
+        fields["velocity_W"] = frames.enu_from_ned(v_NED)
+    else:
+        fields["velocity_W"] = np.zeros(3)  # yaw rate only: turn on the spot
+    if not msg.type_mask & IGNORE_YAW:
+        fields["yaw"] = frames.yaw_enu_from_ned(msg.yaw)
+    elif not msg.type_mask & IGNORE_YAW_RATE:
+        fields["yaw_rate"] = -float(msg.yaw_rate)  # NED yaw rate is about down
+    return fields
+
+
+
+def addressed_to_us(msg) -> bool:
+    """MAVLink routing for a message that is not a command: for every system (target 0) or
+    ours, and then every component (0) or ours; MANUAL_CONTROL names its system ``target``;
+    PX4's mission protocol also takes the mission planner's component."""
+    system = msg.target if msg.get_type() == "MANUAL_CONTROL" else getattr(msg, "target_system", 0)
+    if system == 0:
+        return True
+    components = (0, COMPONENT_ID, MAV_COMP_ID_MISSIONPLANNER) if msg.get_type().startswith("MISSION_") else (0, COMPONENT_ID)
+    return system == SYSTEM_ID and getattr(msg, "target_component", 0) in components
+
+
+def command_for_us(command: int, msg) -> bool:
+    """PX4's evaluate_target_ok: this system and component 0 or ours; a few requests also
+    for system 0 and any component."""
+    if command in BROADCAST_COMMANDS:
+        return msg.target_system in (0, SYSTEM_ID)
+    return msg.target_system == SYSTEM_ID and msg.target_component in (0, COMPONENT_ID)
+
+
+def _px4_mode(custom: int) -> tuple[int, int]:
+    return ((custom >> 16) & 0xFF, (custom >> 24) & 0xFF)
+
+
+def _message_name(message_id: float) -> str | None:
+    if not math.isfinite(message_id):
+        return None
+    from pymavlink.dialects.v20 import common
+    cls = common.mavlink_map.get(int(message_id))
+    return None if cls is None else cls.msgname
+
+
+def _param_name(param_id) -> str:
+    if isinstance(param_id, bytes):
+        param_id = param_id.decode("ascii", "replace")
+    return param_id.split("\x00", 1)[0]
+
+
+def _encode_param(value: float, is_int: bool) -> float:
+    """PX4's byte-wise encoding: an INT32 travels as the float with the same four bytes."""
+    return struct.unpack("<f", struct.pack("<i", int(value)))[0] if is_int else float(value)
+
+
+def _decode_param(value: float, is_int: bool) -> float:
+    if not is_int:
+        return float(value)
+    return float(struct.unpack("<i", struct.pack("<f", value))[0])
+
+
+def _bounded(values, limit: float) -> bool:
+    array = np.asarray(values, float)
+    return bool(np.all(np.isfinite(array)) and np.all(np.abs(array) <= limit))
+
+

@@ -1,0 +1,243 @@
+"""MAVLink's telemetry streams of the live vehicle: one encoder per message, its default rate beside it.
+
+An encoder takes pymavlink's ``mav`` (the encoder of a link) and a :class:`Sample` (the
+flight-mode machine and, when fresh, the vehicle's state in the wire's frames and units:
+NED world, FRD body, :mod:`aerialmanip.frames`) and returns a message, a list of messages
+or None (nothing to say yet).  The endpoint sends each stream at its rate
+(SET_MESSAGE_INTERVAL changes it) and on REQUEST_MESSAGE.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Callable
+
+import numpy as np
+import pinocchio as pin
+
+from .. import frames
+from . import px4
+from .mavlink_link import SYSTEM_ID
+
+TICK_HZ = 50.0
+"""The endpoint's telemetry/state-machine tick; no stream goes faster."""
+
+INT16_MAX = 32767
+
+SENSORS = (1 | 2 | 4 | 8 | 32 | 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x8000 | 0x200000)
+"""SYS_STATUS sensor bits: gyro, accel, mag, baro, GPS, rate/attitude/yaw/z/xy control,
+motor outputs, AHRS (the simulation's truth stands in for all of them)."""
+PREARM_CHECK = 0x10000000
+
+
+class GeodeticCache:
+    """The vehicle's (lat, lon, alt) from an origin, computed once per state (pymap3d costs ~0.1 ms)."""
+
+    def __init__(self, origin):
+        self.origin = origin
+        self._t, self._geo = None, (0.0, 0.0, 0.0)
+
+    def __call__(self, view: px4.VehicleView) -> tuple[float, float, float]:
+        if self._t != view.t:
+            self._t, self._geo = view.t, self.origin.geodetic(view.p_W)
+        return self._geo
+
+
+class Sample:
+    """What the encoders read: the machine, the link's health (``dropped``: counts of
+    dropped input), and ``view``, the vehicle's state when fresh (else None), with its
+    wire-frame quantities computed on first use."""
+
+    def __init__(self, machine: px4.Px4Machine, view: px4.VehicleView | None, now: float, geodetic: GeodeticCache,
+                 dropped: dict):
+        self.machine, self.view, self.now, self.dropped = machine, view, now, dropped
+        self._geodetic = geodetic
+
+    @property
+    def origin(self):
+        return self._geodetic.origin
+
+    @property
+    def geodetic(self) -> tuple[float, float, float]:
+        return self._geodetic(self.view)
+
+    @cached_property
+    def boot_ms(self) -> int:
+        return int(self.view.t * 1000) & 0xFFFFFFFF  # the simulation's clock, as PX4 SITL's lockstep
+
+    @cached_property
+    def R_NED_FRD(self) -> np.ndarray:
+        return frames.R_NED_FRD_from_R_WB(self.view.R_WB)
+
+    @cached_property
+    def w_FRD(self) -> np.ndarray:
+        return frames.frd_from_flu(self.view.w_B)
+
+    @cached_property
+    def p_NED(self) -> np.ndarray:
+        return frames.ned_from_enu(self.view.p_W)
+
+    @cached_property
+    def v_NED(self) -> np.ndarray:
+        return frames.ned_from_enu(self.view.v_W)
+
+    @cached_property
+    def heading_deg(self) -> float:
+        return math.degrees(frames.yaw_ned_from_enu(self.view.yaw)) % 360.0
+
+    @property
+    def horizontal_speed(self) -> float:
+        return float(np.hypot(self.v_NED[0], self.v_NED[1]))
+
+
+def _e7(degrees: float) -> int:
+    return int(round(degrees * 1e7))
+
+
+def base_mode(machine: px4.Px4Machine) -> int:
+    """HEARTBEAT.base_mode as PX4's get_mavlink_navigation_mode sets it."""
+    mode = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
+    if machine.armed:
+        mode |= 128  # SAFETY_ARMED
+    if machine.mode == px4.POSITION:
+        mode |= 64 | 16 | 8  # MANUAL_INPUT | STABILIZE | GUIDED
+    else:  # Offboard and the AUTO modes
+        mode |= 4 | 8 | 16  # AUTO | GUIDED | STABILIZE
+    return mode
+
+
+def heartbeat(mav, s: Sample):
+    m = s.machine
+    return mav.heartbeat_encode(2, 12, base_mode(m), px4.custom_mode(m.mode), 4 if m.armed else 3, 3)
+
+
+def sys_status(mav, s: Sample):
+    present = SENSORS | PREARM_CHECK
+    prearm_ok = s.view is not None and s.machine.prearm_ok()
+    health = SENSORS | (PREARM_CHECK if prearm_ok else 0)
+    errors = min(sum(s.dropped.values()), 65535)
+    return mav.sys_status_encode(present, present, health, 0, 65535, -1, -1, 0, errors, 0, 0, 0, 0)
+
+
+def battery_status(mav, s: Sample):
+    # No battery is modelled: every field says "unknown" (MAVLink's invalid values).
+    return mav.battery_status_encode(0, 1, 0, INT16_MAX, [65535] * 10, -1, -1, -1, -1)
+
+
+def attitude(mav, s: Sample):
+    roll, pitch, yaw = pin.rpy.matrixToRpy(s.R_NED_FRD)
+    return mav.attitude_encode(s.boot_ms, roll, pitch, yaw, *s.w_FRD)
+
+
+def attitude_quaternion(mav, s: Sample):
+    x, y, z, w = frames.quat_xyzw_from_rotation(s.R_NED_FRD)
+    return mav.attitude_quaternion_encode(s.boot_ms, w, x, y, z, *s.w_FRD, [0.0] * 4)
+
+
+def local_position(mav, s: Sample):
+    return mav.local_position_ned_encode(s.boot_ms, *s.p_NED, *s.v_NED)
+
+
+def global_position(mav, s: Sample):
+    lat, lon, alt = s.geodetic
+    relative_mm = int((s.view.p_W[2] - s.machine.ground_z) * 1000)
+    v_cm = np.clip(np.round(s.v_NED * 100), -32767, 32767).astype(int)
+    return mav.global_position_int_encode(s.boot_ms, _e7(lat), _e7(lon), int(alt * 1000), relative_mm, *v_cm,
+                                          int(s.heading_deg * 100) % 36000)
+
+
+def gps_raw(mav, s: Sample):
+    lat, lon, alt = s.geodetic
+    ground_cm = int(min(s.horizontal_speed * 100, 65534))
+    course = int(math.degrees(math.atan2(s.v_NED[1], s.v_NED[0])) % 360.0 * 100) % 36000
+    # a 3D fix at the true position: 12 satellites, eph 0.5 m, epv 0.8 m
+    return mav.gps_raw_int_encode(int(time.time() * 1e6), 3, _e7(lat), _e7(lon), int(alt * 1000), 50, 80, ground_cm, course, 12)
+
+
+def vfr_hud(mav, s: Sample):
+    speed = s.horizontal_speed
+    return mav.vfr_hud_encode(speed, speed, int(s.heading_deg) % 360, 0, s.geodetic[2], -float(s.v_NED[2]))
+
+
+def extended_sys_state(mav, s: Sample):
+    return mav.extended_sys_state_encode(3, s.machine.landed_state)  # MAV_VTOL_STATE_MC
+
+
+def home_position(mav, s: Sample):
+    home_W = s.machine.home_W
+    if home_W is None:
+        return None
+    lat, lon, alt = s.origin.geodetic(home_W)
+    return mav.home_position_encode(_e7(lat), _e7(lon), int(alt * 1000), *frames.ned_from_enu(home_W),
+                                    [1.0, 0.0, 0.0, 0.0], 0.0, 0.0, 0.0, int(time.time() * 1e6))
+
+
+def arm_vectors(view: px4.VehicleView, machine: px4.Px4Machine):
+    """DEBUG_VECT telemetry of the arm (name, (x, y, z)); unused components are NaN.
+    ARM_Q: joint angles, rad.  ARM_QREF: the joint targets of MAV_CMD_DO_SET_ACTUATOR, rad.
+    ARM_F_NED: the estimated arm reaction on the base as an acceleration, m/s^2, NED.
+    ARM_T_FRD: the estimated arm reaction torque as an angular acceleration, rad/s^2, FRD."""
+    def three(values):
+        values = list(np.asarray(values, float)[:3]) + [math.nan] * 3
+        return values[:3]
+    target = machine.arm_target
+    return [
+        ("ARM_Q", three(view.q_arm)),
+        ("ARM_QREF", three(target if target is not None else [math.nan] * 3)),
+        ("ARM_F_NED", three(frames.ned_from_enu(view.F_hat_W))),
+        ("ARM_T_FRD", three(frames.frd_from_flu(view.T_hat_B))),
+    ]
+
+
+def debug_vectors(mav, s: Sample):
+    return [mav.debug_vect_encode(label.encode(), int(s.now * 1e6), *vector) for label, vector in arm_vectors(s.view, s.machine)]
+
+
+def autopilot_version(mav):
+    """AUTOPILOT_VERSION (on request only): capabilities, and aerialmanip's version."""
+    from .. import __version__
+    # MAVLINK2 | SET_POSITION_TARGET_LOCAL_NED | COMMAND_INT | PARAM_ENCODE_BYTEWISE | MISSION_INT
+    capabilities = 8192 | 128 | 8 | 16 | 4
+    major, minor, patch = (int(x) if x.isdigit() else 0 for x in (__version__.split(".") + ["0", "0"])[:3])
+    version = (major << 24) | (minor << 16) | (patch << 8) | 0xFF  # FIRMWARE_VERSION_TYPE_OFFICIAL
+    return mav.autopilot_version_encode(capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, SYSTEM_ID, [0] * 18)
+
+
+@dataclass(frozen=True)
+class Stream:
+    """A telemetry stream: its default rate, Hz, and its encoder; ``needs_state``: it says
+    nothing without a fresh vehicle state."""
+
+    default_hz: float
+    encode: Callable
+    needs_state: bool = True
+
+
+STREAMS = {
+    "HEARTBEAT": Stream(1.0, heartbeat, needs_state=False),
+    "SYS_STATUS": Stream(2.0, sys_status, needs_state=False),
+    "ATTITUDE": Stream(50.0, attitude),
+    "ATTITUDE_QUATERNION": Stream(50.0, attitude_quaternion),
+    "LOCAL_POSITION_NED": Stream(50.0, local_position),
+    "GLOBAL_POSITION_INT": Stream(50.0, global_position),
+    "GPS_RAW_INT": Stream(5.0, gps_raw),
+    "EXTENDED_SYS_STATE": Stream(5.0, extended_sys_state),
+    "VFR_HUD": Stream(10.0, vfr_hud),
+    "BATTERY_STATUS": Stream(1.0, battery_status, needs_state=False),
+    "HOME_POSITION": Stream(0.5, home_position),
+    "DEBUG_VECT": Stream(10.0, debug_vectors),  # the arm: four vectors per period (arm_vectors)
+}
+"""The telemetry streams by message name."""
+
+DEFAULT_RATES_HZ = {name: stream.default_hz for name, stream in STREAMS.items()}
+
+
+def encode(name: str, mav, sample: Sample):
+    """The message (or list of messages) of stream ``name``, None if there is nothing to say yet."""
+    stream = STREAMS[name]
+    if stream.needs_state and sample.view is None:
+        return None
+    return stream.encode(mav, sample)
