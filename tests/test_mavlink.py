@@ -121,6 +121,19 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
     state = front.link.state()
     assert np.linalg.norm(state["v_W"]) < 0.15
     assert np.linalg.norm(np.subtract(state["p_WB"], state["p_ref_W"])) < 0.15
+    # The state every MAVSDK program that exits leaves behind: a ground station still moves the
+    # arm all the way (the vehicle holds again and re-sends the target), and it stays there.
+    gcs = GroundStation(port)
+    try:
+        assert gcs.command(mavlink2.MAV_CMD_DO_SET_ACTUATOR, 0.9, -0.9, *[math.nan] * 4, 0).result == px4.ACCEPTED
+    finally:
+        gcs.close()
+    # symmetric joint ranges; 1.4 and 2.1 rad away at 1 rad/s: longer than a setpoint stays fresh (1 s)
+    target = np.array([0.9, -0.9]) * (np.array([math.pi / 2, 3 * math.pi / 4]) - JOINT_LIMIT_MARGIN)
+    assert wait_until(lambda: np.max(np.abs(np.subtract(front.link.state()["q_arm"], target))) < 0.01, timeout=30.0)
+    t_there = front.link.state()["t"]
+    assert wait_until(lambda: front.link.state()["t"] > t_there + 2.0, timeout=30.0)
+    assert np.max(np.abs(np.subtract(front.link.state()["q_arm"], target))) < 0.01
 
 
 MAVSDK_GOTO = """
