@@ -90,10 +90,10 @@ class Receiver:
                   math.nan if unset else msg.y * 1e-7, msg.z]
         result = None
         if msg.command in POSITIONAL_COMMANDS:
-            home_amsl = self._home_amsl()
             if msg.frame not in ALTITUDE_AMSL_FRAMES + ALTITUDE_ABOVE_HOME_FRAMES:
                 result = px4.UNSUPPORTED_MAV_FRAME
             elif msg.frame in ALTITUDE_ABOVE_HOME_FRAMES and math.isfinite(msg.z):
+                home_amsl = self._home_amsl()
                 if home_amsl is None:
                     result = px4.TEMPORARILY_REJECTED  # no state yet: no home
                 else:

@@ -1,7 +1,8 @@
 """A PX4-like flight-mode state machine: MAVLink-level inputs in, live-session setpoints out.
 
-No I/O and no pymavlink here (:mod:`aerialmanip.live.mavlink` does the wire).  The
-machine reads the vehicle as the live session broadcasts it (:class:`VehicleView`, ENU
+PX4's commander and navigator, pure: no I/O and no pymavlink here
+(:mod:`aerialmanip.live.mavlink` and its parts do the wire).  The machine reads the
+vehicle as the live session broadcasts it (:class:`VehicleView`, ENU
 world / FLU body, :mod:`aerialmanip.frames`) and emits commands for the session:
 ``("setpoint", fields)`` with :class:`~aerialmanip.live.commands.Setpoint` field names
 (``position_W``, ``velocity_W``, ``yaw``, ``yaw_rate``, ``arm_target``; ENU, SI), or
@@ -19,7 +20,9 @@ refused until setpoints arrive), and the AUTO modes TAKEOFF, LOITER (Hold), LAND
 
 Deviations from PX4, on purpose (docs/mavlink.md):
 - losing the operator (COM_OF_LOSS_T in Offboard, COM_RC_LOSS_T in Position) holds
-  position and arm (Hold), the live console's failsafe, instead of PX4's Return;
+  position and arm (Hold), the live console's failsafe, instead of PX4's Return; the
+  machine sends nothing then, until an explicit command (DO_SET_MODE Hold, a
+  DO_SET_ACTUATOR) makes the Hold its own again;
 - the simulator has no ground contact: "the ground" is the plane z = ``ground_z`` (ENU);
   landing tracks a target on it and a disarmed vehicle is held there by the controller,
   it does not rest on anything;
