@@ -8,9 +8,14 @@ no numba, no yourdfpy (layer: next to ``errors``).
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
+import sys
 import tempfile
 from pathlib import Path
+
+_notices: list[str] = []
 
 
 def writable(folder: Path) -> bool:
@@ -44,3 +49,29 @@ def folder(name: str) -> Path | None:
         if writable(candidate):
             return candidate
     return None
+
+
+
+def notice(text: str) -> None:
+    """A line for the user about the cache, ``aerialmanip: notice: ...``, kept until the
+    command line takes it (:func:`take_notices`) or, in a script, printed on stderr when
+    the process exits.  Kept, not printed at once: the folder is chosen when the package
+    is imported, before the command line knows whether its command will fail, and a
+    one-line error must stay one line."""
+    line = f"aerialmanip: notice: {text}"
+    if line not in _notices:
+        _notices.append(line)
+
+
+def take_notices() -> list[str]:
+    """The notices given so far (each once), no longer kept."""
+    lines = list(_notices)
+    _notices.clear()
+    return lines
+
+
+@atexit.register
+def _print_notices() -> None:
+    with contextlib.suppress(OSError, ValueError):  # stderr closed: nobody to tell
+        for line in take_notices():
+            print(line, file=sys.stderr)

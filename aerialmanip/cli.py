@@ -20,8 +20,19 @@ EXIT_BAD_INPUT = 2
 
 
 def main(argv: list[str] | None = None) -> int:
+    from . import cache
+
+    code = _command(argv)
+    notices = cache.take_notices()  # after the command: a one-line error stays one line
+    if code != EXIT_BAD_INPUT:
+        for line in notices:
+            print(line, file=sys.stderr)
+    return code
+
+
+def _command(argv: list[str] | None) -> int:
     from .inputs import one_line
-    from .cli_input import UsageError, closed_stdout, one_line_parser, sigterm_as_interrupt
+    from .cli_input import UsageError, closed_stdout, command_names, one_line_parser, sigterm_as_interrupt
 
     parser = one_line_parser(_parser())
     try:
@@ -29,9 +40,9 @@ def main(argv: list[str] | None = None) -> int:
     except UsageError as error:
         print(error, file=sys.stderr)
         return EXIT_BAD_INPUT
-    if not hasattr(args, "run"):
-        parser.print_usage(sys.stderr)
-        print("aerialmanip: error: a command is needed (see aerialmanip --help)", file=sys.stderr)
+    if not hasattr(args, "run"):  # one line, like every other usage error
+        print(f"aerialmanip: error: a command is needed: one of {', '.join(command_names(parser))} "
+              "(see aerialmanip --help)", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
         with sigterm_as_interrupt():

@@ -32,6 +32,11 @@ def one_line_parser(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     return parser
 
 
+def command_names(parser: argparse.ArgumentParser) -> list[str]:
+    """The names of ``parser``'s subcommands, in the order they were added."""
+    return [name for action in parser._actions if isinstance(action, argparse._SubParsersAction) for name in action.choices]
+
+
 def _parsers(parser):
     yield parser
     for action in parser._actions:

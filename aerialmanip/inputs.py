@@ -36,6 +36,10 @@ MAX_PHYSICS_STEPS = 10**9
 MAX_MESSAGE_WORD = 120
 """A word (a name, a path) longer than this is shortened in messages, characters."""
 
+MAX_MESSAGE = 400
+"""A message longer than this (one listing every offending element of a huge file) is
+shortened to its start and end, characters: the line stays readable whatever it quotes."""
+
 _CONTROL = re.compile(r"[\x00-\x1f\x7f\x9b]")
 
 
@@ -44,9 +48,11 @@ _CONTROL = re.compile(r"[\x00-\x1f\x7f\x9b]")
 
 def one_line(message: str) -> str:
     """``message`` with control characters escaped (no raw newline or terminal escape
-    reaches the user's screen) and very long words shortened to their ends."""
+    reaches the user's screen), very long words shortened to their ends, and the whole
+    at most about :data:`MAX_MESSAGE` characters."""
     text = _CONTROL.sub(lambda match: match.group(0).encode("unicode_escape").decode("ascii"), str(message))
-    return re.sub(r"\S{%d,}" % (MAX_MESSAGE_WORD + 1), lambda match: shorten(match.group(0)), text)
+    text = re.sub(r"\S{%d,}" % (MAX_MESSAGE_WORD + 1), lambda match: shorten(match.group(0)), text)
+    return shorten(text, MAX_MESSAGE)
 
 
 def shorten(text: str, limit: int = MAX_MESSAGE_WORD) -> str:
@@ -150,6 +156,12 @@ def check_tree(data, where: str) -> None:
 # -- a run's size ----------------------------------------------------------------------------------
 
 
+MAX_SWEEP_VEHICLES = 100_000
+"""Most vehicles in one sweep (and grid points in its spec): building each vehicle's
+checked scenario alone takes about 6 ms and 6 kB, so this is ten minutes before the
+first step; the built-in sweeps fly 256."""
+
+
 def log_bytes_per_sample(robot) -> int:
     """Bytes one logged sample takes (every channel, float64), rounded up: the state,
     the references, the wrenches, the observers and the actuators."""
@@ -206,9 +218,21 @@ def safe_name(name: str) -> str:
     return cleaned[:80]
 
 
-def check_out_dir(out: Path) -> None:
-    """Refuse, before the run, an output folder that is a file or cannot be created or written."""
+def check_out_dir(out: Path, files: tuple[str, ...] = ()) -> None:
+    """Refuse, before the run, an output folder that is a file or cannot be created or
+    written, or holding, where the run will write, something that is not a writable
+    file (``files``: names or glob patterns, e.g. ``result.npz``, ``fig_*.png``)."""
     out = Path(out)
+    _check_out_folder(out)
+    for pattern in files:
+        for path in out.glob(pattern) if out.is_dir() else ():
+            if not path.is_file():
+                raise ConfigError(f"--out {out}: {path.name} exists and is not a file (the run writes it)")
+            if not os.access(path, os.W_OK):
+                raise ConfigError(f"--out {out}: {path.name} is not writable (the run writes it)")
+
+
+def _check_out_folder(out: Path) -> None:
     if out.exists() and not out.is_dir():
         raise ConfigError(f"--out {out}: exists and is not a directory")
     existing = out
@@ -254,3 +278,53 @@ def check_result(result, where) -> None:
         raise AerialManipError(f"{where}: t is not increasing (sample {int(np.argmin(np.diff(t) > 0)) + 1})")
     if t[-1] - t[0] > MAX_RESULT_SPAN:
         raise AerialManipError(f"{where}: a time span of {t[-1] - t[0]:.3g} s is not a flight (the limit is {MAX_RESULT_SPAN:.0e} s)")
+    _check_channels(result.channels, len(t), q.shape[1] - 7, where)
+    if robot is not None:
+        _check_robot_meta(robot, where)
+
+
+THREE_VECTOR_CHANNELS = ("p_ref_W", "w_ref_B", "torque_B", "F_hat_W", "F_true_W", "T_hat_B", "T_true_B",
+                         "v_hat_W", "w_hat_B", "f_arm_B", "tau_arm_B")
+"""Channels of a result that hold one 3-vector per sample (sim/result.py's table)."""
+ARM_CHANNELS = ("q_arm_ref", "tau_arm")
+"""Channels with one column per arm joint."""
+SENSOR_CLOCK_PREFIXES = ("imu_", "fix_", "heading_", "enc_", "est_")
+"""Channels sampled on a sensor's own clock, not on ``t`` (sim/result.py's second table)."""
+
+
+def _check_channels(channels: dict, samples: int, n_arm: int, where) -> None:
+    """Every channel numeric; those sampled on ``t`` with one row per sample time, the
+    3-vectors with 3 columns and the arm's with one per joint (``n_arm``)."""
+    for key, value in channels.items():
+        shape, kind = getattr(value, "shape", ()), getattr(getattr(value, "dtype", None), "kind", "O")
+        if kind not in "biuf":
+            raise AerialManipError(f"{where}: channel '{key}' holds {getattr(value, 'dtype', type(value))}, not numbers")
+        if key.startswith(SENSOR_CLOCK_PREFIXES) or key in ("t", "q", "v"):
+            continue
+        if len(shape) == 0 or shape[0] != samples:
+            raise AerialManipError(f"{where}: channel '{key}' has shape {shape}: needs one row per sample time ({samples})")
+        if key in THREE_VECTOR_CHANNELS and shape[1:] != (3,):
+            raise AerialManipError(f"{where}: channel '{key}' has shape {shape}: needs 3 columns (x, y, z)")
+        if key in ARM_CHANNELS and shape[1:] != (n_arm,):
+            raise AerialManipError(f"{where}: channel '{key}' has shape {shape}: needs one column per arm joint ({n_arm})")
+
+
+ROBOT_META_KINDS = {"name": str, "urdf": str, "nq": int, "nv": int, "arm_joints": list}
+"""What a result's ``meta['robot']`` holds, where it holds it (play reads these)."""
+
+
+def _check_robot_meta(robot: dict, where) -> None:
+    for key, kind in ROBOT_META_KINDS.items():
+        value = robot.get(key)
+        if value is not None and (not isinstance(value, kind) or isinstance(value, bool)):
+            raise AerialManipError(f"{where}: meta robot '{key}' is {shorten(repr(value), 60)}, not {kind.__name__}")
+    joints = robot.get("arm_joints") or []
+    if not all(isinstance(name, str) for name in joints):
+        raise AerialManipError(f"{where}: meta robot 'arm_joints' must be a list of joint names")
+    from .params import MAX_MASS
+
+    mass = robot.get("base_mass")
+    if mass is not None and (isinstance(mass, bool) or not isinstance(mass, (int, float)) or not math.isfinite(mass)
+                             or not 0 < mass <= MAX_MASS):
+        raise AerialManipError(f"{where}: meta robot 'base_mass' is {shorten(repr(mass), 60)}, "
+                               f"not a mass in (0, {MAX_MASS:g}] kg")

@@ -7,7 +7,7 @@ caches the machine code in the user's cache directory, so later runs start warm:
 * ``$AERIALMANIP_CACHE_DIR/numba`` if set, else ``$XDG_CACHE_HOME/aerialmanip/numba``
   (default ``~/.cache/aerialmanip/numba``; :mod:`aerialmanip.cache`);
 * where that is not writable, a folder in the system's temporary directory, with
-  one notice line on stderr;
+  one notice line on stderr (after the command; none after a one-line error);
 * where nothing is writable, no cache (every run compiles, ~2 s), with one notice.
 
 Import this module before numba is imported elsewhere, so that numba reads the
@@ -18,7 +18,6 @@ modules holding kernels: observers, control, actuation, stack).
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 
 from . import cache
@@ -31,9 +30,9 @@ def _cache_dir() -> Path | None:
         return wanted
     stand_in = cache.fallback("numba")
     if cache.writable(stand_in):
-        print(f"aerialmanip: notice: {wanted} is not writable; caching compiled kernels in {stand_in}", file=sys.stderr)
+        cache.notice(f"{wanted} is not writable; caching compiled kernels in {stand_in}")
         return stand_in
-    print(f"aerialmanip: notice: no writable cache folder ({wanted}); kernels are compiled at every run", file=sys.stderr)
+    cache.notice(f"no writable cache folder ({wanted}); kernels are compiled at every run")
     return None
 
 

@@ -75,7 +75,9 @@ def resolve_source(source: str | os.PathLike | None) -> tuple[Path, list[str]]:
         known = ", ".join(sorted(EXAMPLE_ROBOTS))
         raise ModelError(f"unknown robot '{text}': give a URDF file or one of: {known}")
     share = _optional_example_robot_data_share()
-    return Path(text), [str(Path(text).resolve().parent)] + share
+    # realpath, not Path.resolve: it never raises (a symbolic-link loop is refused, in
+    # one line, when the file is read: inputs.read_file_bytes).
+    return Path(text), [os.path.dirname(os.path.realpath(text))] + share
 
 
 def _optional_example_robot_data_share() -> list[str]:

@@ -66,3 +66,31 @@ def inertia_matrix(owner: str, J_B) -> np.ndarray:
     if not np.all(np.linalg.eigvalsh(J) > 0.0):
         raise ConfigError(f"{owner}: J_B must be positive definite, got eigenvalues {show(np.linalg.eigvalsh(J))}")
     return J
+
+
+# -- physical bounds, checked where a value is read (URDF, scenario tables, results) -------------
+# A finite value can still be absurd: a body drag of 1e300 passes every "finite and
+# positive" check and then diverges the first step.  Each bound sits orders of magnitude
+# above any aerial robot, so that only typos and crafted files meet it.
+
+MAX_MASS = 1e4
+"""Heaviest link (or payload) accepted, kg: a finite 1e30 kg is a typo, not a vehicle."""
+MAX_INERTIA = 1e5
+"""Largest inertia entry accepted, kg m^2."""
+MAX_BODY_DRAG = 1e3
+"""Largest linear body drag, N s/m: at 1 m/s that is 1 kN, a hundred times a heavy multirotor's weight."""
+MAX_TIME_CONSTANT = 10.0
+"""Slowest motor lag, s (real motors: 10 to 100 ms)."""
+MAX_ROTOR_THRUST = 1e5
+"""Largest thrust of one rotor, N (motorConstant * maxRotVelocity^2): lifts :data:`MAX_MASS`."""
+MAX_ROTOR_SPEED = 1e5
+"""Fastest rotor, rad/s (about 1e6 rpm; real props: 1e3 rad/s)."""
+MAX_MOMENT_COEFFICIENT = 1.0
+"""Largest yaw moment per newton of thrust, m (real props: about 0.01 to 0.05 m)."""
+
+
+def at_most(what: str, value: float, limit: float, unit: str, error=ConfigError) -> float:
+    """``value`` if it is at most ``limit``, else ``error`` (one line naming ``what``)."""
+    if value > limit:
+        raise error(f"{what} {value:g} {unit} is absurd for an aerial robot (the limit is {limit:g} {unit})")
+    return value

@@ -108,6 +108,10 @@ def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:
     return dataclasses.replace(sim, dt=dt, control_dt=control_dt, joint_control_dt=joint_dt, log_dt=multiple(sim.log_dt))
 
 
+OUTPUT_FILES = ("result.npz", "summary.json", "fig_*.png", "flight.html")
+"""What :func:`run_scenario` writes into its output folder (names and glob patterns)."""
+
+
 def run_scenario(
     scenario: Scenario, out_dir: str | os.PathLike, plots: bool = True, html: bool = False, progress=None, robot=None
 ) -> Outcome:
@@ -119,7 +123,7 @@ def run_scenario(
     from .sim.summary import summarize
 
     out = Path(out_dir)
-    check_out_dir(out)  # before the run: a long run must not be lost to a bad --out
+    check_out_dir(out, OUTPUT_FILES)  # before the run: a long run must not be lost to a bad --out
     simulator = Simulator(scenario, robot=robot)
     check_run_size(scenario, simulator.robot)
     check_events(scenario, simulator.robot)

@@ -94,29 +94,33 @@ def _checked_table(times, values, where: str) -> tuple[np.ndarray, np.ndarray]:
 
 def read_table(path: Path, where: str) -> tuple[np.ndarray, np.ndarray]:
     """``(times (n,), values (n, dim))`` from a CSV file: time in s in the first column, one
-    column per component; ``#`` comments and one header line are skipped."""
-    if not path.is_file():
-        raise ConfigError(f"{where}: no such table file {path}")
-    if path.stat().st_size > MAX_TABLE_BYTES:
-        raise ConfigError(f"{where}: table file {path} is larger than {MAX_TABLE_BYTES // 2**20} MiB")
-    rows, header_seen = [], False
+    column per component; ``#`` comments and one header line are skipped.
+
+    Errors name the file, line and column, and never quote the file: ``file`` may name
+    any file the user can read, which need not be a table (nor theirs to show)."""
+    from .inputs import read_text_file
+
     try:
-        with open(path, encoding="utf-8") as handle:
-            for number, line in enumerate(handle, start=1):
-                text = line.split("#", 1)[0].strip()
-                if not text:
-                    continue
-                try:
-                    rows.append([float(cell) for cell in text.split(",")])
-                except ValueError:
-                    if rows or header_seen:
-                        raise ConfigError(f"{where}: {path}:{number}: not a row of numbers: {text[:60]!r}") from None
-                    header_seen = True  # one header line before the numbers
-                    continue
-                if len(rows) > MAX_TABLE_ROWS:
-                    raise ConfigError(f"{where}: table file {path} has more than {MAX_TABLE_ROWS} rows")
-    except (OSError, UnicodeDecodeError) as error:
-        raise ConfigError(f"{where}: cannot read {path}: {error}") from None
+        text = read_text_file(path, "table file", MAX_TABLE_BYTES)
+    except ConfigError as error:
+        raise ConfigError(f"{where}: {error}") from None
+    rows, header_seen = [], False
+    for number, line in enumerate(text.splitlines(), start=1):
+        content = line.split("#", 1)[0]
+        if not content.strip():
+            continue
+        cells = content.split(",")
+        try:
+            rows.append([float(cell) for cell in cells])
+        except ValueError:
+            if rows or header_seen:
+                column = _first_bad_column(content, cells)
+                raise ConfigError(f"{where}: {path}:{number}:{column}: not a row of numbers "
+                                  "(a row is 'time, value[, value...]')") from None
+            header_seen = True  # one header line before the numbers
+            continue
+        if len(rows) > MAX_TABLE_ROWS:
+            raise ConfigError(f"{where}: table file {path} has more than {MAX_TABLE_ROWS} rows")
     widths = {len(row) for row in rows}
     if len(widths) > 1:
         raise ConfigError(f"{where}: {path}: rows have different numbers of columns ({sorted(widths)})")
@@ -124,6 +128,18 @@ def read_table(path: Path, where: str) -> tuple[np.ndarray, np.ndarray]:
         raise ConfigError(f"{where}: {path}: needs rows of 'time, value[, value...]'")
     table = np.array(rows)
     return table[:, 0], table[:, 1:]
+
+
+def _first_bad_column(line: str, cells: list[str]) -> int:
+    """The 1-based character column where the first cell that is not a number starts."""
+    column = 1
+    for cell in cells:
+        try:
+            float(cell)
+        except ValueError:
+            return column + len(cell) - len(cell.lstrip())
+        column += len(cell) + 1
+    return column
 
 
 def tabulated_from_dict(data: dict, where: str, base_dir=None) -> Tabulated:

@@ -357,6 +357,14 @@ def _sin_chain(theta: np.ndarray, k: float) -> np.ndarray:
 
 
 PROFILE_TYPES = ("waypoints", "sinusoids", "constant", "figure_eight", "tabulated")
+PROFILE_FIELDS = {
+    "waypoints": ("initial", "transitions", "blend"),
+    "sinusoids": ("amplitude", "frequency", "phase", "offset"),
+    "constant": ("values",),
+    "figure_eight": ("center", "half_length", "half_width", "period", "start", "ramp", "stop"),
+}
+"""The fields of each profile type besides ``type`` (tabulated checks its own): any other
+is refused, not dropped (a per-joint table beside a ``type`` was silently ignored)."""
 
 
 def profile_from_dict(data: dict, where: str = "profile", base_dir=None) -> Profile:
@@ -367,6 +375,10 @@ def profile_from_dict(data: dict, where: str = "profile", base_dir=None) -> Prof
     if not isinstance(data, dict) or "type" not in data:
         raise ConfigError(f"{where}: expected a table with a 'type' ({', '.join(PROFILE_TYPES)})")
     kind = data["type"]
+    unknown = sorted(map(str, set(data) - {"type", *PROFILE_FIELDS.get(kind, ())}))
+    if kind in PROFILE_FIELDS and unknown:
+        raise ConfigError(f"{where}: unknown field '{unknown[0]}' of a {kind} profile "
+                          f"(it takes {', '.join(PROFILE_FIELDS[kind])}; per-joint tables go without a 'type')")
     if kind == "tabulated":
         from .timelines import tabulated_from_dict
 

@@ -24,12 +24,10 @@ import numpy as np
 
 from .errors import ModelError
 from .inputs import read_file_bytes
+from .params import (MAX_BODY_DRAG, MAX_INERTIA, MAX_MASS, MAX_MOMENT_COEFFICIENT, MAX_ROTOR_SPEED, MAX_ROTOR_THRUST,
+                     MAX_TIME_CONSTANT, at_most)
 
 JOINT_TYPES = ("revolute", "continuous", "prismatic", "fixed", "floating", "planar")
-MAX_MASS = 1e4
-"""Heaviest link accepted, kg: a finite 1e30 kg is a typo, not a vehicle."""
-MAX_INERTIA = 1e5
-"""Largest inertia entry accepted, kg m^2."""
 INERTIA_RELATIVE_TOLERANCE = 1e-9
 """Round-off allowed in the triangle inequality, relative to the largest moment."""
 
@@ -258,8 +256,7 @@ def _read_inertial(link: ET.Element, where: str) -> float:
     mass = _float(mass_element.get("value"), f"{where}: mass")
     if mass < 0.0:
         raise ModelError(f"{where}: mass {mass:g} kg is negative")
-    if mass > MAX_MASS:
-        raise ModelError(f"{where}: mass {mass:g} kg is absurd for an aerial robot (the limit is {MAX_MASS:g} kg)")
+    at_most(f"{where}: mass", mass, MAX_MASS, "kg", ModelError)
     inertia = _read_inertia_matrix(inertial, where)
     if mass == 0.0:
         if np.any(inertia != 0.0):
@@ -280,8 +277,7 @@ def _read_inertia_matrix(inertial: ET.Element, where: str) -> np.ndarray:
         if element.get(key) is None:  # URDF requires all six; yourdfpy would take 1.0 or 0.0
             raise ModelError(f"{where}: <inertia> has no '{key}' (URDF needs ixx, ixy, ixz, iyy, iyz, izz)")
         values[key] = _float(element.get(key), f"{where}: inertia {key}")
-        if abs(values[key]) > MAX_INERTIA:
-            raise ModelError(f"{where}: inertia {key} {values[key]:g} kg m^2 is absurd (the limit is {MAX_INERTIA:g})")
+        at_most(f"{where}: inertia {key}", abs(values[key]), MAX_INERTIA, "kg m^2", ModelError)
     v = values
     return np.array(
         [[v["ixx"], v["ixy"], v["ixz"]], [v["ixy"], v["iyy"], v["iyz"]], [v["ixz"], v["iyz"], v["izz"]]]
@@ -393,7 +389,7 @@ def _find_single_root(where: str, summary: UrdfSummary) -> str:
     children = {child for _, _, child in summary.joints.values()}
     roots = [link for link in summary.links if link not in children]
     if len(roots) != 1:
-        listed = ", ".join(f"'{r}'" for r in roots) or "none (the joints form a cycle)"
+        listed = ", ".join(f"'{r}'" for r in roots[:5]) + (", ..." if len(roots) > 5 else "") or "none (the joints form a cycle)"
         raise ModelError(f"{where}: expected exactly one root link, found {len(roots)}: {listed}")
     reachable = _reachable_links(roots[0], summary)
     stranded = [link for link in summary.links if link not in reachable]
@@ -429,18 +425,19 @@ def _read_rotors(root: ET.Element, where: str, summary: UrdfSummary) -> list[Rot
         direction = (plugin.findtext("turningDirection") or "").strip().lower()
         if direction not in ("ccw", "cw"):
             raise ModelError(f"{at}: turningDirection '{direction}' is not 'ccw' or 'cw'")
-        rotors.append(
-            RotorSpec(
-                link=link,
-                spin=1 if direction == "ccw" else -1,
-                thrust_coefficient=_positive(plugin, "motorConstant", at),
-                moment_coefficient=_positive(plugin, "momentConstant", at),
-                max_rotor_speed=_positive(plugin, "maxRotVelocity", at),
-                number=int(_float(plugin.findtext("motorNumber", str(len(rotors))), f"{at}: motorNumber")),
-                time_constant_up=_positive(plugin, "timeConstantUp", at, optional=True),
-                time_constant_down=_positive(plugin, "timeConstantDown", at, optional=True),
-            )
+        rotor = RotorSpec(
+            link=link,
+            spin=1 if direction == "ccw" else -1,
+            thrust_coefficient=_positive(plugin, "motorConstant", at),
+            moment_coefficient=_positive(plugin, "momentConstant", at, limit=(MAX_MOMENT_COEFFICIENT, "m")),
+            max_rotor_speed=_positive(plugin, "maxRotVelocity", at, limit=(MAX_ROTOR_SPEED, "rad/s")),
+            number=int(_float(plugin.findtext("motorNumber", str(len(rotors))), f"{at}: motorNumber")),
+            time_constant_up=_positive(plugin, "timeConstantUp", at, optional=True, limit=(MAX_TIME_CONSTANT, "s")),
+            time_constant_down=_positive(plugin, "timeConstantDown", at, optional=True, limit=(MAX_TIME_CONSTANT, "s")),
         )
+        at_most(f"{at}: maximum thrust (motorConstant * maxRotVelocity^2)",
+                rotor.thrust_coefficient * rotor.max_rotor_speed**2, MAX_ROTOR_THRUST, "N", ModelError)
+        rotors.append(rotor)
     _check_motor_lag(rotors, where)
     return sorted(rotors, key=lambda rotor: rotor.number)
 
@@ -483,10 +480,12 @@ def _read_body_drag(root: ET.Element, where: str, summary: UrdfSummary) -> tuple
     negative = [value for value in drag if value < 0.0]
     if negative:
         raise ModelError(f"{at}: {BODY_DRAG_TAG} {negative[0]:g} is negative (a drag takes energy out)")
+    at_most(f"{at}: {BODY_DRAG_TAG}", max(drag), MAX_BODY_DRAG, "N s/m", ModelError)
     return drag
 
 
-def _positive(plugin: ET.Element, tag: str, at: str, optional: bool = False) -> float | None:
+def _positive(plugin: ET.Element, tag: str, at: str, optional: bool = False, limit=None) -> float | None:
+    """The positive number in ``<tag>``; ``limit``: (largest, unit) of :mod:`aerialmanip.params`."""
     text = plugin.findtext(tag)
     if text is None:
         if optional:
@@ -495,6 +494,8 @@ def _positive(plugin: ET.Element, tag: str, at: str, optional: bool = False) -> 
     value = _float(text, f"{at}: {tag}")
     if value <= 0.0:
         raise ModelError(f"{at}: {tag} {value:g} is not positive")
+    if limit is not None:
+        at_most(f"{at}: {tag}", value, *limit, ModelError)
     return value
 
 

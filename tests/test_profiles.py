@@ -121,7 +121,7 @@ def test_a_bad_table_is_refused_in_one_line(tmp_path, data, message):
 
 def test_a_csv_with_a_bad_row_names_its_line(tmp_path):
     (tmp_path / "bad.csv").write_text("t, q\n0, 0\n1, oops\n")
-    with pytest.raises(ConfigError, match=r"bad.csv:3: not a row of numbers"):
+    with pytest.raises(ConfigError, match=r"bad.csv:3:4: not a row of numbers"):
         tabulated_from_dict({"type": "tabulated", "file": "bad.csv"}, "references.arm", base_dir=tmp_path)
 
 

@@ -169,7 +169,7 @@ BASE = 'name = "b"\nduration = 1.0\n[initial]\np_WB = [0.0, 0.0, 1.0]\n[referenc
     ('[references.arm.arm_joint_1]\ntype = "waypoints"\ninitial = [0.0]\ntransitions = [[0, 1, [1.0]]]\nblend = 7',
      "joint 'arm_joint_1': unknown blend 7"),
     ('[references.arm.0]\ntype = "tabulated"\ntimes = [0, 1, 1]\nvalues = [0, 1, 2]', "joint '0': .*times must increase strictly"),
-    ('[references.arm.0]\ntype = "tabulated"\nfile = "missing.csv"', "joint '0': no such table file"),
+    ('[references.arm.0]\ntype = "tabulated"\nfile = "missing.csv"', "joint '0': .*missing.csv: no such table file"),
     ('[references.arm]', "give a profile"),
     ('[observer_initial]\nF_hat_W = [1, 2]', "field 'observer_initial': observer_initial.F_hat_W must be 3 finite numbers"),
     ('[plant]\ndrag_B = "lots"', "field 'plant': plant.drag_B must be a number"),

@@ -66,8 +66,6 @@ def load_scenario_file(path: str | Path) -> Scenario:
     text = read_text_file(path)
     try:
         data = _parse(path, text)
-    except RecursionError:
-        raise ConfigError(f"{path}: nested too deeply to be a scenario file") from None
     except ConfigError as error:
         raise ConfigError(error if str(error).startswith(str(path)) else f"{path}: {error}") from None
     return scenario_from_dict(data, path, text, events_within=True)
@@ -107,11 +105,14 @@ def _relative_to_file(data: dict, folder: Path) -> dict:
 
 
 def read_table_file(path: str | Path) -> dict:
-    """A TOML, YAML or JSON file holding one table (``--gains FILE`` uses this)."""
+    """A TOML, YAML or JSON file holding one table (``--gains FILE`` and sweep specs use
+    this), refused in one line when it nests too deep, holds too much or a non-finite
+    number (:func:`~aerialmanip.inputs.check_tree`)."""
     path = Path(path)
     data = _parse(path, read_text_file(path))
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: the file must hold a table")
+    check_tree(data, str(path))
     return data
 
 
@@ -125,7 +126,7 @@ FIELD_KINDS = {
     "duration": _NUMBER, "transient": _NUMBER, "actuator_limits": _FLAG, "literal": _FLAG,
     "references": _TABLE, "initial": _TABLE, "sim": _TABLE, "rotor_layout": _TABLE, "events": _LIST, "position_axes": _LIST,
     "sim.dt": _NUMBER, "sim.control_dt": _NUMBER, "sim.log_dt": _NUMBER, "sim.joint_control_dt": _NUMBER,
-    "sim.integrator": _TEXT,
+    "sim.integrator": _TEXT, "rotor_layout.replace_urdf": _FLAG,
     "initial.p_WB": _LIST, "initial.rpy": _LIST, "initial.q_arm": _LIST, "initial.v_W": _LIST, "initial.w_B": _LIST,
 }
 EVENT_KINDS = {"time": _NUMBER, "mass": _NUMBER, "radius": _NUMBER, "frame": _TEXT, "start": _NUMBER, "end": _NUMBER,
@@ -168,7 +169,7 @@ def _check_types(data: dict, locate: "_Locator") -> None:
         from ..stack.stacks import rotors_from_layout
 
         try:  # built now, so that a layout the run cannot use is refused before it
-            rotors_from_layout(layout)
+            _check_rotor_bounds(rotors_from_layout(layout))
         except (ConfigError, TypeError, ValueError) as error:
             raise locate.fail("rotor_layout", str(error).removeprefix("rotor_layout: ")) from None
     axes = data.get("position_axes")
@@ -182,7 +183,25 @@ def _check_types(data: dict, locate: "_Locator") -> None:
                 raise locate.fail("events", f"events[{index}].{key}: expected {kind}, got {_describe(event[key])}")
 
 
+def _check_rotor_bounds(rotors) -> None:
+    """A layout's rotors within the bounds a URDF's rotor blocks are held to (params.py)."""
+    from ..params import MAX_MOMENT_COEFFICIENT, MAX_ROTOR_THRUST, at_most
+
+    for rotor in rotors:
+        at_most("rotor_layout max_thrust", rotor.max_thrust, MAX_ROTOR_THRUST, "N")
+        at_most("rotor_layout moment_coefficient", rotor.moment_coefficient, MAX_MOMENT_COEFFICIENT, "m")
+
+
 def _parse(path: Path, text: str):
+    """The data of a file's text (by its suffix); a parser's RecursionError (JSON and YAML
+    recurse per level) is one line like any other nesting too deep."""
+    try:
+        return _parse_text(path, text)
+    except RecursionError:
+        raise ConfigError(f"{path}: nested too deeply for a scenario, gains or sweep file") from None
+
+
+def _parse_text(path: Path, text: str):
     suffix = path.suffix.lower()
     if suffix == ".toml":
         try:

@@ -61,6 +61,7 @@ import numpy as np
 
 from ..actuation import rotor_wrench_matrix
 from ..errors import ConfigError
+from ..params import MAX_BODY_DRAG, MAX_TIME_CONSTANT, at_most
 
 PLANT_FIELDS = ("motor_time_constant", "motor_time_constant_down", "drag_B")
 
@@ -78,12 +79,14 @@ def check_plant(value) -> dict | None:
     for name in ("motor_time_constant", "motor_time_constant_down"):
         if name in value:
             checked[name] = _positive_numbers(f"plant.{name}", value[name])
+            at_most(f"plant.{name}", max(checked[name]), MAX_TIME_CONSTANT, "s")
     if "drag_B" in value:
         drag = _numbers("plant.drag_B", value["drag_B"])
         if len(drag) == 1:
             drag = drag * 3
         if len(drag) != 3 or min(drag) < 0.0:
             raise ConfigError(f"plant.drag_B must be 3 non-negative numbers (N s/m), got {value['drag_B']!r}")
+        at_most("plant.drag_B", max(drag), MAX_BODY_DRAG, "N s/m")
         checked["drag_B"] = list(drag)
     return checked
 

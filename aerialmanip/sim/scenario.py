@@ -13,6 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
+from ..params import MAX_MASS, at_most
 from ..sensing.params import SensingConfig
 from ..stack import registry
 from ..trajectories import Constant, Profile
@@ -57,7 +58,7 @@ class Payload:
 
     def __post_init__(self):
         object.__setattr__(self, "time", _finite(self.time, "payload time")[0])
-        object.__setattr__(self, "mass", _positive(self.mass, "payload mass"))
+        object.__setattr__(self, "mass", at_most("payload mass", _positive(self.mass, "payload mass"), MAX_MASS, "kg"))
         object.__setattr__(self, "radius", _positive(self.radius, "payload radius"))
 
 

@@ -11,10 +11,17 @@ from collections import Counter
 from pathlib import Path
 
 from ..errors import ConfigError
+from ..inputs import check_out_dir, safe_name
 from .engines import ENGINES, run_vehicles
 from .output import save_figures, write_csv, write_json
 from .spec import BUILT_INS, SweepSpec, load_spec
 from .vehicle import make_vehicles
+
+
+OUTPUT_FILES = ("sweep.csv", "sweep.json", "sweep_*.png")
+"""What :func:`run_sweep` writes into its output folder (names and glob patterns)."""
+EXPORT_FILES = ("vehicle_*.json", "*.urdf")
+"""What ``--export`` writes (a changed robot's URDF is named by its content's hash)."""
 
 
 def add_parser(commands) -> None:
@@ -48,7 +55,7 @@ def run_command(args) -> int:
         spec = spec.replace(duration=args.duration)
     if args.vehicles is not None:
         spec = spec.replace(vehicles=args.vehicles)
-    out = Path(args.out) if args.out else Path("results") / f"sweep-{spec.name}"
+    out = Path(args.out) if args.out else Path("results") / safe_name(f"sweep-{spec.name}")  # the name is not a path
     if args.export:
         for path in export_vehicles(spec, args.export, out):
             print(f"wrote {path}: rerun it alone with 'aerialmanip simulate {path}'")
@@ -70,6 +77,7 @@ def export_vehicles(spec: SweepSpec, indices: list[int], out: Path) -> list[Path
     for k in indices:
         if not 0 <= k < count:
             raise ConfigError(f"--export {k}: the sweep has vehicles 0 to {count - 1}")
+    check_out_dir(out, EXPORT_FILES)
     out.mkdir(parents=True, exist_ok=True)
     paths = []
     for vehicle in make_vehicles(spec, count, indices=indices):
@@ -85,8 +93,13 @@ def run_sweep(spec: SweepSpec, out, threads: int = 1, scheduler: str | None = No
         raise ConfigError(f"--threads must be at least 1, got {threads}")
     if chunk_size is not None and chunk_size < 1:
         raise ConfigError(f"--chunk-size must be at least 1, got {chunk_size}")
-    vehicles = make_vehicles(spec)
+    if scheduler is not None:
+        from .distributed import parse_scheduler
+
+        parse_scheduler(scheduler)  # before the vehicles are built
     out = Path(out)
+    check_out_dir(out, OUTPUT_FILES)  # before the run: a sweep must not be lost to a bad --out
+    vehicles = make_vehicles(spec)
     out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     if scheduler is None:

@@ -16,10 +16,18 @@ ran which chunk or in which order chunks finish.
 from __future__ import annotations
 
 import math
+import os
 
 from ..errors import ConfigError
 
 DEFAULT_CHUNKS_PER_WORKER = 4
+
+SCHEDULER_SCHEMES = ("tcp", "tls", "ws", "wss")
+"""The address schemes of a remote Dask scheduler that ``--scheduler`` takes."""
+
+SCHEDULER_TIMEOUT_S = 30.0
+"""How long a scheduler may take to answer its first message, s: a running one answers
+in milliseconds; one that accepts the connection and stays silent is refused after this."""
 
 
 def run_chunk(vehicles, engine: str = "batch", threads: int = 1) -> list[dict]:
@@ -35,15 +43,71 @@ def chunked(vehicles: list, chunk_size: int) -> list[list]:
 
 
 def parse_scheduler(address: str) -> tuple[str, int | str]:
-    """('local', W) for 'local:W', ('address', ADDRESS) for tcp://HOST:PORT and friends."""
+    """('local', W) for 'local:W' (W at most twice the cores this process may use), ('address',
+    ADDRESS) for SCHEME://HOST:PORT with a scheme of :data:`SCHEDULER_SCHEMES`."""
+    from urllib.parse import urlsplit
+
     if address.startswith("local:"):
-        count = address.split(":", 1)[1]
+        count, most = address.split(":", 1)[1], 2 * usable_cores()
         if not count.isdigit() or int(count) < 1:
             raise ConfigError(f"--scheduler {address}: write local:W with W a positive number of workers")
+        if int(count) > most:  # each worker is a process of its own (~100 MB): more only compete for the cores
+            raise ConfigError(f"--scheduler {address}: {int(count):,} worker processes on {most // 2} cores: "
+                              f"give at most local:{most} (twice the cores)")
         return "local", int(count)
     if "://" not in address:
         raise ConfigError(f"--scheduler {address}: give tcp://HOST:PORT of a running 'dask scheduler', or local:W")
+    parts = urlsplit(address)
+    if parts.scheme not in SCHEDULER_SCHEMES:
+        raise ConfigError(f"--scheduler {address}: unknown scheme '{parts.scheme}': use one of "
+                          f"{', '.join(SCHEDULER_SCHEMES)} (tcp://HOST:PORT), or local:W")
+    try:
+        port = parts.port
+    except ValueError:
+        port = None
+    if not parts.hostname or port is None or parts.path not in ("", "/"):
+        raise ConfigError(f"--scheduler {address}: give {parts.scheme}://HOST:PORT of a running 'dask scheduler'")
     return "address", address
+
+
+def usable_cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not Linux
+        return os.cpu_count() or 1
+
+
+def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
+    """Refuse (one line) an address where no Dask scheduler answers within ``timeout`` s.
+
+    ``Client(address, timeout=...)`` bounds the connection but not the wait for the
+    scheduler's first answer: a server that accepts the connection and stays silent
+    (a wrong port, a stopped process) kept it waiting forever.  This asks the
+    scheduler for its identity under one deadline first.
+    """
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def identity():
+        comm = await connect(address, timeout=timeout)
+        try:
+            await comm.write({"op": "identity"})
+            return await comm.read()
+        finally:
+            comm.abort()
+
+    try:
+        answer = asyncio.run(asyncio.wait_for(identity(), timeout))
+    except (asyncio.TimeoutError, TimeoutError):
+        raise ConfigError(f"--scheduler {address}: no answer from a Dask scheduler within {timeout:g} s") from None
+    except OSError as error:
+        raise ConfigError(f"--scheduler {address}: cannot reach the Dask scheduler: {error}") from None
+    except Exception as error:  # garbage on the wire: whatever it is, not a scheduler
+        raise ConfigError(f"--scheduler {address}: not a Dask scheduler ({type(error).__name__})") from None
+    if not isinstance(answer, dict) or answer.get("type") != "Scheduler":
+        raise ConfigError(f"--scheduler {address}: what answers is not a Dask scheduler")
 
 
 def connect(address: str):
@@ -58,8 +122,9 @@ def connect(address: str):
         cluster = LocalCluster(n_workers=value, threads_per_worker=1, processes=True, host="127.0.0.1",
                                scheduler_port=0, dashboard_address="127.0.0.1:0", silence_logs=50)  # CRITICAL: no shutdown chatter
         return Client(cluster), cluster
+    probe_scheduler(value)
     try:
-        return Client(value, timeout=30), None
+        return Client(value, timeout=SCHEDULER_TIMEOUT_S), None
     except OSError as error:
         raise ConfigError(f"--scheduler {value}: cannot reach the Dask scheduler: {error}") from None
 

@@ -35,7 +35,6 @@ size.  Random parameters are drawn for vehicle k from the generator seeded with
 
 from __future__ import annotations
 
-import itertools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ConfigError
+from ..inputs import MAX_SWEEP_VEHICLES
 
 DISTRIBUTIONS = ("uniform", "normal")
 SPEC_FIELDS = {"name", "description", "scenario", "vehicles", "seed", "duration", "base", "parameters"}
@@ -71,6 +71,9 @@ class Parameter:
             values = tuple(_number(x, f"parameter '{self.path}' values") for x in self.values)
             if not values:
                 raise ConfigError(f"parameter '{self.path}': values is empty")
+            if len(values) > MAX_SWEEP_VEHICLES:
+                raise ConfigError(f"parameter '{self.path}': {len(values):,} values, more than a sweep's "
+                                  f"{MAX_SWEEP_VEHICLES:,} vehicles")
             object.__setattr__(self, "values", values)
             return
         if self.distribution not in DISTRIBUTIONS:
@@ -113,9 +116,17 @@ class SweepSpec:
         paths = [p.path for p in self.parameters]
         if len(set(paths)) != len(paths):
             raise ConfigError(f"sweep '{self.name}': a parameter path is given twice")
-        if self.vehicles is not None and (not isinstance(self.vehicles, int) or self.vehicles < 1):
+        if not isinstance(self.name, str) or not self.name:
+            raise ConfigError(f"sweep name must be a non-empty string, got {self.name!r}")
+        if self.vehicles is not None and (not _is_whole(self.vehicles) or self.vehicles < 1):
             raise ConfigError(f"sweep '{self.name}': vehicles must be a positive whole number, got {self.vehicles!r}")
-        if not isinstance(self.seed, int):
+        if self.vehicles is not None and self.vehicles > MAX_SWEEP_VEHICLES:
+            raise ConfigError(f"sweep '{self.name}': {self.vehicles:,} vehicles would not finish: the limit is {MAX_SWEEP_VEHICLES:,}")
+        grid_size = math.prod(len(p.values) for p in self.parameters if p.is_grid)
+        if grid_size > MAX_SWEEP_VEHICLES:
+            raise ConfigError(f"sweep '{self.name}': a grid of {grid_size:,} points would not finish: the limit is "
+                              f"{MAX_SWEEP_VEHICLES:,} vehicles")
+        if not _is_whole(self.seed):
             raise ConfigError(f"sweep '{self.name}': seed must be a whole number, got {self.seed!r}")
         if self.duration is not None:
             duration = _number(self.duration, f"sweep '{self.name}' duration")
@@ -124,20 +135,28 @@ class SweepSpec:
             object.__setattr__(self, "duration", duration)
 
     @property
-    def grid(self) -> list[tuple[float, ...]]:
-        """The grid points (one tuple per point, in the order of the grid parameters)."""
-        return list(itertools.product(*(p.values for p in self.parameters if p.is_grid)))
+    def grid_size(self) -> int:
+        """The number of grid points (1 without grid parameters)."""
+        return math.prod(len(p.values) for p in self.parameters if p.is_grid)
+
+    def grid_point(self, k: int) -> tuple[float, ...]:
+        """Grid point ``k`` (in the order of the grid parameters), numbered as
+        ``itertools.product`` lists them: the last grid parameter varies fastest."""
+        point = []
+        for p in reversed([p for p in self.parameters if p.is_grid]):
+            k, i = divmod(k, len(p.values))
+            point.append(p.values[i])
+        return tuple(reversed(point))
 
     def count(self) -> int:
         """The number of vehicles: as given, else the grid's size (random only: 1)."""
         if self.vehicles is not None:
             return self.vehicles
-        return len(self.grid)
+        return self.grid_size
 
     def values(self, k: int) -> dict[str, float]:
         """The parameter values of vehicle k, by path (in the spec's order)."""
-        grid = self.grid
-        point = iter(grid[k % len(grid)])
+        point = iter(self.grid_point(k % self.grid_size))
         rng = np.random.default_rng([self.seed, k])
         return {p.path: (next(point) if p.is_grid else p.draw(rng)) for p in self.parameters}
 
@@ -145,6 +164,10 @@ class SweepSpec:
         import dataclasses
 
         return dataclasses.replace(self, **changes)
+
+
+def _is_whole(value) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool)  # true is not 1 vehicle
 
 
 def _number(value, what: str) -> float:
@@ -164,8 +187,10 @@ def parameter_from_dict(data, where: str) -> Parameter:
     if grid is not None:
         if "values" in fields:
             raise ConfigError(f"{where}: give values or grid, not both")
-        if not isinstance(grid, dict) or set(grid) != {"start", "stop", "num"} or not isinstance(grid["num"], int) or grid["num"] < 1:
+        if not isinstance(grid, dict) or set(grid) != {"start", "stop", "num"} or not _is_whole(grid["num"]) or grid["num"] < 1:
             raise ConfigError(f"{where}: grid needs start, stop and num (a positive whole number)")
+        if grid["num"] > MAX_SWEEP_VEHICLES:  # before linspace allocates it
+            raise ConfigError(f"{where}: grid num {grid['num']:,} is more than a sweep's {MAX_SWEEP_VEHICLES:,} vehicles")
         start, stop = _number(grid["start"], f"{where} grid start"), _number(grid["stop"], f"{where} grid stop")
         fields["values"] = tuple(float(x) for x in np.linspace(start, stop, grid["num"]))
     elif "values" in fields and not isinstance(fields["values"], (list, tuple)):

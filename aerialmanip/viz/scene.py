@@ -19,6 +19,10 @@ from ..errors import AerialManipError, ConfigError
 FRAME_RATE = 30.0
 """Frames per second of playback; a result is decimated (or its samples used as they are) to this."""
 
+MAX_FRAMES = 1e6
+"""Most frames of one replay (about 9 hours at :data:`FRAME_RATE`): a tiny ``--speed``
+would need more frame times than memory holds (or an infinite number)."""
+
 FORCE_SCALE = 0.15
 """Length of a force arrow per newton, m/N (2 N, about the arm's weight, is 0.30 m)."""
 
@@ -140,7 +144,11 @@ def frame_samples(t, fps: float = FRAME_RATE, speed: float = 1.0) -> tuple[np.nd
     if len(t) == 0:
         return np.zeros(0, dtype=int), np.zeros(0)
     duration = float(t[-1] - t[0])
-    n_frames = int(math.floor(duration * fps / speed + 1e-9)) + 1
+    frames = duration * fps / speed  # a float first: a tiny speed makes it inf, or more than memory holds
+    if frames > MAX_FRAMES:
+        raise ConfigError(f"speed {speed:g} replays {duration:g} s of flight in {frames:.3g} frames "
+                          f"({duration / speed / 3600:.3g} h): the limit is {MAX_FRAMES:,.0f} frames; raise the speed")
+    n_frames = int(math.floor(frames + 1e-9)) + 1
     wanted = t[0] + np.arange(n_frames) * speed / fps
     indices = np.searchsorted(t, wanted - 1e-9, side="left").clip(0, len(t) - 1)
     indices = np.unique(np.append(indices, len(t) - 1))
