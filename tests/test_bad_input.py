@@ -386,11 +386,13 @@ def test_usage_errors_are_one_line_with_a_hint(argv, command, needle, capsys):
     assert lines[0].startswith(f"{prefix}: error: ") and needle in lines[0] and "--help" in lines[0], lines[0]
 
 
-def test_no_command_is_usage_on_stderr_with_exit_2(capsys):
+def test_no_command_is_one_line_naming_the_commands_with_exit_2(capsys):
     code = main([])
     captured = capsys.readouterr()
-    assert code == 2 and captured.out == ""
-    assert "usage" in captured.err and "--help" in captured.err
+    lines = [line for line in captured.err.splitlines() if line.strip()]
+    assert code == 2 and captured.out == "" and len(lines) == 1, captured.err
+    assert lines[0].startswith("aerialmanip: error: a command is needed"), lines[0]
+    assert "simulate" in lines[0] and "sweep" in lines[0] and "--help" in lines[0], lines[0]
 
 
 @pytest.mark.parametrize("argv, command, needle", [
@@ -591,3 +593,342 @@ def test_bad_plant_effects_in_the_urdf_are_one_line(text, needles, tmp_path, cap
     scenario = _scenario_file(tmp_path, {"robot": str(path)})
     _run(["simulate", scenario, "--no-plots", "--out", tmp_path / "out"], capsys, "simulate", str(path), *needles)
     assert not (tmp_path / "out").exists()
+
+
+
+# == issue 21 §1: the classes that still failed ==================================================
+
+
+def _refused_in_a_process(argv, command: str, *needles: str, env=None, code: str | None = None, seconds: float = 120.0) -> str:
+    """Run the command line in a child (3 GB address space); a hang fails after ``seconds``
+    (a hang guard: a refusal takes about a second), naming the command."""
+    args = ["-c", code] if code is not None else ["-m", "aerialmanip.cli"]
+    process = subprocess.Popen([sys.executable, *args, *map(str, argv)], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True, preexec_fn=_limited, env=env)
+    try:
+        _, err = process.communicate(timeout=seconds)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.communicate()
+        pytest.fail(f"aerialmanip {' '.join(map(str, argv))} did not end within {seconds:g} s")
+    line = _one_line(process.returncode, err, command)
+    for needle in needles:
+        assert needle in line, line
+    return line
+
+
+# -- paths: a symbolic-link loop as the URDF ---------------------------------------------------
+
+
+@pytest.fixture
+def looped_urdf(tmp_path):
+    path, other = tmp_path / "loop.urdf", tmp_path / "other.urdf"
+    os.symlink(other, path)
+    os.symlink(path, other)
+    return path
+
+
+def test_a_symlink_loop_as_the_urdf_is_one_line_in_every_command(looped_urdf, tmp_path, capsys):
+    for argv, command in ((["check", looped_urdf], "check"), (["info", looped_urdf], "info"),
+                          (["simulate", "thesis-4.1", "--robot", looped_urdf, "--no-plots", "--out", tmp_path / "out"], "simulate")):
+        _run(argv, capsys, command, str(looped_urdf), "loop of symbolic links")
+    scenario = _scenario_file(tmp_path, {"robot": str(looped_urdf)})
+    _run(["simulate", scenario, "--no-plots", "--out", tmp_path / "out"], capsys, "simulate", "loop of symbolic links")
+    assert not (tmp_path / "out").exists()
+
+
+# -- messages: bounded whatever they list ------------------------------------------------------
+
+
+def test_a_message_listing_thousands_of_elements_stays_one_short_line(tmp_path, capsys):
+    path = tmp_path / "forest.urdf"  # 20,000 links and no joint: 20,000 root links
+    path.write_text("<robot name='r'>" + "".join(f"<link name='link_{i}'/>" for i in range(20_000)) + "</robot>")
+    line = _run(["check", path], capsys, "check", "exactly one root link", "found 20000")
+    assert len(line) < 600 and "link_19999" not in line
+
+
+def test_one_line_bounds_the_whole_message_not_only_its_words():
+    from aerialmanip.inputs import MAX_MESSAGE, one_line
+
+    words = " ".join(f"'name_{i}'," for i in range(200_000))  # 2.6 MB of short words
+    text = one_line(f"problem: {words} end")
+    assert len(text) <= MAX_MESSAGE + 40 and text.startswith("problem: 'name_0'") and text.endswith("characters)")
+
+
+# -- output: every path a run writes, checked before the run ---------------------------------
+
+
+@pytest.mark.parametrize("taken, extra", [
+    ("result.npz", []), ("summary.json", []), ("fig_actuators.png", []), ("flight.html", ["--html"]),
+])
+def test_an_output_file_that_is_a_folder_is_refused_before_the_run(taken, extra, tmp_path, capsys):
+    out = tmp_path / "out"
+    (out / taken).mkdir(parents=True)
+    plots = [] if taken.startswith("fig_") else ["--no-plots"]
+    _run(["simulate", "thesis-4.1", "--duration", "0.2", "--out", out, "--quiet", *plots, *extra], capsys, "simulate",
+         f"{taken} exists and is not a file")
+    assert sorted(p.name for p in out.iterdir()) == [taken]  # nothing written: refused before the run
+
+
+def _sweep_spec(tmp_path: Path, **fields) -> Path:
+    spec = {"name": "s", "scenario": "arm-sweep", "vehicles": 2, "duration": 0.05,
+            "parameters": [{"path": "initial.p_WB[0]", "values": [0.0, 0.1]}], **fields}
+    path = tmp_path / "spec.json"
+    path.write_text(json.dumps(spec))
+    return path
+
+
+@pytest.mark.parametrize("taken, extra", [("sweep.csv", []), ("sweep.json", []), ("vehicle_0.json", ["--export", "0"])])
+def test_a_sweep_output_file_that_is_a_folder_is_refused_before_the_run(taken, extra, tmp_path, capsys):
+    out = tmp_path / "out"
+    (out / taken).mkdir(parents=True)
+    _run(["sweep", _sweep_spec(tmp_path), "--out", out, "--no-plots", "--quiet", *extra], capsys, "sweep",
+         f"{taken} exists and is not a file")
+    assert sorted(p.name for p in out.iterdir()) == [taken]
+
+
+def test_a_sweep_name_never_chooses_where_files_go(tmp_path, capsys, monkeypatch):
+    work = tmp_path / "work"
+    work.mkdir()
+    monkeypatch.chdir(work)
+    spec = _sweep_spec(tmp_path, name="x/../../../escaped")
+    assert main(["sweep", str(spec), "--export", "0"]) == 0, capsys.readouterr().err
+    written = [p for p in tmp_path.rglob("vehicle_0.json")]
+    assert len(written) == 1 and (work / "results") in written[0].parents, written
+
+
+# -- play: the frame count, crafted results ------------------------------------------------------
+
+
+@pytest.mark.parametrize("speed", ["1e-9", "1e-300", "5e-324"])
+def test_play_refuses_a_speed_whose_frames_cannot_be_held(speed, good_result, tmp_path, capsys):
+    _run(["play", good_result, "--speed", speed, "--html", tmp_path / "page.html"], capsys, "play", "frames", "limit")
+    assert not (tmp_path / "page.html").exists()
+
+
+def _robot_meta(**changes):
+    def change(channels):
+        meta = json.loads(str(channels["meta"]))
+        meta["robot"].update(changes)
+        channels["meta"] = np.array(json.dumps(meta))
+    return change
+
+
+CRAFTED_CASES = [
+    ("force-2-columns", _channel("F_hat_W", lambda x: x[:, :2]), "'F_hat_W'", "3 columns"),
+    ("arm-force-2-columns", _channel("f_arm_B", lambda x: x[:, :2]), "'f_arm_B'", "3 columns"),
+    ("torque-4-columns", _channel("T_hat_B", lambda x: np.hstack([x, x[:, :1]])), "'T_hat_B'", "3 columns"),
+    ("reference-short", _channel("p_ref_W", lambda x: x[:-3]), "'p_ref_W'", "one row per sample time"),
+    ("estimate-short", _channel("T_hat_B", lambda x: x[:-3]), "'T_hat_B'", "one row per sample time"),
+    ("arm-reaction-short", _channel("tau_arm_B", lambda x: x[:-1]), "'tau_arm_B'", "one row per sample time"),
+    ("arm-columns", _channel("q_arm_ref", lambda x: x[:, :1]), "'q_arm_ref'", "arm joint"),
+    ("channel-strings", _channel("F_hat_W", lambda x: np.full(x.shape, "a")), "'F_hat_W'", "not numbers"),
+    ("mass-string", _robot_meta(base_mass="heavy"), "base_mass", "'heavy'"),
+    ("mass-huge", _robot_meta(base_mass=1e300), "base_mass", "1e+300"),
+    ("nq-string", _robot_meta(nq="9"), "nq", "int"),
+    ("joints-numbers", _robot_meta(arm_joints=[1, 2]), "arm_joints"),
+    ("urdf-number", _robot_meta(urdf=5), "urdf"),
+]
+
+
+@pytest.mark.parametrize("change, needles", [(case[1], case[2:]) for case in CRAFTED_CASES], ids=[case[0] for case in CRAFTED_CASES])
+def test_play_refuses_crafted_channels_and_meta_in_one_line(change, needles, good_result, tmp_path, capsys):
+    path = _crafted(good_result, tmp_path, change)
+    _run(["play", path, "--html", tmp_path / "page.html"], capsys, "play", str(path), *needles)
+    assert not (tmp_path / "page.html").exists()
+
+
+# -- sweeps: sizes, schedulers, nesting, loose types ---------------------------------------------
+
+
+@pytest.mark.parametrize("argv, spec, needles", [
+    (["--vehicles", "1000000000"], {}, ("1,000,000,000 vehicles", "limit")),
+    ([], {"vehicles": 10**9}, ("1,000,000,000 vehicles", "limit")),
+    ([], {"vehicles": None, "parameters": [{"path": "initial.p_WB[0]", "grid": {"start": 0, "stop": 1, "num": 10**9}}]},
+     ("grid num 1,000,000,000",)),
+    ([], {"vehicles": None, "parameters": [{"path": "initial.p_WB[0]", "grid": {"start": 0, "stop": 1, "num": 1000}},
+                                           {"path": "initial.p_WB[1]", "grid": {"start": 0, "stop": 1, "num": 1000}}]},
+     ("1,000,000 points", "limit")),
+], ids=["vehicles-option", "vehicles-in-spec", "grid-num", "grid-product"])
+def test_sweep_sizes_are_bounded(argv, spec, needles, tmp_path):
+    path = _sweep_spec(tmp_path, **spec)
+    _refused_in_a_process(["sweep", path, "--out", tmp_path / "out", "--no-plots", "--quiet", *argv], "sweep", *needles)
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("address, needle", [
+    ("local:100000", "at most local:"),
+    ("foo://127.0.0.1:8786", "unknown scheme 'foo'"),
+    ("inproc://127.0.0.1:8786", "unknown scheme 'inproc'"),
+    ("tcp://127.0.0.1", "HOST:PORT"),
+    ("tcp://127.0.0.1:port", "HOST:PORT"),
+])
+def test_a_bad_scheduler_address_is_refused_before_any_vehicle(address, needle, tmp_path, capsys):
+    _run(["sweep", _sweep_spec(tmp_path), "--scheduler", address, "--out", tmp_path / "out", "--quiet"], capsys, "sweep",
+         f"--scheduler {address}", needle)
+    assert not (tmp_path / "out").exists()
+
+
+def test_local_workers_are_bounded_by_the_cores():
+    from aerialmanip.errors import ConfigError
+    from aerialmanip.sweep.distributed import parse_scheduler, usable_cores
+
+    assert parse_scheduler(f"local:{usable_cores()}") == ("local", usable_cores())
+    with pytest.raises(ConfigError, match="at most local:"):
+        parse_scheduler(f"local:{2 * usable_cores() + 1}")
+
+
+@pytest.fixture
+def silent_server():
+    """A TCP server on 127.0.0.1 that accepts every connection and never says a word."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(16)
+    held, stop = [], threading.Event()
+
+    def accept():
+        server.settimeout(0.2)
+        while not stop.is_set():
+            try:
+                held.append(server.accept()[0])
+            except OSError:
+                continue
+
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    yield f"tcp://127.0.0.1:{server.getsockname()[1]}"
+    stop.set()
+    thread.join(timeout=5)
+    for connection in held:
+        connection.close()
+    server.close()
+
+
+def test_a_scheduler_that_accepts_and_stays_silent_is_refused_after_its_timeout(silent_server, tmp_path):
+    pytest.importorskip("distributed")
+    argv = ["sweep", str(_sweep_spec(tmp_path)), "--scheduler", silent_server, "--out", str(tmp_path / "out"), "--quiet"]
+    code = ("import sys, aerialmanip.sweep.distributed as d; d.SCHEDULER_TIMEOUT_S = 2.0; "
+            f"from aerialmanip.cli import main; sys.exit(main({argv!r}))")
+    started = time.monotonic()
+    _refused_in_a_process([], "sweep", f"--scheduler {silent_server}", "no answer", "within 2 s", code=code, seconds=90)
+    assert time.monotonic() - started < 60  # the 2 s timeout, the imports and Dask's own start: a hang guard
+
+
+@pytest.mark.parametrize("text", [
+    '{"name": "s", "scenario": "arm-sweep", "parameters": ' + "[" * 100_000 + "]" * 100_000 + "}",
+    '{"name": "s", "scenario": "arm-sweep", "parameters": [], "base": ' + '{"a": ' * 5000 + "1" + "}" * 5000 + "}",
+    '{"name": "s", "scenario": "arm-sweep", "parameters": [], "base": ' + '{"a": ' * 100 + "1" + "}" * 100 + "}",
+], ids=["lists-100000", "tables-5000", "tables-100"])
+def test_a_deeply_nested_sweep_spec_is_one_line(text, tmp_path, capsys):
+    path = tmp_path / "spec.json"
+    path.write_text(text)
+    _run(["sweep", path, "--out", tmp_path / "out", "--quiet"], capsys, "sweep", str(path), "nested")
+
+
+@pytest.mark.parametrize("fields, needle", [
+    ({"vehicles": True}, "vehicles must be a positive whole number"),
+    ({"seed": False}, "seed must be a whole number"),
+    ({"parameters": [{"path": "initial.p_WB[0]", "grid": {"start": 0, "stop": 1, "num": True}}]}, "grid needs"),
+], ids=["vehicles-true", "seed-false", "grid-num-true"])
+def test_a_boolean_is_not_a_sweep_number(fields, needle, tmp_path, capsys):
+    _run(["sweep", _sweep_spec(tmp_path, **fields), "--export", "0", "--out", tmp_path / "out"], capsys, "sweep", needle)
+    assert not (tmp_path / "out").exists()
+
+
+# -- scenario fields: nothing dropped, nothing loosely typed, nothing absurd ---------------------
+
+_LAYOUT = {"type": "x", "arm_length": 0.25, "max_thrust": 15.0, "moment_coefficient": 0.016}
+
+SCENARIO_CASES = [
+    ("arm-type-and-joint-tables", {"references.arm": {"type": "constant", "values": [0.1, 0.2],
+                                                      "arm_joint_1": {"type": "constant", "values": [0.5]}}},
+     ("references.arm", "unknown field 'arm_joint_1'")),
+    ("position-typo", {"references.position": {"type": "constant", "values": [0.0, 0.0, 1.0], "valuse": [1, 1, 1]}},
+     ("references.position", "unknown field 'valuse'")),
+    ("replace-urdf-yes", {"rotor_layout": {**_LAYOUT, "replace_urdf": "yes"}}, ("replace_urdf", "true or false", "'yes'")),
+    ("replace-urdf-no", {"rotor_layout": {**_LAYOUT, "replace_urdf": "no"}}, ("replace_urdf", "true or false", "'no'")),
+    ("replace-urdf-1", {"rotor_layout": {**_LAYOUT, "replace_urdf": 1}}, ("replace_urdf", "true or false")),
+    ("plant-drag-1e300", {"plant": {"drag_B": 1e300}}, ("plant.drag_B", "absurd", "limit")),
+    ("plant-lag-1e300", {"plant": {"motor_time_constant": 1e300}}, ("plant.motor_time_constant", "absurd")),
+    ("plant-lag-down-1e6", {"plant": {"motor_time_constant": 0.02, "motor_time_constant_down": 1e6}},
+     ("plant.motor_time_constant_down", "absurd")),
+    ("payload-mass-1e300", {"events": [_payload(mass=1e300)]}, ("payload mass", "absurd")),
+    ("layout-thrust-1e300", {"rotor_layout": {**_LAYOUT, "max_thrust": 1e300, "replace_urdf": True}}, ("max_thrust", "absurd")),
+    ("layout-moment-1e300", {"rotor_layout": {**_LAYOUT, "moment_coefficient": 1e300, "replace_urdf": True}},
+     ("moment_coefficient", "absurd")),
+]
+
+
+@pytest.mark.parametrize("changes, needles", [(case[1], case[2]) for case in SCENARIO_CASES], ids=[case[0] for case in SCENARIO_CASES])
+def test_a_dropped_loose_or_absurd_scenario_field_is_one_line(changes, needles, tmp_path, capsys):
+    path = _scenario_file(tmp_path, changes)
+    _run(["simulate", path, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate", str(path), *needles)
+    assert not (tmp_path / "out").exists()
+
+
+def _rotor_tag(tag: str, value: str) -> str:
+    """The shipped URDF with ``tag`` set to ``value`` in every rotor block."""
+    import re
+
+    from aerialmanip.model import shipped_urdf
+
+    return re.sub(rf"<{tag}>[^<]*</{tag}>", f"<{tag}>{value}</{tag}>", shipped_urdf().read_text())
+
+
+@pytest.mark.parametrize("text, needles", [
+    (_shipped_with(drag=_drag_block("1e300 0.3 0.5")), ("linearDragCoefficients 1e+300 N s/m is absurd",)),
+    (_shipped_with(up=1e300), ("timeConstantUp 1e+300 s is absurd",)),
+    (_shipped_with(up=0.02, down=3600), ("timeConstantDown 3600 s is absurd",)),
+    (_rotor_tag("motorConstant", "1e300"), ("maximum thrust", "absurd")),
+    (_rotor_tag("maxRotVelocity", "1e300"), ("maxRotVelocity 1e+300 rad/s is absurd",)),
+    (_rotor_tag("momentConstant", "1e300"), ("momentConstant 1e+300 m is absurd",)),
+], ids=["drag", "lag-up", "lag-down", "motor-constant", "rotor-speed", "moment-constant"])
+def test_absurd_plant_values_in_the_urdf_are_refused_by_check(text, needles, tmp_path, capsys):
+    path = tmp_path / "absurd.urdf"
+    path.write_text(text)
+    _run(["check", path], capsys, "check", f"{path}: ", *needles)
+
+
+def test_the_shipped_vehicle_is_well_inside_every_physical_bound(capsys):
+    from aerialmanip.model import shipped_urdf
+
+    assert main(["check", str(shipped_urdf())]) == 0, capsys.readouterr().err
+
+
+# -- a tabulated profile's file: named, never quoted ---------------------------------------------
+
+
+@pytest.mark.parametrize("content, position", [
+    ("t, q\n0, 0\n1, secret-token-1234\n", ":3:4:"),
+    ("root:x:0:0:secret-token-1234:/root:/bin/bash\nuser:x:1000:1000:secret-token-1234:/home/user:/bin/sh\n", ":2:1:"),
+], ids=["bad-cell", "not-a-table"])
+def test_a_tabulated_file_that_is_not_a_table_is_named_not_quoted(content, position, tmp_path, capsys):
+    table = tmp_path / "private.txt"
+    table.write_text(content)
+    path = _scenario_file(tmp_path, {"references.arm": {"0": {"type": "tabulated", "file": str(table)}}})
+    line = _run(["simulate", path, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate",
+                f"{table}{position}", "not a row of numbers")
+    assert "secret" not in line and "root" not in line.replace(str(tmp_path), "")
+
+
+@pytest.mark.parametrize("kind, needle", [("fifo", "not a regular file"), ("directory", "directory")])
+def test_a_tabulated_file_that_is_special_is_refused_without_reading(kind, needle, tmp_path, capsys):
+    table = tmp_path / "table.csv"
+    os.mkfifo(table) if kind == "fifo" else table.mkdir()
+    path = _scenario_file(tmp_path, {"references.arm": {"0": {"type": "tabulated", "file": str(table)}}})
+    _run(["simulate", path, "--out", tmp_path / "out", "--no-plots", "--quiet"], capsys, "simulate", str(table), needle)
+
+
+# -- the cache notice --------------------------------------------------------------------------
+
+
+def test_an_unwritable_cache_adds_no_second_line_to_a_one_line_error(tmp_path):
+    blocked = tmp_path / "file-not-folder"
+    blocked.write_text("")
+    env = dict(os.environ, AERIALMANIP_CACHE_DIR=str(blocked / "cache"))
+    scenario = _scenario_file(tmp_path, {"duration": "long"})
+    _refused_in_a_process(["simulate", scenario, "--no-plots", "--out", tmp_path / "out"], "simulate", "duration", env=env)
+    _refused_in_a_process(["check", tmp_path / "missing.urdf"], "check", "no such file", env=env)

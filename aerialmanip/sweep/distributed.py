@@ -78,8 +78,9 @@ def usable_cores() -> int:
         return os.cpu_count() or 1
 
 
-def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
-    """Refuse (one line) an address where no Dask scheduler answers within ``timeout`` s.
+def probe_scheduler(address: str, timeout: float | None = None) -> None:
+    """Refuse (one line) an address where no Dask scheduler answers within ``timeout`` s
+    (default :data:`SCHEDULER_TIMEOUT_S`).
 
     ``Client(address, timeout=...)`` bounds the connection but not the wait for the
     scheduler's first answer: a server that accepts the connection and stays silent
@@ -89,6 +90,8 @@ def probe_scheduler(address: str, timeout: float = SCHEDULER_TIMEOUT_S) -> None:
     import asyncio
 
     from distributed.comm import connect
+
+    timeout = SCHEDULER_TIMEOUT_S if timeout is None else timeout
 
     async def identity():
         comm = await connect(address, timeout=timeout)
