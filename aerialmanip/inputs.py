@@ -278,7 +278,8 @@ def check_result(result, where) -> None:
         raise AerialManipError(f"{where}: t is not increasing (sample {int(np.argmin(np.diff(t) > 0)) + 1})")
     if t[-1] - t[0] > MAX_RESULT_SPAN:
         raise AerialManipError(f"{where}: a time span of {t[-1] - t[0]:.3g} s is not a flight (the limit is {MAX_RESULT_SPAN:.0e} s)")
-    _check_channels(result.channels, len(t), q.shape[1] - 7, where)
+    n_arm = q.shape[1] - 7 if q.shape[1] - 7 == v.shape[1] - 6 else None  # else the robot's fit names q and v
+    _check_channels(result.channels, len(t), n_arm, where)
     if robot is not None:
         _check_robot_meta(robot, where)
 
@@ -292,9 +293,9 @@ SENSOR_CLOCK_PREFIXES = ("imu_", "fix_", "heading_", "enc_", "est_")
 """Channels sampled on a sensor's own clock, not on ``t`` (sim/result.py's second table)."""
 
 
-def _check_channels(channels: dict, samples: int, n_arm: int, where) -> None:
+def _check_channels(channels: dict, samples: int, n_arm: int | None, where) -> None:
     """Every channel numeric; those sampled on ``t`` with one row per sample time, the
-    3-vectors with 3 columns and the arm's with one per joint (``n_arm``)."""
+    3-vectors with 3 columns and the arm's with one per joint (``n_arm``, when known)."""
     for key, value in channels.items():
         shape, kind = getattr(value, "shape", ()), getattr(getattr(value, "dtype", None), "kind", "O")
         if kind not in "biuf":
@@ -305,7 +306,7 @@ def _check_channels(channels: dict, samples: int, n_arm: int, where) -> None:
             raise AerialManipError(f"{where}: channel '{key}' has shape {shape}: needs one row per sample time ({samples})")
         if key in THREE_VECTOR_CHANNELS and shape[1:] != (3,):
             raise AerialManipError(f"{where}: channel '{key}' has shape {shape}: needs 3 columns (x, y, z)")
-        if key in ARM_CHANNELS and shape[1:] != (n_arm,):
+        if key in ARM_CHANNELS and n_arm is not None and shape[1:] != (n_arm,):
             raise AerialManipError(f"{where}: channel '{key}' has shape {shape}: needs one column per arm joint ({n_arm})")
 
 
