@@ -25,6 +25,12 @@ from aerialmanip.viz_html import external_references
 
 EXTRA_KEYS = ("f_arm_B", "tau_arm_B", "payload_mass", "rotor_saturated", "arm_saturated")
 
+HANG_GUARD_S = 60.0
+"""Wall-clock limit of a wait for a process or a server, s: only a hang guard.  Measured
+on the 2-core machine, already at load 4 to 7: a fresh play_main refuses a busy port in
+1.2 s, has its signal handlers within 1.8 s and stops on a signal within 2.2 s; the guard
+is more than 25 times that, so a loaded machine passes and a hang still fails."""
+
 
 # -- fixtures -------------------------------------------------------------------------------
 
@@ -327,15 +333,19 @@ def test_robot_is_found_from_the_result(flight, borinot):
         viz.robot_for_result(SimResult(flight.channels, meta))
 
 
-def test_busy_port_is_refused(flight_file, capsys):
+def test_busy_port_is_refused(flight_file):
+    """Refused, not served: in a child, so that a viewer that started anyway (and would
+    serve until Ctrl-C) fails at the hang guard instead of hanging the suite."""
+    import types
+
     with socket.socket() as taken:
         taken.bind(("127.0.0.1", 0))
         taken.listen()
         port = taken.getsockname()[1]
-        start = time.perf_counter()
-        assert viz.play_main(flight_file, port=port) == 2
-        assert time.perf_counter() - start < 15
-    _one_error_line(capsys.readouterr(), f"port {port}", "in use")
+        code = f"import sys; from aerialmanip.viz import play_main; sys.exit(play_main({str(flight_file)!r}, port={port}))"
+        done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=HANG_GUARD_S)
+    assert done.returncode == 2, done.stderr
+    _one_error_line(types.SimpleNamespace(err=done.stderr), f"port {port}", "in use")
 
 
 # -- the live server ------------------------------------------------------------------------------
@@ -396,16 +406,28 @@ def test_live_viewer_sends_the_scene_to_a_browser(robot, flight):
     import tornado.websocket
     import umsgpack
 
-    async def receive(url: str, seconds: float) -> list[dict]:
+    expected = {"/meshcat/body_axes/z/shaft", "/meshcat/wrench/force_true/shaft", "/meshcat/wrench/torque_estimate/head2",
+                "/meshcat/paths/trail", "/meshcat/paths/reference", "/meshcat/ground/grid"}
+
+    def complete(messages: list[dict]) -> bool:
+        paths = {m["path"] for m in messages if m["type"] == "set_object"}
+        transforms = {m["path"] for m in messages if m["type"] == "set_transform"}
+        return (expected <= paths and any(p.startswith("/meshcat/robot/visuals/") for p in paths)
+                and {"/meshcat/body_axes", "/meshcat"} <= transforms)
+
+    async def receive(url: str) -> list[dict]:
+        """The scene as the server sends it to a new client, read until it holds what is
+        checked below (a pause between messages is no end: on a loaded machine it is
+        common); HANG_GUARD_S bounds the whole."""
+        import asyncio
+
         connection = await tornado.websocket.websocket_connect(url)
         messages = []
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
+        deadline = time.monotonic() + HANG_GUARD_S
+        while not complete(messages) and time.monotonic() < deadline:
             try:
-                import asyncio
-
-                message = await asyncio.wait_for(connection.read_message(), timeout=0.3)
-            except Exception:
+                message = await asyncio.wait_for(connection.read_message(), timeout=deadline - time.monotonic())
+            except asyncio.TimeoutError:
                 break
             if message is None:
                 break
@@ -416,11 +438,10 @@ def test_live_viewer_sends_the_scene_to_a_browser(robot, flight):
     port = _free_port()
     with viz.LiveViewer(robot, port=port) as viewer:
         viewer.play(flight, speed=20.0, loop=False)
-        messages = tornado.ioloop.IOLoop(make_current=False).run_sync(lambda: receive(f"ws://127.0.0.1:{port}/", 5.0))
+        messages = tornado.ioloop.IOLoop(make_current=False).run_sync(lambda: receive(f"ws://127.0.0.1:{port}/"))
     paths = {m["path"] for m in messages if m["type"] == "set_object"}
     assert any(p.startswith("/meshcat/robot/visuals/") for p in paths)
-    assert {"/meshcat/body_axes/z/shaft", "/meshcat/wrench/force_true/shaft", "/meshcat/wrench/torque_estimate/head2",
-            "/meshcat/paths/trail", "/meshcat/paths/reference", "/meshcat/ground/grid"} <= paths
+    assert expected <= paths, f"missing after {HANG_GUARD_S:g} s: {sorted(expected - paths)}"
     transforms = {m["path"]: m["matrix"] for m in messages if m["type"] == "set_transform"}
     body = np.array(transforms["/meshcat/body_axes"]).reshape(4, 4).T  # column-major
     np.testing.assert_allclose(body[:3, 3], flight.q[-1, :3], atol=1e-9)  # the last frame shown
@@ -474,7 +495,7 @@ def _catches_sigterm(pid: int) -> bool:
 def _play_process(flight_file, port: int, inherited: str) -> subprocess.Popen:
     """:func:`_spawn_play`, returned once its signal handlers are in place."""
     process = _spawn_play(flight_file, port, inherited)
-    deadline = time.monotonic() + 30
+    deadline = time.monotonic() + HANG_GUARD_S
     while not _catches_sigterm(process.pid):
         assert process.poll() is None and time.monotonic() < deadline, process.communicate()
         time.sleep(0.002)
@@ -484,7 +505,7 @@ def _play_process(flight_file, port: int, inherited: str) -> subprocess.Popen:
 def _stops_cleanly(process: subprocess.Popen, stop, port: int) -> None:
     try:
         process.send_signal(stop)
-        out, err = process.communicate(timeout=15)
+        out, err = process.communicate(timeout=HANG_GUARD_S)
     finally:
         if process.poll() is None:
             process.kill()

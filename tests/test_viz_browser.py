@@ -21,6 +21,12 @@ from aerialmanip import viz
 pytestmark = pytest.mark.browser
 
 WINDOW = (640, 480)
+CHROMIUM_GUARD_S = 180.0
+"""Wall-clock limit of one batch of screenshots, s: only a hang guard (what is drawn is
+judged at Chromium's virtual time, ``--virtual-time-budget``).  Measured on the 2-core
+machine at load 4 (other jobs beside it): one shot 4.4 s (budget 0.2 s) to 7.4 s
+(budget 2.5 s), three in parallel 19.9 s; the 25 s limit this replaces failed under
+load.  180 s is about ten times the loaded batch, more than that of an idle one."""
 CHROMIUM_FLAGS = (
     "--headless", "--no-sandbox", "--disable-gpu", "--enable-unsafe-swiftshader",
     "--disable-background-networking", "--disable-component-update", "--disable-sync",
@@ -55,10 +61,14 @@ def pages(robot, tmp_path_factory) -> dict[str, Path]:
     }
 
 
-def screenshots(chromium: str, shots: list[tuple[str, int]], timeout: float = 25.0) -> list[np.ndarray]:
-    """Screenshots (H, W, 3) uint8 of ``(url, virtual_time_budget_ms)`` pairs, taken in parallel."""
+def screenshots(chromium: str, shots: list[tuple[str, int]], timeout: float = CHROMIUM_GUARD_S) -> list[np.ndarray]:
+    """Screenshots (H, W, 3) uint8 of ``(url, virtual_time_budget_ms)`` pairs, taken in
+    parallel, all within ``timeout`` s of wall clock (a hang guard for the batch)."""
+    import time
+
     from PIL import Image
 
+    deadline = time.monotonic() + timeout
     with tempfile.TemporaryDirectory() as folder:
         runs = []
         for k, (url, budget) in enumerate(shots):
@@ -70,11 +80,12 @@ def screenshots(chromium: str, shots: list[tuple[str, int]], timeout: float = 25
         images = []
         for png, process in runs:
             try:
-                _, err = process.communicate(timeout=timeout)
+                _, err = process.communicate(timeout=max(deadline - time.monotonic(), 0.1))
             except subprocess.TimeoutExpired:
-                process.kill()
-                process.communicate()
-                pytest.fail(f"chromium took more than {timeout} s for {png.name}")
+                for _, each in runs:
+                    each.kill()
+                    each.communicate()
+                pytest.fail(f"chromium took more than {timeout:g} s (wall clock) for {png.name}: hung")
             assert png.is_file(), f"chromium wrote no screenshot: {err.decode(errors='replace')[-500:]}"
             images.append(np.asarray(Image.open(png).convert("RGB")))
         return images
