@@ -932,3 +932,19 @@ def test_an_unwritable_cache_adds_no_second_line_to_a_one_line_error(tmp_path):
     scenario = _scenario_file(tmp_path, {"duration": "long"})
     _refused_in_a_process(["simulate", scenario, "--no-plots", "--out", tmp_path / "out"], "simulate", "duration", env=env)
     _refused_in_a_process(["check", tmp_path / "missing.urdf"], "check", "no such file", env=env)
+
+
+def test_a_grid_point_is_computed_not_listed_and_matches_the_product_order():
+    """Vehicle k's grid point is found by index (a 100,000-point grid is never listed per
+    vehicle), in the order itertools.product gives: the last grid parameter fastest."""
+    import itertools
+
+    from aerialmanip.sweep.spec import Parameter, SweepSpec
+
+    grids = [(0.0, 1.0, 2.0), (10.0, 20.0), (5.0, 6.0, 7.0, 8.0)]
+    spec = SweepSpec(name="g", scenario="arm-sweep", parameters=(
+        Parameter("a", values=grids[0]), Parameter("r", distribution="uniform", low=0.0, high=1.0),
+        Parameter("b", values=grids[1]), Parameter("c", values=grids[2])))
+    assert spec.count() == spec.grid_size == 24
+    assert [spec.grid_point(k) for k in range(24)] == list(itertools.product(*grids))
+    assert spec.values(25)["b"] == list(itertools.product(*grids))[1][1]  # k modulo the grid's size

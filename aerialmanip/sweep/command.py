@@ -20,7 +20,7 @@ from .vehicle import make_vehicles
 
 OUTPUT_FILES = ("sweep.csv", "sweep.json", "sweep_*.png")
 """What :func:`run_sweep` writes into its output folder (names and glob patterns)."""
-EXPORT_FILES = ("vehicle_*.json", "*.urdf")
+EXPORT_FILES = ("vehicle_*.json", "robot-*.urdf")
 """What ``--export`` writes (a changed robot's URDF is named by its content's hash)."""
 
 
