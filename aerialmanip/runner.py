@@ -108,8 +108,9 @@ def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:
     return dataclasses.replace(sim, dt=dt, control_dt=control_dt, joint_control_dt=joint_dt, log_dt=multiple(sim.log_dt))
 
 
-OUTPUT_FILES = ("result.npz", "summary.json", "fig_*.png", "flight.html")
-"""What :func:`run_scenario` writes into its output folder (names and glob patterns)."""
+def output_files(plots: bool, html: bool) -> tuple[str, ...]:
+    """What :func:`run_scenario` writes into its output folder (names and glob patterns)."""
+    return ("result.npz", "summary.json") + (("fig_*.png",) if plots else ()) + (("flight.html",) if html else ())
 
 
 def run_scenario(
@@ -123,7 +124,7 @@ def run_scenario(
     from .sim.summary import summarize
 
     out = Path(out_dir)
-    check_out_dir(out, OUTPUT_FILES)  # before the run: a long run must not be lost to a bad --out
+    check_out_dir(out, output_files(plots, html))  # before the run: a long run must not be lost to a bad --out
     simulator = Simulator(scenario, robot=robot)
     check_run_size(scenario, simulator.robot)
     check_events(scenario, simulator.robot)

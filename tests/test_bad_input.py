@@ -948,3 +948,11 @@ def test_a_grid_point_is_computed_not_listed_and_matches_the_product_order():
     assert spec.count() == spec.grid_size == 24
     assert [spec.grid_point(k) for k in range(24)] == list(itertools.product(*grids))
     assert spec.values(25)["b"] == list(itertools.product(*grids))[1][1]  # k modulo the grid's size
+
+
+def test_an_output_the_run_will_not_write_may_be_anything(tmp_path, capsys):
+    out = tmp_path / "out"
+    (out / "flight.html").mkdir(parents=True)  # no --html: not written, not refused
+    (out / "fig_actuators.png").mkdir()  # --no-plots: likewise
+    assert main(["simulate", "thesis-4.1", "--duration", "0.05", "--out", str(out), "--no-plots", "--quiet"]) == 0
+    assert (out / "result.npz").is_file() and (out / "flight.html").is_dir()
