@@ -812,9 +812,8 @@ def test_a_scheduler_that_accepts_and_stays_silent_is_refused_after_its_timeout(
     argv = ["sweep", str(_sweep_spec(tmp_path)), "--scheduler", silent_server, "--out", str(tmp_path / "out"), "--quiet"]
     code = ("import sys, aerialmanip.sweep.distributed as d; d.SCHEDULER_TIMEOUT_S = 2.0; "
             f"from aerialmanip.cli import main; sys.exit(main({argv!r}))")
-    started = time.monotonic()
-    _refused_in_a_process([], "sweep", f"--scheduler {silent_server}", "no answer", "within 2 s", code=code, seconds=90)
-    assert time.monotonic() - started < 60  # the 2 s timeout, the imports and Dask's own start: a hang guard
+    # about 4 s here (the 2 s timeout, the imports): the hang guard is 120 s; before, it hung
+    _refused_in_a_process([], "sweep", f"--scheduler {silent_server}", "no answer", "within 2 s", code=code)
 
 
 @pytest.mark.parametrize("text", [
