@@ -26,7 +26,8 @@ import pytest
 
 from aerialmanip.cli import main
 
-SECONDS = 20.0  # a refused input costs well under a second; a run that starts would blow this
+SECONDS = 60.0  # a hang guard: the slowest refusal takes 2.5 s at load 8 (warm cache); what judges a refusal
+# is the exit code, the one line and, where a run could start, that nothing was written; not the wall clock
 MEGABYTES = 400.0  # growth of the peak resident set allowed per case
 
 BASE = {
