@@ -41,7 +41,6 @@ import pinocchio as pin
 from .. import frames
 from ..errors import AerialManipError, ConfigError
 from ..sim.scenario import InitialState, References, Scenario, SimConfig
-from ..stack.contract import VehicleState
 from ..trajectories import Constant
 from .commands import CommandLimits, Control, OperatorReferences, Setpoint
 
@@ -112,7 +111,6 @@ class SessionCore:
         self.references = OperatorReferences.for_robot(self.robot, q0, limits)
         self.sim = Simulator(scenario, robot=self.robot, references=self.references)
         self.references.measure = lambda: (self.sim.q[:3].copy(), self.sim.q[7:].copy())
-        self._start_observers_at_static_reaction()
         self._kinematics = self.robot.model.createData()
         self.operator: str | None = None
         self.commands: list[dict] = []
@@ -127,14 +125,6 @@ class SessionCore:
             raise ConfigError(f"initial q_arm has {len(q_arm)} entries, robot '{self.robot.name}' has {self.robot.n_arm} arm joints")
         return self.robot.configuration(p_WB=init.p_WB, R_WB=pin.rpy.rpyToMatrix(*init.rpy), q_arm=q_arm)
 
-    def _start_observers_at_static_reaction(self) -> None:
-        """Reset the stack with the arm's static reaction as its estimates: the first second does not sag."""
-        sim = self.sim
-        zero = np.zeros(self.robot.nv)
-        F_hat_W, T_hat_B = self.robot.disturbance_terms(sim.q, zero, zero)
-        # what the stack measures: the truth, or the sensors and estimator of the scenario's sensing
-        sim.stack.reset(sim.t, sim._stack_state(sim.t, sim.q, sim.v), F_hat_W=F_hat_W, T_hat_B=T_hat_B)
-
     # -- time --------------------------------------------------------------------------------
     @property
     def t(self) -> float:
@@ -146,13 +136,10 @@ class SessionCore:
         return not self.sim.done and not self.stop_requested
 
     def advance(self, duration: float) -> None:
-        """Simulate ``duration`` s more (whole physics steps)."""
+        """Simulate ``duration`` s more (whole physics steps, at least one), in one call of
+        :meth:`~aerialmanip.sim.simulator.Simulator.advance_to`."""
         sim = self.sim
-        end_step = sim.step_index + max(1, int(round(duration / sim.config.dt)))
-        started = time.perf_counter()
-        while sim.step_index < end_step and sim.step():
-            pass
-        sim.wall_time += time.perf_counter() - started
+        self.sim.advance_to(sim.t + max(duration, sim.config.dt))
 
     # -- inputs -------------------------------------------------------------------------------
     def handle(self, client_id: str, message) -> str | None:
@@ -237,8 +224,8 @@ class SessionCore:
         return snapshot
 
     # -- recording ------------------------------------------------------------------------------
-    def save(self, out_dir: str | os.PathLike, reason: str = "", pacing: dict | None = None) -> Path:
-        """Write result.npz, summary.json and commands.json into ``out_dir``; returns it."""
+    def save(self, out_dir: str | os.PathLike, reason: str = "", pacing: dict | None = None, mcap: bool = False) -> Path:
+        """Write result.npz, summary.json, commands.json and with ``mcap`` flight.mcap into ``out_dir``; returns it."""
         from ..sim.summary import summarize
 
         out = Path(out_dir)
@@ -249,8 +236,13 @@ class SessionCore:
             result.meta["message"] = f"teleop session of {self.t:.4g} s ended" + (f" ({reason})" if reason else "")
         result.meta["teleop"] = {"commands": len(self.commands), "refused": self.refused, **(pacing or {})}
         result.save(out / "result.npz")
-        (out / "summary.json").write_text(json.dumps(summarize(result), indent=2, allow_nan=True) + "\n")
+        summary = summarize(result)
+        (out / "summary.json").write_text(json.dumps(summary, indent=2, allow_nan=True) + "\n")
         (out / "commands.json").write_text(json.dumps(self.commands, indent=1) + "\n")
+        if mcap:
+            from ..export import write_mcap
+
+            write_mcap(result, out / "flight.mcap", robot=self.sim.robot, summary=summary)
         return out
 
 
@@ -333,6 +325,7 @@ class SessionOptions:
     chunk: float = CHUNK
     state_rate: float = STATE_RATE
     quiet: bool = False
+    mcap: bool = False
 
 
 def _drain(inputs, core: SessionCore, limit: int = 200) -> None:
@@ -418,7 +411,7 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     finally:
         reason = (core.stop_requested or (stop_reason[0] if stop_reason else "")
                   or (core.sim.message if core.sim.done else "stopped"))
-        path = core.save(options.record, reason, totals)
+        path = core.save(options.record, reason, totals, mcap=options.mcap)
         status = core.sim.status.value if core.sim.status else "completed"
         events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": status, **totals})
         _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason})
@@ -430,6 +423,7 @@ class LiveSession:
     scenario : a Scenario or None (hover at 1.5 m); made open-ended by :func:`live_scenario`.
     record : where the recording goes (default ``results/teleop-TIMESTAMP``).  limits :
     :class:`CommandLimits`.  chunk : s per paced chunk.  state_rate : Hz of snapshots.
+    mcap : also write the recording as ``flight.mcap`` (ROS 2 messages, docs/export.md).
 
     >>> with LiveSession(record="out") as session:        # doctest: +SKIP
     ...     states = session.subscribe()   # before start()
@@ -439,14 +433,18 @@ class LiveSession:
     """
 
     def __init__(self, scenario: Scenario | None = None, record=None, limits: CommandLimits = CommandLimits(),
-                 chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, **overrides):
+                 chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, mcap: bool = False, **overrides):
         if not (math.isfinite(chunk) and 0.0 < chunk <= 0.05):
             raise ConfigError(f"chunk must be in (0, 0.05] s, got {chunk!r}")
         if not (math.isfinite(state_rate) and 1.0 <= state_rate <= 1000.0):
             raise ConfigError(f"state_rate must be in [1, 1000] Hz, got {state_rate!r}")
         self.scenario = live_scenario(scenario, **overrides)
         self.record = Path(record) if record is not None else default_record_dir()
-        self.options = SessionOptions(self.scenario, str(self.record), limits, chunk, state_rate, quiet)
+        if mcap:
+            from ..export.mcap_file import require_mcap
+
+            require_mcap()  # before the flight, not when it is saved
+        self.options = SessionOptions(self.scenario, str(self.record), limits, chunk, state_rate, quiet, mcap)
         self._context = multiprocessing.get_context("spawn")
         self.inputs = self._context.Queue(maxsize=1024)
         self._outputs: list = []
