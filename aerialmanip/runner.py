@@ -108,6 +108,12 @@ def with_physics_step(sim: SimConfig, dt: float) -> SimConfig:
     return dataclasses.replace(sim, dt=dt, control_dt=control_dt, joint_control_dt=joint_dt, log_dt=multiple(sim.log_dt))
 
 
+def output_files(plots: bool, html: bool, mcap: bool = False) -> tuple[str, ...]:
+    """What :func:`run_scenario` writes into its output folder (names and glob patterns)."""
+    return (("result.npz", "summary.json") + (("fig_*.png",) if plots else ()) + (("flight.html",) if html else ())
+            + (("flight.mcap",) if mcap else ()))
+
+
 def run_scenario(
     scenario: Scenario, out_dir: str | os.PathLike, plots: bool = True, html: bool = False, progress=None, robot=None,
     mcap: bool = False,
@@ -121,7 +127,7 @@ def run_scenario(
     from .sim.summary import summarize
 
     out = Path(out_dir)
-    check_out_dir(out)  # before the run: a long run must not be lost to a bad --out
+    check_out_dir(out, output_files(plots, html, mcap))  # before the run: a long run must not be lost to a bad --out
     if mcap:
         from .export.mcap_file import require_mcap
 

@@ -110,7 +110,7 @@ def _check_files(args) -> Path:
     from ..live.session import default_record_dir
 
     record = Path(args.record) if args.record else default_record_dir()
-    check_out_dir(record, "--record")
+    check_out_dir(record, ("result.npz", "summary.json", "commands.json", "flight.mcap"), option="--record")
     if args.mavlink_key:
         _check_key_file(args.mavlink_key)
     return record
