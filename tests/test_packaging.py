@@ -122,7 +122,10 @@ def test_wheel_installs_into_a_fresh_venv_and_runs(tmp_path):
     outer_sites = [path for path in site.getsitepackages() if Path(path).is_dir()]
     (venv_site / "test-environment.pth").write_text(
         "".join(f"import site; site.addsitedir({path!r})\n" for path in outer_sites))
-    _run([sys.executable, "-m", "pip", "--python", python, "install", "--no-deps", "--no-index", wheel], cwd=tmp_path)
+    # --ignore-installed: the test environment may hold aerialmanip itself (CI installs it, not
+    # editable), and pip would see it through the .pth and install nothing
+    _run([sys.executable, "-m", "pip", "--python", python, "install", "--no-deps", "--no-index", "--ignore-installed",
+          wheel], cwd=tmp_path)
 
     where = _run([python, "-c", "import aerialmanip, aerialmanip.native as n, aerialmanip.console.server as s\n"
                   "from aerialmanip.model import shipped_urdf\n"
