@@ -125,7 +125,8 @@ class WorldObject:
     ``length`` m, its axis along the object's z.  ``mass`` kg (None: static); ``inertia``
     (3, 3) or its diagonal (3,), kg m^2 about the centre in the object frame (None: a solid
     of uniform density).  ``friction``: Coulomb coefficient; a pair uses the geometric mean
-    of its two.  ``graspable``: the gripper may hold it.
+    of its two.  ``graspable``: the gripper may hold it.  ``mesh``: a mesh file, refused for
+    now (not supported yet).
     """
 
     name: str
@@ -139,13 +140,14 @@ class WorldObject:
     inertia: tuple | None = None
     friction: float = 0.5
     graspable: bool = False
+    mesh: str | None = None
 
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name.strip():
             raise ConfigError(f"world.objects: name must be a non-empty string, got {show(self.name)}")
         owner = f"world.objects.{self.name}"
-        if self.shape == "mesh":
-            raise ConfigError(f"{owner}.shape 'mesh' is not supported yet; use box, sphere or cylinder")
+        if self.shape == "mesh" or self.mesh is not None:
+            raise ConfigError(f"{owner}: mesh shapes (mesh = {show(self.mesh)}) are not supported yet; use box, sphere or cylinder")
         if self.shape not in SHAPES:
             raise ConfigError(f"{owner}.shape must be one of {', '.join(SHAPES)}, got {show(self.shape)}")
         for name in ("size", "radius", "length"):
