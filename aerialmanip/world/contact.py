@@ -172,8 +172,10 @@ class ContactSolver:
             constraint = pin.ConstraintModel(point)
             self.constraints.append(constraint)
             self.constraint_data.append(constraint.createData())
-        # extract() is a reference into the list: kept, it saves ~1 us per point per step
+        # extract() is a reference into the list: kept, it saves ~1 us per point per step (as
+        # does iterating Python lists rather than the wrapped vectors)
         self._points = [constraint.extract() for constraint in self.constraints]
+        self._calcs = [(constraint.calc, cdata) for constraint, cdata in zip(self.constraints, self.constraint_data)]
         self.cholesky = pin.ConstraintCholeskyDecomposition(self.model, data, self.constraints, self.constraint_data)
         self._impulses = np.zeros(0)
         self.rebuilds += 1
@@ -205,8 +207,8 @@ class ContactSolver:
             self._signature = signature
         self._place(data, pairs, frames, points1, points2)
         model, constraints, constraint_data = self.model, self.constraints, self.constraint_data
-        for constraint, cdata in zip(constraints, constraint_data):
-            constraint.calc(model, data, cdata)
+        for calc, cdata in self._calcs:
+            calc(model, data, cdata)
         self.cholesky.compute(model, data, constraints, constraint_data, CHOLESKY_DAMPING)
         delassus = self.cholesky.getDelassusOperatorCholeskyExpression()
         J = pin.getConstraintsJacobian(model, data, constraints, constraint_data)
