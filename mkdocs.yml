@@ -72,6 +72,7 @@ nav:
       - Scenarios: scenarios.md
       - "Results: what the observers buy": results.md
   - "The simulator: run, schedule, steppers": simulator.md
+  - "The world: ground, objects, contact": world.md
   - Control and observers:
       - Observers, controllers and actuation: observers.md
       - SE(3) tracking: se3.md
