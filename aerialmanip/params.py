@@ -44,15 +44,30 @@ def vector3(owner: str, name: str, value, positive: bool = True) -> tuple[float,
     return tuple(float(x) for x in array)
 
 
-def positive_number(owner: str, name: str, value) -> float:
-    """A finite float > 0."""
+def _number(owner: str, name: str, value, kind: str, accept) -> float:
+    """A finite float that ``accept`` takes; ``kind`` ("positive", ...) words the error."""
     try:
         number = float(value)
     except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a positive number, got {show(value)}") from None
-    if not (math.isfinite(number) and number > 0.0):
-        raise ConfigError(f"{owner}.{name} must be positive and finite, got {show(value)}")
+        raise ConfigError(f"{owner}.{name} must be a {kind + ' ' if kind else ''}number, got {show(value)}") from None
+    if not (math.isfinite(number) and accept(number)):
+        raise ConfigError(f"{owner}.{name} must be {kind + ' and ' if kind else ''}finite, got {show(value)}")
     return number
+
+
+def positive_number(owner: str, name: str, value) -> float:
+    """A finite float > 0."""
+    return _number(owner, name, value, "positive", lambda x: x > 0.0)
+
+
+def non_negative_number(owner: str, name: str, value) -> float:
+    """A finite float >= 0."""
+    return _number(owner, name, value, "non-negative", lambda x: x >= 0.0)
+
+
+def finite_number(owner: str, name: str, value) -> float:
+    """A finite float."""
+    return _number(owner, name, value, "", lambda x: True)
 
 
 def inertia_matrix(owner: str, J_B) -> np.ndarray:

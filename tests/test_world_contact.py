@@ -213,7 +213,7 @@ def test_the_inertia_from_the_shape_is_the_uniform_solids():
     ({"objects": [{"name": "b", "shape": "sphere", "radius": 0.1, "inertia": [1, 1, 1]}]}, "world.objects.b.inertia: a static object"),
     ({"objects": [{"name": "b", "shape": "sphere", "radius": 0.1, "mass": 1, "inertia": [1, -1, 1]}]}, "world.objects.b.inertia: J_B must be positive definite"),
     ({"objects": [{"name": "b", "shape": "sphere", "radius": 0.1, "p_W": [0, 0]}]}, r"world.objects.b.p_W must be a number or a 3-vector, got \[0, 0\]"),
-    ({"objects": [{"name": "b", "shape": "sphere", "radius": 0.1, "friction": -0.1}]}, "world.objects.b.friction must be finite and >= 0, got -0.1"),
+    ({"objects": [{"name": "b", "shape": "sphere", "radius": 0.1, "friction": -0.1}]}, "world.objects.b.friction must be non-negative and finite, got -0.1"),
     ({"objects": [{"name": "b", "shape": "sphere", "radius": 0.1, "graspable": "yes"}]}, "world.objects.b.graspable must be true or false, got 'yes'"),
     ({"objects": [{"shape": "sphere", "radius": 0.1}]}, r"world.objects\[0\].name: missing"),
     ({"objects": [{"name": "b", "shape": "sphere", "radius": 1}] * 2}, "the name 'b' is used twice"),

@@ -20,7 +20,7 @@ import math
 from dataclasses import dataclass, field
 
 from ..errors import ConfigError
-from ..params import positive_number, show, vector3
+from ..params import non_negative_number, positive_number, show, vector3
 
 DEG = math.pi / 180.0
 G0 = 9.80665
@@ -30,14 +30,7 @@ SENSING_MODES = ("truth", "sensors")
 FIX_KINDS = ("mocap", "gnss")
 
 
-def _non_negative(owner: str, name: str, value) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a non-negative number, got {show(value)}") from None
-    if not (math.isfinite(number) and number >= 0.0):
-        raise ConfigError(f"{owner}.{name} must be non-negative and finite, got {show(value)}")
-    return number
+_non_negative = non_negative_number
 
 
 def _check_fields(instance, positive=(), non_negative=(), optional_positive=()) -> None:

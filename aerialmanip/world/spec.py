@@ -25,36 +25,15 @@ Every failure is one line naming the field and its value (``aerialmanip.params``
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, fields
 
 import numpy as np
 
 from ..errors import ConfigError
-from ..params import inertia_matrix, positive_number, show, vector3
+from ..params import finite_number, inertia_matrix, non_negative_number, positive_number, show, vector3
 
 SHAPES = ("box", "sphere", "cylinder")
 _SHAPE_FIELDS = {"box": ("size",), "sphere": ("radius",), "cylinder": ("radius", "length")}
-
-
-def _nonnegative(owner: str, name: str, value) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a number >= 0, got {show(value)}") from None
-    if not (math.isfinite(number) and number >= 0.0):
-        raise ConfigError(f"{owner}.{name} must be finite and >= 0, got {show(value)}")
-    return number
-
-
-def _finite(owner: str, name: str, value) -> float:
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a number, got {show(value)}") from None
-    if not math.isfinite(number):
-        raise ConfigError(f"{owner}.{name} must be finite, got {show(value)}")
-    return number
 
 
 def _set(instance, name: str, value) -> None:
@@ -71,8 +50,8 @@ class Ground:
     normal: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     def __post_init__(self):
-        _set(self, "height", _finite("world.ground", "height", self.height))
-        _set(self, "friction", _nonnegative("world.ground", "friction", self.friction))
+        _set(self, "height", finite_number("world.ground", "height", self.height))
+        _set(self, "friction", non_negative_number("world.ground", "friction", self.friction))
         normal = np.array(vector3("world.ground", "normal", self.normal, positive=False))
         length = float(np.linalg.norm(normal))
         if length < 1e-9 or normal[2] <= 0.0:
@@ -106,7 +85,7 @@ class ContactParameters:
     def __post_init__(self):
         for name in ("margin", "patch_tolerance", "tolerance"):
             _set(self, name, positive_number("world.contact", name, getattr(self, name)))
-        baumgarte = _finite("world.contact", "baumgarte", self.baumgarte)
+        baumgarte = finite_number("world.contact", "baumgarte", self.baumgarte)
         if not 0.0 <= baumgarte <= 1.0:
             raise ConfigError(f"world.contact.baumgarte must be in [0, 1], got {show(self.baumgarte)}")
         _set(self, "baumgarte", baumgarte)
@@ -163,7 +142,7 @@ class WorldObject:
                 _set(self, name, positive_number(owner, name, getattr(self, name)))
         _set(self, "p_W", vector3(owner, "p_W", self.p_W, positive=False))
         _set(self, "rpy", vector3(owner, "rpy", self.rpy, positive=False))
-        _set(self, "friction", _nonnegative(owner, "friction", self.friction))
+        _set(self, "friction", non_negative_number(owner, "friction", self.friction))
         if not isinstance(self.graspable, bool):
             raise ConfigError(f"{owner}.graspable must be true or false, got {show(self.graspable)}")
         if self.mass is None:
