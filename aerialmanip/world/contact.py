@@ -189,10 +189,10 @@ class ContactSolver:
             point.joint1_placement = pin.SE3(R_WC, p1) if j1 == 0 else oMi[j1].actInv(pin.SE3(R_WC, p1))
             point.joint2_placement = oMi[j2].actInv(pin.SE3(R_WC, p2))
 
-    def solve(self, data: pin.Data, q: np.ndarray, v_free: np.ndarray, dt: float):
-        """The impulses for one step from v_free (nv,), after :meth:`detect` at q.
+    def solve(self, data: pin.Data, v_free: np.ndarray, dt: float):
+        """The impulses for one step of dt s from v_free (nv,), after :meth:`detect` at q.
 
-        ``data`` must hold ``pin.crba(model, data, q, pin.Convention.WORLD)`` (the constraint
+        ``data`` must also hold ``pin.crba(model, data, q, pin.Convention.WORLD)`` (the constraint
         Jacobians read data.J and data.oMi).  Returns (J (3n, nv), lam (3n,) N s, Contacts).
         Raises ContactError when the impulses are not finite.
         """
@@ -340,12 +340,14 @@ class ContactWorld:
     def step(self, dt: float, tau: np.ndarray | None = None) -> Contacts:
         """Advance dt s by semi-implicit Euler with contact; tau (nv,) the generalized force
         on the objects besides gravity (None: none).  Returns the step's contacts."""
+        if not dt > 0.0:
+            raise ValueError(f"ContactWorld.step: dt must be positive, got {dt!r}")
         model, data, q, v = self.model, self.data, self.q, self.v
         tau = self._zero if tau is None else tau
         self.solver.detect(data, q)
         pin.crba(model, data, q, pin.Convention.WORLD)    # data.J and oMi for the constraints
         v_free = v + dt * pin.aba(model, data, q, v, tau)
-        J, lam, contacts = self.solver.solve(data, q, v_free, dt)
+        J, lam, contacts = self.solver.solve(data, v_free, dt)
         v_next = v_free if J is None else v + dt * pin.aba(model, data, q, v, tau + J.T @ (lam / dt))
         self.q = pin.integrate(model, q, v_next * dt)
         self.v = v_next
