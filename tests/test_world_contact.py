@@ -238,3 +238,34 @@ def test_when_admm_does_not_converge_pgs_takes_the_step_and_the_box_still_rests(
     assert sim.solver.fallbacks > 100                       # the path is taken (measured: ~1000 of 2000 steps)
     assert abs(forces[1500:, 2].mean() - GRAVITY) < 0.005 * GRAVITY
     assert abs(sim.q[2] - 0.1) < 1e-4
+
+
+def test_a_box_sliding_into_a_static_wall_stops_at_its_face():
+    mu = 0.01                                               # nearly frictionless (mu = 0: docs/world.md)
+    wall = WorldObject("wall", "box", size=(0.1, 2.0, 1.0), p_W=(0.5, 0.0, 0.5), friction=mu)   # face at x = 0.45
+    sim = ContactWorld(World(ground=Ground(friction=mu), objects=(box(friction=mu), wall)))
+    sim.set_velocity("box", v_W=(1.0, 0.0, 0.0))
+    impulse_x = 0.0
+    for _ in range(600):
+        contacts = sim.step(DT)
+        impulse_x += contacts.force_on("box")[0] * DT
+    assert abs(sim.q[0] - 0.35) < 1e-6 and abs(sim.q[2] - 0.1) < 1e-6    # at the face, not in it
+    assert np.linalg.norm(sim.v) < 1e-6                     # a plastic impact: no rebound
+    on_wall = np.array([b == ("wall", "box") for b in contacts.bodies])
+    assert on_wall.sum() >= 3
+    np.testing.assert_allclose(contacts.normals_W[on_wall], np.tile([-1.0, 0.0, 0.0], (on_wall.sum(), 1)), atol=1e-6)
+    assert abs(impulse_x + 1.0) < 1e-6                      # the reported forces took the momentum m v0 = 1 N s
+
+
+def test_the_pgs_fallback_solves_the_undamped_problem():
+    # ADMM adds its rho to the Delassus operator's damping in place: PGS, asked after it,
+    # must see the operator as it was (else it "converges" at once on a softened problem)
+    sim = world(box(friction=0.5))
+    sim.solver.admm[1].max_iterations = 1                  # ADMM never converges: every step is PGS's
+    sim.set_velocity("box", v_W=(1.0, 0.0, 0.0))
+    forces = np.array(run(sim, 0.5, ground_force("box")))
+    expected = 1.0 / (2.0 * 0.5 * GRAVITY)
+    assert sim.solver.fallbacks > 100                       # (at rest, warm-started ADMM converges in 0-1)
+    assert abs(sim.q[0] - expected) < 0.05 * expected, (sim.q[0], expected)
+    assert abs(forces[300:, 2].mean() - GRAVITY) < 0.005 * GRAVITY
+    assert abs(sim.q[2] - 0.1) < 1e-6

@@ -217,7 +217,7 @@ class ContactSolver:
         gaps = np.sum(normals * (points2 - points1), axis=1)
         g = J @ v_free
         g[2::3] += np.where(gaps > 0.0, gaps, self.params.baumgarte * gaps) / dt
-        lam, used, iterations, converged = self._impulses_for(delassus, g, warm)
+        lam, used, iterations, converged = self._impulses_for(data, delassus, g, warm)
         if not np.all(np.isfinite(lam)):
             bad = sorted({self.names[k] for k in pairs[~np.isfinite(lam.reshape(-1, 3)).all(axis=1)]})
             raise ContactError("contact not resolved (non-finite impulses) between "
@@ -228,7 +228,7 @@ class ContactSolver:
                             used, iterations, converged)
         return J, lam, contacts
 
-    def _impulses_for(self, delassus, g, warm):
+    def _impulses_for(self, data, delassus, g, warm):
         solver, settings, result = self.admm
         if warm and self._impulses.size == g.size:
             result.setConstraintImpulseGuess(self._impulses)   # only valid for the same contact list
@@ -239,6 +239,11 @@ class ContactSolver:
         # ADMM's unconverged impulses are usually fine (spike trap 10); PGS never failed there.
         self.fallbacks += 1
         admm_lam = result.retrieveConstraintImpulses().copy()
+        # ADMM leaves its rho + mu_prox in the operator's damping (the decomposition, updated
+        # in place; updateDamping does not undo it): PGS solves the problem as posed, on a
+        # decomposition computed anew, not that softened one
+        self.cholesky.compute(self.model, data, self.constraints, self.constraint_data, CHOLESKY_DAMPING)
+        delassus = self.cholesky.getDelassusOperatorCholeskyExpression()
         solver, settings, result = self.pgs
         converged = solver.solve(delassus, g, self.constraints, self.constraint_data, settings, result)
         lam = result.retrieveConstraintImpulses().copy()
