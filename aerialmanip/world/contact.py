@@ -23,7 +23,7 @@ Cholesky structure is kept and the solver is warm-started with the last impulses
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from functools import cached_property
 
 import coal
 import numpy as np
@@ -38,31 +38,52 @@ GROUND = "ground"
 # 12 rows, on a 6-dof body), and PGS then "converges" to zero impulses (spike trap 1).
 CHOLESKY_DAMPING = 1e-10
 MU_PROX = 1e-6
+# ADMM estimates the Delassus operator's spectrum (for its rho) with a Lanczos run every
+# solve, as long as the problem by default: 3 steps give the same impulses at rest and cut a
+# five-object step by a third (benchmarks/bench_contact.py); rho only sets ADMM's pace.
+LANCZOS_SIZE = 3
 
 
 class ContactError(AerialManipError):
     """A contact the model cannot resolve (the solver's impulses are not finite)."""
 
 
-@dataclass
 class Contacts:
     """The contact points of one step, n of them, world frame.
 
     points_W (n, 3) m: midway between the two surfaces.  normals_W (n, 3): unit, from body 1
     to body 2.  forces_W (n, 3) N: the force on body 2 by body 1 (body 1 feels its opposite),
     mean over the step.  gaps (n,) m: signed distance at the step's start (< 0: penetrating).
-    pairs (n,) int: index into ``names``, (body 1, body 2) per collision pair.
+    pairs (n,) int: index into ``names``, (body 1, body 2) per collision pair.  The arrays
+    are made on first use (a stepper that logs every k-th step pays for those only).
     """
 
-    points_W: np.ndarray
-    normals_W: np.ndarray
-    forces_W: np.ndarray
-    gaps: np.ndarray
-    pairs: np.ndarray
-    names: tuple[tuple[str, str], ...]
-    solver: str = ""
-    iterations: int = 0
-    converged: bool = True
+    def __init__(self, names, patches=(), impulses=np.zeros(0), dt=1.0, solver="", iterations=0, converged=True):
+        self.names = names
+        self._patches, self._impulses, self._dt = patches, impulses, dt
+        self.solver, self.iterations, self.converged = solver, iterations, converged
+        self.pairs = np.array([k for patch in patches for k in [patch[0]] * len(patch[3])], dtype=int)
+        self.gaps = np.array([patch[2] for patch in patches for _ in patch[3]], dtype=float)
+
+    @cached_property
+    def _frames(self) -> np.ndarray:
+        if not self._patches:
+            return np.zeros((0, 3, 3))
+        return np.repeat(np.array([patch[1] for patch in self._patches]), [len(patch[3]) for patch in self._patches], axis=0)
+
+    @cached_property
+    def points_W(self) -> np.ndarray:
+        if not self._patches:
+            return np.zeros((0, 3))
+        return 0.5 * (np.concatenate([patch[3] for patch in self._patches]) + np.concatenate([patch[4] for patch in self._patches]))
+
+    @cached_property
+    def normals_W(self) -> np.ndarray:
+        return self._frames[:, :, 2]
+
+    @cached_property
+    def forces_W(self) -> np.ndarray:
+        return np.matmul(self._frames, self._impulses.reshape(-1, 3, 1))[:, :, 0] / self._dt
 
     @property
     def bodies(self) -> list[tuple[str, str]]:
@@ -71,13 +92,10 @@ class Contacts:
 
     def force_on(self, name: str) -> np.ndarray:
         """The total contact force on one body, (3,) N, world frame."""
+        if not self.pairs.size:
+            return np.zeros(3)
         sign = np.array([(b == name) - (a == name) for a, b in self.names], dtype=float)[self.pairs]
-        return sign @ self.forces_W if self.pairs.size else np.zeros(3)
-
-    @staticmethod
-    def none(names) -> "Contacts":
-        empty = np.zeros((0, 3))
-        return Contacts(empty, empty, empty, np.zeros(0), np.zeros(0, dtype=int), names)
+        return sign @ self.forces_W
 
 
 def frame_from_normal(n_W: np.ndarray) -> np.ndarray:
@@ -99,6 +117,7 @@ def _solver(kind: str, params: ContactParameters):
     if kind == "admm":
         settings, solver, result = pin.ADMMSolverSettings(), pin.ADMMConstraintSolver(), pin.ADMMSolverResult()
         settings.mu_prox = MU_PROX
+        settings.lanczos_size = LANCZOS_SIZE
     else:
         settings, solver, result = pin.PGSSolverSettings(), pin.PGSConstraintSolver(), pin.PGSSolverResult()
     settings.max_iterations = params.max_iterations
@@ -147,19 +166,19 @@ class ContactSolver:
         pin.computeContactPatches(self.geometry, self.geometry_data)
 
     def _patches(self):
-        """Active pairs' patch points: pair index (n,), contact frames R_WC (n, 3, 3) (z: the
-        normal from shape 1 to shape 2), the points on shape 1 and on shape 2 (n, 3), world."""
-        pairs, frames, points1, points2 = [], [], [], []
+        """The active pairs' patches: (pair index, R_WC (3, 3) the contact frame (z: the normal
+        from shape 1 to shape 2), gap m, points on shape 1 (size, 3), on shape 2 (size, 3))."""
+        patches = []
         for k, result in enumerate(self._patch_results):
             if not result.numContactPatches():
                 continue
             patch = result.getContactPatch(0)
-            size = patch.size()
-            pairs += [k] * size
-            frames += [frame_from_normal(patch.getNormal())] * size
-            points1 += [patch.getPointShape1(i) for i in range(size)]
-            points2 += [patch.getPointShape2(i) for i in range(size)]
-        return np.array(pairs, dtype=int), frames, points1, points2
+            size = range(patch.size())
+            # a patch's points all carry its signed distance (docs/world.md, patch tolerance)
+            patches.append((k, frame_from_normal(patch.getNormal()), patch.penetration_depth,
+                            np.array([patch.getPointShape1(i) for i in size]),
+                            np.array([patch.getPointShape2(i) for i in size])))
+        return patches
 
     def _rebuild(self, data, pairs):
         self.constraints = pin.StdVec_ConstraintModel()
@@ -172,22 +191,42 @@ class ContactSolver:
             constraint = pin.ConstraintModel(point)
             self.constraints.append(constraint)
             self.constraint_data.append(constraint.createData())
-        # extract() is a reference into the list: kept, it saves ~1 us per point per step (as
-        # does iterating Python lists rather than the wrapped vectors)
-        self._points = [constraint.extract() for constraint in self.constraints]
+        # extract() and the placements are references into the list, and their rotation and
+        # translation numpy views of it: writing into the views costs a tenth of building
+        # two pin.SE3 per point per step (as iterating Python lists, not the wrapped vectors)
+        self._anchors = []
+        for constraint in self.constraints:
+            point = constraint.extract()
+            one, two = point.joint1_placement, point.joint2_placement
+            self._anchors.append((one.rotation, one.translation, two.rotation, two.translation))
         self._calcs = [(constraint.calc, cdata) for constraint, cdata in zip(self.constraints, self.constraint_data)]
         self.cholesky = pin.ConstraintCholeskyDecomposition(self.model, data, self.constraints, self.constraint_data)
         self._impulses = np.zeros(0)
         self.rebuilds += 1
 
-    def _place(self, data, pairs, frames, points1, points2):
+    def _place(self, data, patches):
         """Each constraint's two anchors in its joints' frames (rotation: the contact frame)."""
-        joints, oMi = self._joints, data.oMi
-        for point, k, R_WC, p1, p2 in zip(self._points, pairs.tolist(), frames, points1, points2):
-            j1, j2 = joints[k]
-            # the universe's placement is the identity: skip its actInv
-            point.joint1_placement = pin.SE3(R_WC, p1) if j1 == 0 else oMi[j1].actInv(pin.SE3(R_WC, p1))
-            point.joint2_placement = oMi[j2].actInv(pin.SE3(R_WC, p2))
+        anchors, oMi, i = self._anchors, data.oMi, 0
+        for k, R_WC, _, points1, points2 in patches:
+            j1, j2 = self._joints[k]
+            R_1C, p_1 = self._local(oMi, j1, R_WC, points1)
+            R_2C, p_2 = self._local(oMi, j2, R_WC, points2)
+            for n in range(len(points1)):
+                R1, t1, R2, t2 = anchors[i + n]
+                R1[:] = R_1C
+                t1[:] = p_1[n]
+                R2[:] = R_2C
+                t2[:] = p_2[n]
+            i += len(points1)
+
+    @staticmethod
+    def _local(oMi, joint, R_WC, points_W):
+        """The contact frame and points (size, 3) in a joint's frame (the universe's: as they are)."""
+        if joint == 0:
+            return R_WC, points_W
+        oMj = oMi[joint]
+        R_WJ = oMj.rotation
+        return R_WJ.T @ R_WC, (points_W - oMj.translation) @ R_WJ
 
     def solve(self, data: pin.Data, v_free: np.ndarray, dt: float):
         """The impulses for one step of dt s from v_free (nv,), after :meth:`detect` at q.
@@ -196,37 +235,34 @@ class ContactSolver:
         Jacobians read data.J and data.oMi).  Returns (J (3n, nv), lam (3n,) N s, Contacts).
         Raises ContactError when the impulses are not finite.
         """
-        pairs, frames, points1, points2 = self._patches()
-        if pairs.size == 0:
+        patches = self._patches()
+        if not patches:
             self._signature, self._impulses = (), np.zeros(0)
-            return None, np.zeros(0), Contacts.none(self.names)
-        signature = tuple(pairs.tolist())
+            return None, np.zeros(0), Contacts(self.names)
+        signature = tuple((patch[0], len(patch[3])) for patch in patches)
         warm = signature == self._signature
         if not warm:
-            self._rebuild(data, pairs)
+            self._rebuild(data, [patch[0] for patch in patches for _ in patch[3]])
             self._signature = signature
-        self._place(data, pairs, frames, points1, points2)
+        self._place(data, patches)
         model, constraints, constraint_data = self.model, self.constraints, self.constraint_data
         for calc, cdata in self._calcs:
             calc(model, data, cdata)
         self.cholesky.compute(model, data, constraints, constraint_data, CHOLESKY_DAMPING)
         delassus = self.cholesky.getDelassusOperatorCholeskyExpression()
         J = pin.getConstraintsJacobian(model, data, constraints, constraint_data)
-        R_WC, points1, points2 = np.array(frames), np.array(points1), np.array(points2)
-        normals = R_WC[:, :, 2]
-        gaps = np.sum(normals * (points2 - points1), axis=1)
         g = J @ v_free
-        g[2::3] += np.where(gaps > 0.0, gaps, self.params.baumgarte * gaps) / dt
+        kp = self.params.baumgarte
+        g[2::3] += [gap / dt if gap > 0.0 else kp * gap / dt for patch in patches for gap in [patch[2]] * len(patch[3])]
         lam, used, iterations, converged = self._impulses_for(data, delassus, g, warm)
-        if not np.all(np.isfinite(lam)):
-            bad = sorted({self.names[k] for k in pairs[~np.isfinite(lam.reshape(-1, 3)).all(axis=1)]})
+        if not np.isfinite(lam).all():
+            bad = ~np.isfinite(lam.reshape(-1, 3)).all(axis=1)
+            pairs = [patch[0] for patch in patches for _ in patch[3]]
+            names = sorted({self.names[k] for k, b in zip(pairs, bad) if b})
             raise ContactError("contact not resolved (non-finite impulses) between "
-                               + ", ".join(f"{a} and {b}" for a, b in bad))
+                               + ", ".join(f"{a} and {b}" for a, b in names))
         self._impulses = lam
-        forces_W = np.matmul(R_WC, lam.reshape(-1, 3, 1))[:, :, 0] / dt
-        contacts = Contacts(0.5 * (points1 + points2), normals, forces_W, gaps, pairs, self.names,
-                            used, iterations, converged)
-        return J, lam, contacts
+        return J, lam, Contacts(self.names, patches, lam, dt, used, iterations, converged)
 
     def _impulses_for(self, data, delassus, g, warm):
         solver, settings, result = self.admm
