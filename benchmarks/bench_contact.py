@@ -1,6 +1,7 @@
 """Cost of a contact step (aerialmanip.world.contact) against a bare free-flyer step, same run.
 
     python benchmarks/bench_contact.py            # ~1 min: per-step microseconds and ratios
+    python benchmarks/bench_contact.py --checks   # also the physics numbers of docs/world.md
 
 Interleaved rounds (bare, case, bare, case, ...), medians; the last line is one JSON object.
 Absolute times move 2-7x with the machine's load: read the ratios.  dt = 1 ms, objects at
@@ -73,11 +74,62 @@ def contact_us(sim: ContactWorld, steps: int, stats: dict) -> float:
     return elapsed
 
 
+def checks() -> None:
+    """The numbers docs/world.md quotes, from the tests' own set-ups (tests/test_world_*.py)."""
+    import math
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    import test_world_contact as ours
+    import test_world_mujoco as theirs
+    from aerialmanip.frames import GRAVITY as g
+
+    sim = ours.world(ours.box(p_W=(0, 0, 0.2)))
+    f = np.array(ours.run(sim, 2.0, ours.ground_force("box")))[1500:, 2]
+    print(f"rest: force {f.mean() / g - 1:+.1e} relative (ripple {f.std():.1e} N), height {sim.q[2] - 0.1:+.1e} m")
+    for v0, mu in ((1.0, 0.5), (2.0, 0.3)):
+        sim = ours.world(ours.box(friction=mu), friction=mu)
+        sim.set_velocity("box", v_W=(v0, 0, 0))
+        ours.run(sim, 1.2 * v0 / (mu * g) + 0.1)
+        expected = v0**2 / (2 * mu * g)
+        print(f"slide v0 {v0} mu {mu}: {sim.q[0]:.5f} m vs {expected:.5f} m ({100 * (sim.q[0] / expected - 1):+.2f} %)")
+    theta = math.radians(20.0)
+    sim, _ = ours.slope(theta, 0.5)
+    p0 = sim.q[:3].copy()
+    ours.run(sim, 2.0)
+    print(f"slope 20 deg mu 0.5: drift {np.linalg.norm(sim.q[:3] - p0):.1e} m in 2 s")
+    for mu in (0.2, 0.0):
+        sim, down = ours.slope(theta, mu)
+        p0 = sim.q[:3].copy()
+        s = np.array(ours.run(sim, 1.0, lambda sim_, c: float((sim_.q[:3] - p0) @ down)))
+        a = 2 * np.polyfit(DT * np.arange(1, s.size + 1), s, 2)[0]
+        expected = g * (math.sin(theta) - mu * math.cos(theta))
+        print(f"slope 20 deg mu {mu}: a {a:.5f} vs {expected:.5f} m/s^2 ({a / expected - 1:+.1e} relative)")
+    for rpy in ((0, 0, 0), (0.3, 0.15, 0.3)):
+        sim = ours.world(ours.box(p_W=(0, 0, 0.4), rpy=rpy))
+        energy = np.array([sim.energy()] + ours.run(sim, 1.5, lambda sim_, c: sim_.energy()))
+        print(f"drop rpy {rpy}: largest energy gain of a step {np.diff(energy).max():.1e} J, "
+              f"{energy[0]:.3f} -> {energy[-1]:.3f} J, height {sim.q[2] - 0.1:+.1e} m")
+    mujoco = theirs.mujoco
+    model = mujoco.MjModel.from_xml_string(theirs.mjcf(0.5, z0=0.3))
+    data = mujoco.MjData(model)
+    low, force = [], []
+    for _ in range(2000):
+        mujoco.mj_step(model, data)
+        low.append(data.qpos[2] - 0.1)
+        force.append(theirs.mujoco_normal_force(model, data))
+    print(f"MuJoCo {mujoco.__version__} drop: deepest {min(low) * 1e3:.1f} mm at impact, {low[-1] * 1e3:.3f} mm at rest, "
+          f"force {np.mean(force[1500:]) / g - 1:+.1e} relative")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--rounds", type=int, default=7)
     parser.add_argument("--steps", type=int, default=1000, help="contact steps per round (the bare loop runs 20x)")
+    parser.add_argument("--checks", action="store_true", help="also print the physics numbers of docs/world.md")
     args = parser.parse_args(argv)
+    if args.checks:
+        checks()
     report = {}
     for name, objects in CASES.items():
         sim, stats = settled(objects), {}
