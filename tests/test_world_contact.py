@@ -280,3 +280,10 @@ def test_the_pgs_fallback_solves_the_undamped_problem():
     assert abs(sim.q[0] - expected) < 0.05 * expected, (sim.q[0], expected)
     assert abs(forces[300:, 2].mean() - GRAVITY) < 0.005 * GRAVITY
     assert abs(sim.q[2] - 0.1) < 1e-6
+
+
+@pytest.mark.parametrize("dt", [0.0, -1e-3, float("nan")])
+def test_a_step_needs_a_positive_time_step(dt):
+    sim = world(box())
+    with pytest.raises(ValueError, match="dt must be positive"):
+        sim.step(dt)
