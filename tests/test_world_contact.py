@@ -287,3 +287,46 @@ def test_a_step_needs_a_positive_time_step(dt):
     sim = world(box())
     with pytest.raises(ValueError, match="dt must be positive"):
         sim.step(dt)
+
+
+def test_the_contact_solver_serves_an_articulated_model():
+    """ContactSolver on a model it did not build: a free-flyer box with a passive arm
+    (revolute about y) ending in a ball, all on the ground: at rest the ground carries the
+    whole weight, shared between the box's corners and the ball (the lead's robot case)."""
+    import coal
+
+    from aerialmanip.world.contact import ContactSolver
+
+    model = pin.Model()
+    model.gravity = pin.Motion(np.array([0.0, 0.0, -GRAVITY, 0.0, 0.0, 0.0]))
+    base = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "base")
+    model.appendBodyToJoint(base, pin.Inertia.FromBox(1.0, 0.2, 0.2, 0.2), pin.SE3.Identity())
+    arm = model.addJoint(base, pin.JointModelRY(), pin.SE3(np.eye(3), np.array([0.1, 0.0, 0.0])), "arm")
+    tip = pin.SE3(np.eye(3), np.array([0.2, 0.0, 0.0]))
+    model.appendBodyToJoint(arm, pin.Inertia.FromSphere(0.2, 0.05), tip)
+    geometry = pin.GeometryModel()
+    ground = geometry.addGeometryObject(pin.GeometryObject("ground", 0, pin.SE3.Identity(), coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)))
+    body = geometry.addGeometryObject(pin.GeometryObject("base", base, pin.SE3.Identity(), coal.Box(0.2, 0.2, 0.2)))
+    ball = geometry.addGeometryObject(pin.GeometryObject("ball", arm, tip, coal.Sphere(0.05)))
+    for shape in (body, ball):
+        geometry.addCollisionPair(pin.CollisionPair(ground, shape))
+    solver = ContactSolver(model, geometry, [0.5, 0.5], ContactParameters())
+    data = model.createData()
+    q, v, tau = pin.neutral(model), np.zeros(model.nv), np.zeros(model.nv)
+    q[2] = 0.1                                              # the box on the ground, the arm level: it falls
+    forces = []
+    for _ in range(1500):
+        solver.detect(data, q)
+        pin.crba(model, data, q, pin.Convention.WORLD)
+        v_free = v + DT * pin.aba(model, data, q, v, tau)
+        J, lam, contacts = solver.solve(data, v_free, DT)
+        v = v_free if J is None else v + DT * pin.aba(model, data, q, v, tau + J.T @ (lam / DT))
+        q = pin.integrate(model, q, v * DT)
+        forces.append((contacts.force_on("base")[2], contacts.force_on("ball")[2]))
+    forces = np.array(forces)[1000:].mean(axis=0)
+    assert abs(forces.sum() - 1.2 * GRAVITY) < 0.005 * 1.2 * GRAVITY
+    # the arm's moment about its joint: the ball carries its own weight, 0.2 g, less what the
+    # ball's friction takes on the joint's 0.1 m height (statically indeterminate; measured -1.3 %)
+    assert abs(forces[1] - 0.2 * GRAVITY) < 0.03 * 0.2 * GRAVITY
+    pin.forwardKinematics(model, data, q)
+    assert abs(data.oMi[arm].act(tip.translation)[2] - 0.05) < 1e-5   # the ball touches, not sinks
