@@ -243,10 +243,10 @@ def test_a_bad_world_table_is_one_line_naming_the_field_and_value(table, message
 
 
 def test_when_admm_does_not_converge_pgs_takes_the_step_and_the_box_still_rests():
-    few = World(contact=ContactParameters(max_iterations=10), objects=(box(p_W=(0.0, 0.0, 0.2), rpy=(0.3, 0.15, 0.3)),))
+    few = World(contact=ContactParameters(max_iterations=5), objects=(box(p_W=(0.0, 0.0, 0.2), rpy=(0.3, 0.15, 0.3)),))
     sim = ContactWorld(few)
     forces = np.array(run(sim, 2.0, ground_force("box")))
-    assert sim.solver.fallbacks > 100                       # the path is taken (measured: ~1000 of 2000 steps)
+    assert sim.solver.fallbacks > 1000                      # the path is taken (measured: 1882 of 2000 steps)
     assert abs(forces[1500:, 2].mean() - GRAVITY) < 0.005 * GRAVITY
     assert abs(sim.q[2] - 0.1) < 1e-4
 
