@@ -325,3 +325,22 @@ def test_ctrl_c_in_a_batch_keeps_what_every_vehicle_flew(mixed):
         assert len(result.t) == len(expected["t"]) > 0
         np.testing.assert_allclose(result.channels["q"], expected["q"], rtol=1e-9, atol=1e-12)
         assert lane.row()["status"] == "interrupted"
+
+
+def test_a_lane_whose_pick_up_cannot_attach_ends_diverged_and_the_others_fly_on(robot, native_built):
+    """A payload on a frame the robot lacks (refused before any run that reads a scenario file;
+    here a Run built directly, as a crafted model would be) ends that vehicle diverged at the
+    pick-up step, naming the frame; the batch's other vehicle completes its flight."""
+    from aerialmanip import scenarios
+    from aerialmanip.sim.lanes import LaneStepper
+    from aerialmanip.sim.run import Run
+    from aerialmanip.sim.scenario import Payload
+
+    base = scenarios.get("arm-sweep").replace(duration=0.2)
+    good = Run(base.replace(events=(Payload(time=0.1, mass=0.1),)), robot=robot)
+    bad = Run(base.replace(events=(Payload(time=0.1, mass=0.1, frame="no_such_frame"),)), robot=robot)
+    LaneStepper([good, bad], threads=1).advance(good.total_steps)
+    assert good.result().meta["status"] == "completed" and good.payload_mass == 0.1
+    result = bad.result()
+    assert result.meta["status"] == "diverged" and "no_such_frame" in result.meta["message"]
+    assert result.meta["steps"] == 200 and result.t[-1] < 0.1

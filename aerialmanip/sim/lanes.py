@@ -37,6 +37,7 @@ import numpy as np
 
 from .. import native
 from ..dynamics import INERTIA_PARAMS, base_wrench_terms, inertia_params
+from ..errors import AerialManipError
 from .. import jit
 from ..jit import call_packed, kernel
 from ..stack import layout as L
@@ -96,7 +97,7 @@ class LaneStepper:
         self.dt = config.dt
         self.k = min(run.step_index for run in self.runs)
         self._share_workspaces()
-        self.samples = 0
+        self.samples, self.LOG = 0, None
         self._share_logs(max(run.log_capacity for run in self.runs))
         self._references_by_lane()
         self.gusts = gust_table([run.gusts for run in self.runs])
@@ -125,7 +126,7 @@ class LaneStepper:
         shapes = log_channel_shapes(self.robot.n_arm, self.nq, self.nv, run.stack.n_rotors)
         width = sum(int(np.prod(shape)) for shape in shapes.values())
         block = np.zeros((capacity, self.n, width))
-        if getattr(self, "LOG", None) is not None:
+        if self.LOG is not None:  # growing: what was logged is kept
             block[:self.samples] = self.LOG[:self.samples]
         self.LOG = block
         for i, run in enumerate(self.runs):
@@ -261,18 +262,30 @@ class LaneStepper:
     # -- events and lanes that stop -------------------------------------------------------------------
     def _handle_events(self, k: int) -> None:
         """The events due at step k, lane by lane (their runs' handlers), then the plant re-reads
-        the inertias of the lanes whose plant changed."""
-        changed = []
+        the inertias of the lanes whose plant changed.  A lane whose event cannot be applied (a
+        payload on a frame its crafted model lacks: scenarios are checked before the run) ends
+        diverged at step k with the reason; the others go on."""
+        changed, failed = [], []
         for j in np.flatnonzero(self._event_steps <= k):
             i = int(self.order[j])
             run = self.runs[i]
-            if run.handle_events(k):
+            try:
+                plant_changed = run.handle_events(k)
+            except AerialManipError as error:
+                run.advanced_to(k, self.samples)
+                run.finish(ExitStatus.DIVERGED, str(error))
+                failed.append(i)
+                continue
+            if plant_changed:
                 changed.append(j)
                 self.payload_mass[i] = run.payload_mass
                 o = i * INERTIA_PARAMS
                 self.inertias[o:o + INERTIA_PARAMS] = inertia_params(run.model.inertias[1])
             self._event_steps[j] = run.next_event_step
-        if changed and self.native.update_lanes(changed):
+        if failed:  # a regrouping re-reads every lane's inertias and makes the blocks anew
+            self.active = [i for i in self.active if i not in failed]
+            self._regroup()
+        elif changed and self.native.update_lanes(changed):
             self._make_blocks()
 
     def _stop_runaways(self, k: int) -> None:

@@ -96,7 +96,6 @@ class Run:
         self.total_steps = int(round(scenario.duration / self.config.dt))
         self.schedule = Schedule(self.config, self.total_steps, scenario.events)
         self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
-        self.attached: tuple = ()  # (mass, radius, frame) of the payloads attached so far: the plant's identity
         self.gusts = [e for e in scenario.events if isinstance(e, Gust)]
         self.gust_table = gust_table([self.gusts])
         self.payload_mass = 0.0
@@ -166,7 +165,6 @@ class Run:
             payload = self._payloads.pop(0)
             attach_payload(self.model, self.robot, payload)
             self.payload_mass += payload.mass
-            self.attached += ((payload.mass, payload.radius, payload.frame),)
             changed = True
         return changed
 
