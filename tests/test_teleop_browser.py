@@ -50,9 +50,14 @@ def browser():
 def console(tmp_path_factory):
     import aerialmanip
     from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.commands import CommandLimits
     from aerialmanip.live.session import LiveSession
 
-    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", quiet=True)
+    # A loaded machine stalls the browser's timers for longer than PX4's 0.5 s; these tests are
+    # about where input moves the vehicle, so stale input fails safe only after 5 s here (the
+    # timeout itself is tested on session time in test_live_commands.py).
+    limits = CommandLimits(stale_timeout=5.0)
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", limits=limits, quiet=True)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     session.start()
