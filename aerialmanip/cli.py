@@ -221,6 +221,10 @@ SUMMARY_ROWS = (
     ("peak_rotor_thrust_N", "peak rotor thrust", "{:.4g} N"),
     ("rotor_saturation_fraction", "time with a rotor saturated", "{:.1%}"),
     ("arm_saturation_fraction", "time with a joint at its effort limit", "{:.1%}"),
+    ("force_observer_rmse_with_contact_m_s2", "force observer RMSE, arm + contact", "{:.4g} m/s^2"),
+    ("contact_force_peak_N", "peak contact force on the robot", "{:.4g} N"),
+    ("landing_impact_force_N", "landing impact (peak support)", "{:.4g} N"),
+    ("landed_final", "landed at the end", "{}"),
     ("wall_time_s", "wall time", "{:.2f} s"),
     ("steps_per_second", "physics steps per second", "{:,.0f}"),
     ("real_time_factor", "real-time factor (simulated / wall)", "{:.3g}"),
@@ -237,6 +241,10 @@ def format_summary(summary: dict) -> str:
         if isinstance(value, list):
             value = ", ".join(f"{x:.3g}" for x in value)
         lines.append(f"  {label:40s} {form.format(value)}")
+    for name, placement in (summary.get("placements") or {}).items():
+        placed = placement["placed_at_s"]
+        when = f", placed at {placed:.2f} s" if placed is not None else ", not placed"
+        lines.append(f"  {'placement error, ' + name:40s} {placement['placement_error_m']:.3g} m{when}")
     return "\n".join(lines)
 
 

@@ -173,7 +173,7 @@ def test_a_yaml_scenario_file_runs_from_the_command_line(tmp_path, capsys):
         (('controller = "se3"', 'controller = "pid"'), r"gusty.toml:5: field 'controller': unknown controller 'pid'"),
         (('type = "waypoints"', 'type = "spline"'), r"field 'references.arm': unknown profile type 'spline'"),
         (("mass = 0.05", "mass = -0.05"), r"field 'events': events\[1\]: payload mass must be positive"),
-        (('type = "gust"', 'type = "storm"'), r"field 'events': events\[0\]: needs type = 'payload' or 'gust'"),
+        (('type = "gust"', 'type = "storm"'), r"field 'events': events\[0\]: needs type = 'payload', 'gust', 'grip' or 'release'"),
         (("dt = 5e-4", "dt = 0"), r"field 'sim.dt': dt must be positive"),
         (("[initial]", "[initial\n"), r"gusty.toml: malformed TOML"),
         (("p_WB = [0.0, 0.0, 1.5]", "p_WB = [0.0, 1.5]"), r"field 'initial.p_WB': initial p_WB: needs 3 components"),

@@ -20,6 +20,10 @@
   (l2 = 0.10 m), 100 g each, uniform rods of radius 0.01 m with the centre of mass at
   mid-length. Both joints turn about -y_B: q = 0 hangs straight down, a positive angle
   swings the arm forward (toward +x_B). The frame `ee` is the tip of link 2.
+
+  Contact (collision-only, no mass): four foot spheres of radius 0.015 m at (+-0.1, +-0.1,
+  -0.17) m in B (the vehicle stands 0.185 m above the ground) and the tool tip, a sphere
+  of 0.012 m at `ee`.
 -->
 <robot name="aerial_manipulator">
   <material name="body_grey"><color rgba="0.25 0.25 0.28 1"/></material>
@@ -54,6 +58,24 @@
       <geometry><sphere radius="0.015"/></geometry>
       <material name="arm_orange"/>
     </visual>
+    <!-- Landing gear: collision-only feet (their mass is part of the body's 2.5 kg); the
+         vehicle stands on them with the arm stowed (docs/world.md). -->
+    <collision name="foot_front_left">
+      <origin xyz="0.1 0.1 -0.17" rpy="0 0 0"/>
+      <geometry><sphere radius="0.015"/></geometry>
+    </collision>
+    <collision name="foot_front_right">
+      <origin xyz="0.1 -0.1 -0.17" rpy="0 0 0"/>
+      <geometry><sphere radius="0.015"/></geometry>
+    </collision>
+    <collision name="foot_back_left">
+      <origin xyz="-0.1 0.1 -0.17" rpy="0 0 0"/>
+      <geometry><sphere radius="0.015"/></geometry>
+    </collision>
+    <collision name="foot_back_right">
+      <origin xyz="-0.1 -0.1 -0.17" rpy="0 0 0"/>
+      <geometry><sphere radius="0.015"/></geometry>
+    </collision>
   </link>
 
   <!-- Rotors: massless frames (their mass is part of the body's 2.5 kg). -->
@@ -166,6 +188,10 @@
       <geometry><sphere radius="0.012"/></geometry>
       <material name="arm_orange"/>
     </visual>
+    <!-- the gripper's pad: what touches a wall or an object (the grip captures from it) -->
+    <collision name="tool_tip">
+      <geometry><sphere radius="0.012"/></geometry>
+    </collision>
   </link>
   <joint name="ee_joint" type="fixed">
     <origin xyz="0 0 -0.10" rpy="0 0 0"/>

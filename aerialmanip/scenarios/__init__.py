@@ -2,7 +2,7 @@
 
 >>> from aerialmanip import scenarios
 >>> scenarios.names()
-['thesis-4.1', 'thesis-4.2', 'arm-sweep', 'figure8-grasp']
+['thesis-4.1', 'thesis-4.2', 'arm-sweep', 'figure8-grasp', 'ground-takeoff', 'pick-and-place']
 >>> scenario = scenarios.get("thesis-4.1", literal=True)
 """
 
@@ -10,13 +10,15 @@ from __future__ import annotations
 
 from ..errors import ConfigError
 from ..sim.scenario import Scenario
-from . import beyond, thesis
+from . import beyond, thesis, world
 
 _BUILDERS = {
     "thesis-4.1": thesis.section_4_1,
     "thesis-4.2": thesis.section_4_2,
     "arm-sweep": lambda literal=False: _no_literal("arm-sweep", literal) or beyond.arm_sweep(),
     "figure8-grasp": lambda literal=False: _no_literal("figure8-grasp", literal) or beyond.figure8_grasp(),
+    "ground-takeoff": lambda literal=False: _no_literal("ground-takeoff", literal) or world.ground_takeoff(),
+    "pick-and-place": lambda literal=False: _no_literal("pick-and-place", literal) or world.pick_and_place(),
 }
 
 

@@ -43,7 +43,7 @@ from pathlib import Path
 
 from ..errors import AerialManipError, ConfigError
 from ..inputs import check_tree, read_text_file, yaml_safe_load
-from ..sim.scenario import Gust, InitialState, Payload, References, Scenario, SimConfig, check_event_times
+from ..sim.scenario import Grip, Gust, InitialState, Payload, References, Release, Scenario, SimConfig, check_event_times
 from ..timelines import JointTimelines
 from ..timelines import profile_from_dict
 
@@ -53,7 +53,7 @@ TABLES = {
     "initial": {f.name for f in dataclasses.fields(InitialState)},
     "references": {"position", "arm", "angular_velocity", "yaw"},
 }
-EVENT_TYPES = {"payload": Payload, "gust": Gust}
+EVENT_TYPES = {"payload": Payload, "gust": Gust, "grip": Grip, "release": Release}
 
 
 def load_scenario_file(path: str | Path) -> Scenario:
@@ -124,7 +124,7 @@ FIELD_KINDS = {
     "name": _TEXT, "description": _TEXT, "robot": _TEXT, "controller": _TEXT, "compensation": _TEXT, "gains": _TEXT_OR_TABLE,
     "observer_initial": _TEXT_OR_TABLE, "plant": _TABLE, "sensing": _TEXT_OR_TABLE,
     "duration": _NUMBER, "transient": _NUMBER, "actuator_limits": _FLAG, "literal": _FLAG,
-    "references": _TABLE, "initial": _TABLE, "sim": _TABLE, "rotor_layout": _TABLE, "events": _LIST, "position_axes": _LIST,
+    "references": _TABLE, "initial": _TABLE, "world": _TABLE, "sim": _TABLE, "rotor_layout": _TABLE, "events": _LIST, "position_axes": _LIST,
     "sim.dt": _NUMBER, "sim.control_dt": _NUMBER, "sim.log_dt": _NUMBER, "sim.joint_control_dt": _NUMBER,
     "sim.integrator": _TEXT, "rotor_layout.replace_urdf": _FLAG,
     "initial.p_WB": _LIST, "initial.rpy": _LIST, "initial.q_arm": _LIST, "initial.v_W": _LIST, "initial.w_B": _LIST,
@@ -266,6 +266,8 @@ def _scenario(data: dict, locate: _Locator, events_within: bool = True) -> Scena
         fields["sensing"] = _sensing(data["sensing"], locate)
     if "initial" in data:
         fields["initial"] = _table(InitialState, "initial", data["initial"], locate)
+    if "world" in data:
+        fields["world"] = _world(data["world"], locate)
     fields["events"] = tuple(_event(i, event, locate) for i, event in enumerate(data.get("events", [])))
     if "position_axes" in fields:
         fields["position_axes"] = tuple(bool(x) for x in fields["position_axes"])
@@ -278,6 +280,16 @@ def _scenario(data: dict, locate: _Locator, events_within: bool = True) -> Scena
         raise locate.fail(field, str(error)) if field else error from None
     except (TypeError, ValueError) as error:
         raise ConfigError(f"{locate.path}: {error}") from None
+
+
+def _world(values, locate: _Locator):
+    from ..world import World
+
+    try:
+        return World.from_table(values)
+    except ConfigError as error:
+        field = str(error).split(" ")[0].split(":")[0]
+        raise locate.fail(field if field.startswith("world") else "world", str(error)) from None
 
 
 def _sensing(values, locate: _Locator):
@@ -348,7 +360,7 @@ def _joint_timelines(table: dict, folder: Path) -> JointTimelines:
 def _event(index: int, values, locate: _Locator):
     field = f"events[{index}]"
     if not isinstance(values, dict) or values.get("type") not in EVENT_TYPES:
-        raise locate.fail("events", f"{field}: needs type = 'payload' or 'gust'")
+        raise locate.fail("events", f"{field}: needs type = 'payload', 'gust', 'grip' or 'release'")
     options = {key: value for key, value in values.items() if key != "type"}
     cls = EVENT_TYPES[values["type"]]
     try:

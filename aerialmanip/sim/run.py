@@ -42,7 +42,7 @@ from .observer_start import initial_estimates
 from .plant_effects import PlantEffects
 from .references import ScenarioReferences, fill_references
 from .result import ExitStatus, SimResult
-from .scenario import Gust, Payload, Scenario
+from .scenario import TIMED_EVENTS, Grip, Gust, Payload, Scenario
 from .schedule import Schedule, event_step
 
 LOG_INITIAL_CAPACITY = 1 << 16
@@ -82,7 +82,16 @@ class Run:
         self.model = self.robot.model.copy()
         self.data = self.model.createData()
         self.truth_data = self.model.createData()
-        self.integrator = make_integrator(self.config.integrator, self.model, self.data)
+        # WORLD HOOK (issue 20): with a [world], the plant is the robot among the objects, stepped
+        # with contact (semi-implicit Euler, docs/world.md); its step stands in for the integrator.
+        self.world = None
+        if scenario.world is not None:
+            from ..world.plant import WorldPlant
+
+            self.world = WorldPlant(self.robot, scenario.world, self.model)
+            self.integrator = self.world
+        else:
+            self.integrator = make_integrator(self.config.integrator, self.model, self.data)
         self.last_a = np.zeros(self.model.nv)  # the last plant step's acceleration (the 'model' oracle's)
         if stack is None:
             stack = make_stack(scenario.stack_config(), self.robot, oracle=self._true_disturbance)
@@ -95,7 +104,8 @@ class Run:
             scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names, robot=self.robot.label)
         self.total_steps = int(round(scenario.duration / self.config.dt))
         self.schedule = Schedule(self.config, self.total_steps, scenario.events)
-        self._payloads = sorted((e for e in scenario.events if isinstance(e, Payload)), key=lambda e: e.time)
+        self._timed = sorted((e for e in scenario.events if isinstance(e, TIMED_EVENTS)), key=lambda e: e.time)
+        self.grasps: list[dict] = []  # each grip and release: {t, kind, object (None: nothing in reach)}
         self.gusts = [e for e in scenario.events if isinstance(e, Gust)]
         self.gust_table = gust_table([self.gusts])
         self.payload_mass = 0.0
@@ -108,7 +118,8 @@ class Run:
                          *initial_estimates(scenario, self.robot, self.q, self.v, self.references))
         # A compiled stack that reads the truth, on a plant without lag or drag, keeps the plant
         # state in its workspace (q, v, tau are views of it) and can be stepped compiled.
-        self.compiled = isinstance(self.stack, CompiledStack) and self.sensing is None and self.plant_effects is None
+        self.compiled = (isinstance(self.stack, CompiledStack) and self.sensing is None and self.plant_effects is None
+                         and self.world is None)
         if self.compiled:
             self.q, self.v, self.tau = self.stack.q, self.stack.v, self.stack.tau
         self.last_row = np.zeros(reference_size(self.robot.n_arm))  # the references of the last control tick, packed
@@ -119,6 +130,7 @@ class Run:
         # Long (or open-ended, live) runs start with a bounded log that grows as needed.
         capacity = min(self.total_steps // self.config.log_every + 2, LOG_INITIAL_CAPACITY)
         self._log = _Log(self.robot, capacity, self.stack.n_rotors)
+        self._world_log = None if self.world is None else _WorldLog(self.world, capacity)
         self._m_B, self._J_B_inv = self.robot.base_mass, np.linalg.inv(self.robot.base_inertia_B)
 
     # -- state -----------------------------------------------------------------------------
@@ -158,20 +170,27 @@ class Run:
 
     # -- events (the handlers of the schedule's events) ----------------------------------------------
     def handle_events(self, k: int) -> bool:
-        """Apply the events due at physics step k: each payload due attaches to the plant's
-        model.  Returns True when the plant changed."""
+        """Apply the events due at physics step k, in time order: a payload attaches to the
+        plant's model; a grip holds the object in reach, a release lets it go (the world's
+        plant).  Returns True when the plant changed."""
         changed = False
-        while self._payloads and event_step(self._payloads[0].time, self.config.dt) <= k:
-            payload = self._payloads.pop(0)
-            attach_payload(self.model, self.robot, payload)
-            self.payload_mass += payload.mass
-            changed = True
+        while self._timed and event_step(self._timed[0].time, self.config.dt) <= k:
+            event = self._timed.pop(0)
+            if isinstance(event, Payload):
+                attach_payload(self.model, self.robot, event)
+                self.payload_mass += event.mass
+                changed = True
+                continue
+            kind = "grip" if isinstance(event, Grip) else "release"
+            held = self.world.grip(self.q, self.v) if kind == "grip" else self.world.release(self.q, self.v)
+            self.grasps.append({"t": k * self.config.dt, "kind": kind, "object": held})
+            changed = changed or held is not None
         return changed
 
     @property
     def next_event_step(self) -> float:
         """The physics step of the next event still to come (inf: none)."""
-        return event_step(self._payloads[0].time, self.config.dt) if self._payloads else math.inf
+        return event_step(self._timed[0].time, self.config.dt) if self._timed else math.inf
 
     def external_wrench(self, t: float, q: np.ndarray):
         """The gusts active at t as Pinocchio external forces at configuration q (None: none active)."""
@@ -208,6 +227,8 @@ class Run:
             self.last_row = row
         truth = self.true_reaction(self.q, self.v, a)
         self._log.append(t, self.q, self.v, self.last_row, self.stack.output(), truth, self.payload_mass)
+        if self._world_log is not None:
+            self._world_log.append(self.q)
 
     def check_divergence(self, t: float, q: np.ndarray | None = None, v: np.ndarray | None = None) -> bool:
         """True (and the run ends, diverged, with the reason) when the state (default the
@@ -237,6 +258,9 @@ class Run:
         f_ext = self.external_wrench(self.t, self.q)
         tau = self.tau if self.plant_effects is None or self.plant_effects.last_tau is None else self.plant_effects.last_tau
         args = (self.model, self.data, self.q, self.v, tau) + (() if f_ext is None else (f_ext,))
+        if self.world is not None:  # the world's last step stands for the final instant's contacts
+            self.record(self.t, self.last_a)
+            return
         self.record(self.t, pin.aba(*args))
 
     # -- a run stepped by a batch engine (aerialmanip.sweep.batch) -------------------------------------
@@ -289,6 +313,13 @@ class Run:
             "ticks": _tick_counts(self.stack.output()),
         }
         channels = self._log.channels()
+        if self._world_log is not None:
+            channels.update(self._world_log.channels())
+            meta["world"] = {"objects": [obj.name for obj in self.world.free], "grasps": self.grasps,
+                             "contact_solver": {"rebuilds": self.world.solver.rebuilds,
+                                                "fallbacks": self.world.solver.fallbacks,
+                                                "unconverged": self.world.solver.unconverged},
+                             "integrator": "semi-implicit Euler with contact"}
         if self.sensing is not None:
             channels.update(self.sensing.channels())
         # JSON-plain (lists, not tuples), so that a saved and reloaded meta compares equal.
@@ -528,3 +559,60 @@ class _Log:
     def channels(self) -> dict[str, np.ndarray]:
         return {key: np.array(array[: self.size], dtype=bool if key in LOG_BOOLEANS else float)
                 for key, array in self._arrays.items()}
+
+
+MAX_LOGGED_POINTS = 16
+"""Contact points a log sample keeps (the deepest first; the rest are in the total wrench)."""
+
+
+class _WorldLog:
+    """The world's channels, one sample with each of the run's (module doc of world.plant):
+
+    contact_force_W, contact_torque_W (3,) N, N m: the total contact wrench on the robot about
+    the base origin, world frame; contact_force_B, contact_torque_B: the same in B.
+    landed (): the ground and static objects carry the vehicle (world.plant.LANDED_SUPPORT).
+    support_force () N.  held () index of the held object (-1: none).  objects_q (n, 7),
+    objects_v (n, 6): each free object's [p_WO, quat_WO (x, y, z, w)] and [v_O, w_O]
+    (object frame).  contact_count ().  contact_points_W, contact_forces_W
+    (MAX_LOGGED_POINTS, 3) m, N: the points and the force on body 2 there (NaN: unused).
+    """
+
+    def __init__(self, world, capacity: int):
+        n = len(world.free)
+        self.world = world
+        self._shapes = {"contact_force_W": (3,), "contact_torque_W": (3,), "contact_force_B": (3,), "contact_torque_B": (3,),
+                        "landed": (), "support_force": (), "held": (), "objects_q": (n, 7), "objects_v": (n, 6),
+                        "contact_count": (), "contact_points_W": (MAX_LOGGED_POINTS, 3),
+                        "contact_forces_W": (MAX_LOGGED_POINTS, 3)}
+        self._arrays = {key: np.zeros((capacity,) + shape) for key, shape in self._shapes.items()}
+        self.size = 0
+
+    def append(self, q: np.ndarray) -> None:
+        if self.size == len(self._arrays["landed"]):
+            for key, array in self._arrays.items():
+                self._arrays[key] = np.concatenate([array, np.zeros_like(array)])
+        i, arrays, world = self.size, self._arrays, self.world
+        force_W, torque_W = world.contact_wrench_W(q[:3])
+        R_WB = np.array(rotation_of_normalised_quaternion(q, 3)).reshape(3, 3)
+        arrays["contact_force_W"][i], arrays["contact_torque_W"][i] = force_W, torque_W
+        arrays["contact_force_B"][i], arrays["contact_torque_B"][i] = R_WB.T @ force_W, R_WB.T @ torque_W
+        arrays["support_force"][i] = world.support_force()
+        arrays["landed"][i] = world.landed
+        arrays["held"][i] = -1 if world.held is None else world.held
+        arrays["objects_q"][i] = world.q_objects.reshape(-1, 7)
+        arrays["objects_v"][i] = world.v_objects.reshape(-1, 6)
+        contacts = world.last_contacts
+        count = len(contacts.pairs)
+        arrays["contact_count"][i] = count
+        keep = np.argsort(contacts.gaps)[:MAX_LOGGED_POINTS] if count else []
+        arrays["contact_points_W"][i] = np.nan
+        arrays["contact_forces_W"][i] = np.nan
+        if count:
+            arrays["contact_points_W"][i, :len(keep)] = contacts.points_W[keep]
+            arrays["contact_forces_W"][i, :len(keep)] = contacts.forces_W[keep]
+        self.size += 1
+
+    def channels(self) -> dict[str, np.ndarray]:
+        out = {key: array[: self.size].copy() for key, array in self._arrays.items()}
+        out["landed"] = out["landed"].astype(bool)
+        return out

@@ -17,6 +17,7 @@ from ..params import MAX_MASS, at_most
 from ..sensing.params import SensingConfig
 from ..stack import registry
 from ..trajectories import Constant, Profile
+from ..world.spec import World
 from ..stack.gains import check_gains
 from ..stack.stacks import StackConfig, rotors_from_layout
 from .observer_start import check_observer_initial
@@ -60,6 +61,31 @@ class Payload:
         object.__setattr__(self, "time", _finite(self.time, "payload time")[0])
         object.__setattr__(self, "mass", at_most("payload mass", _positive(self.mass, "payload mass"), MAX_MASS, "kg"))
         object.__setattr__(self, "radius", _positive(self.radius, "payload radius"))
+
+
+@dataclass(frozen=True)
+class Grip:
+    """At ``time`` (s) the gripper closes: it holds the nearest graspable object of the
+    scenario's world within the capture distance of the tool tip (docs/world.md)."""
+
+    time: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "time", _finite(self.time, "grip time")[0])
+
+
+@dataclass(frozen=True)
+class Release:
+    """At ``time`` (s) the gripper opens: the held object leaves with the tip's velocity."""
+
+    time: float
+
+    def __post_init__(self):
+        object.__setattr__(self, "time", _finite(self.time, "release time")[0])
+
+
+TIMED_EVENTS = (Payload, Grip, Release)
+"""Events that happen at one physics step (the schedule's event steps)."""
 
 
 @dataclass(frozen=True)
@@ -192,6 +218,8 @@ class Scenario:
     observer_initial : where the observers start ('auto', 'hover', 'zero' or
     ``{F_hat_W, T_hat_B}``; :mod:`aerialmanip.sim.observer_start`).
     plant : optional motor lag and body drag (:mod:`aerialmanip.sim.plant_effects`).
+    world : the ground, objects and contact (:class:`~aerialmanip.world.World`, docs/world.md);
+    None: empty space, as the thesis flies.
     sensing : what the stack reads: the plant's state ('truth', the default) or sensors
     through an estimator (:class:`~aerialmanip.sensing.SensingConfig`, docs/sensing.md).
     """
@@ -215,6 +243,7 @@ class Scenario:
     sensing: SensingConfig = field(default_factory=SensingConfig)
     observer_initial: str | dict = "auto"
     plant: dict | None = None
+    world: World | None = None
 
     def __post_init__(self):
         if not self.name:
@@ -229,8 +258,12 @@ class Scenario:
         if self.rotor_layout and self.rotor_layout.get("type", "x") != "urdf":
             rotors_from_layout(self.rotor_layout)  # checked now, though the robot decides whether it is flown
         for event in self.events:
-            if not isinstance(event, (Payload, Gust)):
-                raise ConfigError(f"unknown event {event!r}: use Payload or Gust")
+            if not isinstance(event, (Payload, Gust, Grip, Release)):
+                raise ConfigError(f"unknown event {event!r}: use Payload, Gust, Grip or Release")
+            if isinstance(event, (Grip, Release)) and self.world is None:
+                raise ConfigError(f"a {type(event).__name__.lower()} event needs a [world] table with an object to hold")
+        if self.world is not None and not isinstance(self.world, World):
+            raise ConfigError(f"world must be a World, got {self.world!r}")
         if not isinstance(self.sensing, SensingConfig):
             raise ConfigError(f"sensing must be a SensingConfig, got {self.sensing!r}")
 
@@ -266,6 +299,7 @@ class Scenario:
             "sensing": self.sensing.to_dict(),
             "observer_initial": self.observer_initial,
             "plant": self.plant,
+            **({} if self.world is None else {"world": self.world.to_dict()}),
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],
@@ -289,8 +323,9 @@ def check_event_times(scenario, until: float | None = None) -> None:
         field = f"events[{index}]"
         if isinstance(event, Gust):
             start, end, what = event.start, event.end, f"gust from {event.start:g} s to {event.end:g} s"
-        elif isinstance(event, Payload):
-            start, end, what = event.time, event.time, f"payload at {event.time:g} s"
+        elif isinstance(event, TIMED_EVENTS):
+            kind = type(event).__name__.lower()
+            start, end, what = event.time, event.time, f"{kind} at {event.time:g} s"
         else:
             continue
         if start < 0 or (until is not None and end > until):

@@ -16,6 +16,7 @@ Events happen at the physics step they fall on, between that step's tick and its
 step (the controllers are never told of them):
 
 - ``payload``: a mass attaches to the plant (step ``ceil(time / dt)``);
+- ``grip`` / ``release``: the gripper closes on the object in reach / opens (the same step rule);
 - ``gust``: an external wrench acts while ``start <= t < end``; the steps that may see a
   gust form *windy* segments (the stepper then folds the gusts in), the others need not
   look.
@@ -31,7 +32,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-EVENT_KINDS = ("payload",)
+EVENT_KINDS = ("payload", "grip", "release")
 """Events that change the plant at a step (handled by :meth:`~aerialmanip.sim.run.Run.handle_events`)."""
 
 
@@ -58,18 +59,18 @@ class Schedule:
 
     config : :class:`~aerialmanip.sim.scenario.SimConfig` (dt s and the multiples of dt).
     total_steps : the run's length in physics steps.  events : the scenario's events
-    (Payload, Gust); others are ignored here.
+    (Payload, Grip, Release at a step; Gust over a window).
     """
 
     def __init__(self, config, total_steps: int, events=()):
-        from .scenario import Gust, Payload
+        from .scenario import TIMED_EVENTS, Gust
 
         self.dt = config.dt
         self.control_every = config.control_every
         self.joint_every = config.joint_control_every
         self.log_every = config.log_every
         self.total_steps = int(total_steps)
-        self._event_steps = sorted({event_step(e.time, self.dt) for e in events if isinstance(e, Payload)})
+        self._event_steps = sorted({event_step(e.time, self.dt) for e in events if isinstance(e, TIMED_EVENTS)})
         # each gust's window, widened by a step on either side: rounding of k dt never hides a gust
         self._windows = sorted((max(0, math.floor(g.start / self.dt) - 1), math.ceil(g.end / self.dt) + 1)
                                for g in events if isinstance(g, Gust))

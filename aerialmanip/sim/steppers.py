@@ -9,7 +9,8 @@ One physics step k (t = k dt), read top to bottom, in every stepper:
 2. on an event's step: its handler (:meth:`~aerialmanip.sim.run.Run.handle_events`: a
    payload attaches to the plant; the controllers are not told);
 3. the plant: ``pin.aba`` (with the gusts of a windy segment as an external wrench) and
-   the integrator on the manifold;
+   the integrator on the manifold; in a world, the world's plant step with contact
+   (:mod:`aerialmanip.world.plant`; a contact it cannot resolve ends the run diverged);
 4. on a log tick: the state at the step's start, with the acceleration there, is logged;
    the state the step reached is checked for a runaway (a run stops at the last finite
    state: the step that ran away is not kept).
@@ -27,6 +28,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..stack.layout import pack_reference, reference_size
+from ..world.contact import ContactError
+from .result import ExitStatus
 from .run import Run
 
 
@@ -69,7 +72,11 @@ class ContractStepper:
                 if effects is not None:  # PLANT EFFECTS HOOK (issue 11): lag and drag, see plant_effects
                     tau = effects.apply(tau, run.rotor_command, v, dt)
                 f_ext = run.external_wrench(t, q) if segment.windy else None
-                q_next, v_next, a = integrate(q, v, tau, f_ext, dt)
+                try:
+                    q_next, v_next, a = integrate(q, v, tau, f_ext, dt)
+                except ContactError as error:  # the world's plant: a contact it cannot resolve ends the run
+                    run.finish(ExitStatus.DIVERGED, f"diverged at t = {t:.6g} s: {error}")
+                    return
                 run.last_a = a
                 if schedule.is_log(k):
                     run.q, run.v = q, v

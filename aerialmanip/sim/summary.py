@@ -33,6 +33,8 @@ def summarize(result: SimResult) -> dict:
     summary.update(_attitude(result, after))
     summary.update(_observer_errors(result, after))
     summary.update(_actuators(result))
+    if "contact_force_W" in result.channels:
+        summary.update(_world(result, after))
     summary.update(_speed(meta, summary["duration_s"]))
     return summary
 
@@ -94,6 +96,44 @@ def _observer_errors(result: SimResult, after: np.ndarray) -> dict:
         "F_true_peak_m_s2": float(np.max(np.linalg.norm(result.F_true_W, axis=1))),
         "T_true_peak_rad_s2": float(np.max(np.linalg.norm(result.T_true_B, axis=1))),
     }
+
+
+PLACED_WITHIN = 0.01
+"""m: an object is placed once it stays this close to its ``place_at``."""
+
+
+def _world(result: SimResult, after: np.ndarray) -> dict:
+    """Contact and grasping (docs/world.md): the landing impact (the peak support force once the
+    vehicle has been airborne), the contact force's peak, the observer's force error against
+    the arm's reaction plus the contact force (the whole disturbance on the base), and each
+    object's placement error and the time it was placed."""
+    channels, t = result.channels, result.t
+    support, landed = channels["support_force"], channels["landed"].astype(bool)
+    airborne = np.flatnonzero(~landed)
+    impact = float(np.max(support[airborne[0]:])) if airborne.size and landed[airborne[0]:].any() else None
+    m_B = float(result.meta["robot"]["base_mass"])
+    disturbance = result.F_true_W + channels["contact_force_W"] / m_B
+    with_contact = np.linalg.norm(result.F_hat_W - disturbance, axis=1)[after]
+    out = {
+        "landed_final": bool(landed[-1]),
+        "landing_impact_force_N": impact,
+        "contact_force_peak_N": float(np.max(np.linalg.norm(channels["contact_force_W"], axis=1))),
+        "force_observer_rmse_with_contact_m_s2": _rms(with_contact),
+        "grasps": result.meta.get("world", {}).get("grasps", []),
+    }
+    world = result.meta.get("parameters", {}).get("world", {})
+    free = [obj for obj in world.get("objects", []) if "mass" in obj]
+    placements = {}
+    for i, obj in enumerate(free):
+        if "place_at" not in obj:
+            continue
+        distance = np.linalg.norm(channels["objects_q"][:, i, :3] - np.array(obj["place_at"]), axis=1)
+        away = np.flatnonzero(distance > PLACED_WITHIN)
+        placed_at = None if away.size and away[-1] == len(t) - 1 else float(t[away[-1] + 1] if away.size else t[0])
+        placements[obj["name"]] = {"placement_error_m": float(distance[-1]), "placed_at_s": placed_at}
+    if placements:
+        out["placements"] = placements
+    return out
 
 
 def _actuators(result: SimResult) -> dict:

@@ -151,14 +151,21 @@ class ContactSolver:
         objects = geometry.geometryObjects
         self._pairs = [(pair.first, pair.second) for pair in geometry.collisionPairs]
         self.names = tuple((objects[a].name, objects[b].name) for a, b in self._pairs)
-        self._joints = [(objects[a].parentJoint, objects[b].parentJoint) for a, b in self._pairs]
+        self.refresh()
         self.admm = _solver("admm", params)
         self.pgs = _solver("pgs", params)
-        self._signature = None
         self._impulses = np.zeros(0)
         self.rebuilds = 0
         self.fallbacks = 0       # steps where ADMM did not converge and PGS was asked
         self.unconverged = 0     # steps where neither converged (their impulses are used)
+
+    def refresh(self) -> None:
+        """Read the pairs' joints and active flags anew (after a shape moved to another joint,
+        as a grasp does); the next solve rebuilds its constraints."""
+        objects = self.geometry.geometryObjects
+        self._joints = [(objects[a].parentJoint, objects[b].parentJoint) for a, b in self._pairs]
+        self._active = list(self.geometry_data.activeCollisionPairs)
+        self._signature = None
 
     def detect(self, data: pin.Data, q: np.ndarray) -> None:
         """Forward kinematics, the geometry's placements and the narrow phase at q."""
@@ -170,7 +177,7 @@ class ContactSolver:
         from shape 1 to shape 2), gap m, points on shape 1 (size, 3), on shape 2 (size, 3))."""
         patches = []
         for k, result in enumerate(self._patch_results):
-            if not result.numContactPatches():
+            if not self._active[k] or not result.numContactPatches():
                 continue
             patch = result.getContactPatch(0)
             size = range(patch.size())

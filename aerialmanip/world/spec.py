@@ -25,7 +25,7 @@ Every failure is one line naming the field and its value (``aerialmanip.params``
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import asdict, dataclass, field, fields
 
 import numpy as np
 
@@ -104,7 +104,8 @@ class WorldObject:
     ``length`` m, its axis along the object's z.  ``mass`` kg (None: static); ``inertia``
     (3, 3) or its diagonal (3,), kg m^2 about the centre in the object frame (None: a solid
     of uniform density).  ``friction``: Coulomb coefficient; a pair uses the geometric mean
-    of its two.  ``graspable``: the gripper may hold it.  ``mesh``: a mesh file, refused for
+    of its two.  ``graspable``: the gripper may hold it.  ``place_at`` (3,) m: where the
+    scenario means to leave its centre (the summary's placement error).  ``mesh``: a mesh file, refused for
     now (not supported yet).
     """
 
@@ -119,6 +120,7 @@ class WorldObject:
     inertia: tuple | None = None
     friction: float = 0.5
     graspable: bool = False
+    place_at: tuple[float, float, float] | None = None
     mesh: str | None = None
 
     def __post_init__(self):
@@ -145,6 +147,8 @@ class WorldObject:
         _set(self, "friction", non_negative_number(owner, "friction", self.friction))
         if not isinstance(self.graspable, bool):
             raise ConfigError(f"{owner}.graspable must be true or false, got {show(self.graspable)}")
+        if self.place_at is not None:
+            _set(self, "place_at", vector3(owner, "place_at", self.place_at, positive=False))
         if self.mass is None:
             if self.inertia is not None:
                 raise ConfigError(f"{owner}.inertia: a static object (no mass) takes no inertia")
@@ -184,14 +188,18 @@ def _is_numeric(value) -> bool:
 
 @dataclass(frozen=True)
 class World:
-    """The ground (None: none), the contact parameters and the objects, names unique."""
+    """The ground (None: none), the contact parameters and the objects, names unique.
+    capture_distance (m): a grip holds a graspable object whose surface is this close to the
+    tool tip."""
 
     ground: Ground | None = field(default_factory=Ground)
     contact: ContactParameters = field(default_factory=ContactParameters)
     objects: tuple[WorldObject, ...] = ()
+    capture_distance: float = 0.02
 
     def __post_init__(self):
         _set(self, "objects", tuple(self.objects))
+        _set(self, "capture_distance", positive_number("world", "capture_distance", self.capture_distance))
         names = [obj.name for obj in self.objects]
         for name in names:
             if name == "ground" or names.count(name) > 1:
@@ -202,14 +210,30 @@ class World:
         """A World from a scenario's ``[world]`` table (a dict, as TOML/YAML/JSON read it)."""
         if not isinstance(table, dict):
             raise ConfigError(f"world must be a table, got {show(table)}")
-        _known("world", table, ("ground", "contact", "objects"))
+        _known("world", table, ("ground", "contact", "objects", "capture_distance"))
         ground = table.get("ground", {})
         objects = table.get("objects", [])
         if not isinstance(objects, list):
             raise ConfigError(f"world.objects must be a list of tables ([[world.objects]]), got {show(objects)}")
         return cls(ground=None if ground is False else _from(Ground, "world.ground", ground),
                    contact=_from(ContactParameters, "world.contact", table.get("contact", {})),
-                   objects=tuple(_from(WorldObject, f"world.objects[{i}]", obj) for i, obj in enumerate(objects)))
+                   objects=tuple(_from(WorldObject, f"world.objects[{i}]", obj) for i, obj in enumerate(objects)),
+                   **({"capture_distance": table["capture_distance"]} if "capture_distance" in table else {}))
+
+    def to_dict(self) -> dict:
+        """The ``[world]`` table this world reads from (JSON-plain; :meth:`from_table` of it is equal)."""
+        def plain(instance):
+            return {key: list(value) if isinstance(value, tuple) else value
+                    for key, value in asdict(instance).items() if value is not None}
+
+        objects = []
+        for obj in self.objects:
+            table = plain(obj)
+            if obj.inertia is not None:
+                table["inertia"] = [list(row) for row in obj.inertia]
+            objects.append(table)
+        return {"ground": False if self.ground is None else plain(self.ground), "contact": plain(self.contact),
+                "objects": objects, "capture_distance": self.capture_distance}
 
 
 def _known(owner: str, table: dict, allowed) -> None:
