@@ -225,3 +225,31 @@ time = 1.0
     with pytest.raises(ConfigError) as error:
         load_scenario_file(path)
     assert str(error.value).count("\n") == 0 and "world.objects.cup.radius" in str(error.value) and "-0.03" in str(error.value)
+
+
+def test_a_sweep_varies_world_parameters_and_says_its_vehicles_fly_one_at_a_time(tmp_path, capsys):
+    from aerialmanip.sweep import load_spec, make_vehicles, run_vehicles
+
+    spec_path = tmp_path / "box.toml"
+    spec_path.write_text('''name = "box-mass"
+scenario = "pick-and-place"
+vehicles = 4
+duration = 0.3
+[[parameters]]
+path = "world.objects[2].mass"
+values = [0.1, 0.3]
+[[parameters]]
+path = "world.ground.friction"
+values = [0.4, 0.8]
+''')
+    spec = load_spec(str(spec_path))
+    vehicles = make_vehicles(spec)
+    assert [v.checked.world.objects[2].mass for v in vehicles] == [0.1, 0.1, 0.3, 0.3]  # the grid's product
+    assert [v.checked.world.ground.friction for v in vehicles] == [0.4, 0.8, 0.4, 0.8]
+    capsys.readouterr()
+    rows = run_vehicles(vehicles)
+    assert [row["status"] for row in rows] == ["completed"] * 4
+    assert "placements_box_placement_error_m" in rows[0] and rows[0]["world.objects[2].mass"] == 0.1
+    notices = [line for line in capsys.readouterr().err.splitlines() if line.startswith("sweep:")]
+    assert notices == ["sweep: 4 of 4 vehicles fly one at a time (a world with contact; "
+                       "a batch steps compiled stacks on the truth in empty space)"]

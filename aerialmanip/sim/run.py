@@ -146,8 +146,17 @@ class Run:
     @property
     def batchable(self) -> bool:
         """True when a batch engine can step this run: the compiled stack reads the truth,
-        the plant has no lag or drag, and no 'model' oracle is needed between ticks."""
+        the plant has no lag or drag and no world, and no 'model' oracle is needed between ticks."""
         return self.compiled and not self.stack.needs_oracle
+
+    @property
+    def unbatchable_reason(self) -> str | None:
+        """Why a batch engine cannot step this run (None: it can)."""
+        reasons = ((self.world is not None, "a world with contact"), (self.sensing is not None, "sensors"),
+                   (self.plant_effects is not None, "motor lag or drag"),
+                   (not isinstance(self.stack, CompiledStack), "a stack that is not compiled"),
+                   (self.stack.needs_oracle, "'model' compensation"))
+        return next((why for cond, why in reasons if cond), None)
 
     def _initial_state(self):
         init = self.scenario.initial

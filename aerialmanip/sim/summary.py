@@ -112,6 +112,7 @@ def _world(result: SimResult, after: np.ndarray) -> dict:
     airborne = np.flatnonzero(~landed)
     impact = float(np.max(support[airborne[0]:])) if airborne.size and landed[airborne[0]:].any() else None
     m_B = float(result.meta["robot"]["base_mass"])
+    grasps = result.meta.get("world", {}).get("grasps", [])
     disturbance = result.F_true_W + channels["contact_force_W"] / m_B
     with_contact = np.linalg.norm(result.F_hat_W - disturbance, axis=1)[after]
     out = {
@@ -119,7 +120,8 @@ def _world(result: SimResult, after: np.ndarray) -> dict:
         "landing_impact_force_N": impact,
         "contact_force_peak_N": float(np.max(np.linalg.norm(channels["contact_force_W"], axis=1))),
         "force_observer_rmse_with_contact_m_s2": _rms(with_contact),
-        "grasps": result.meta.get("world", {}).get("grasps", []),
+        "grasps": grasps,
+        "grasps_held": sum(1 for grasp in grasps if grasp["kind"] == "grip" and grasp["object"] is not None),
     }
     world = result.meta.get("parameters", {}).get("world", {})
     free = [obj for obj in world.get("objects", []) if "mass" in obj]

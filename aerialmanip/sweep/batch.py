@@ -8,10 +8,11 @@ workspace layout are stepped together by :class:`~aerialmanip.sim.lanes.LaneStep
 Pinocchio's ``aba`` and gravity per lane through :mod:`aerialmanip.native`, the
 integrator, the log and the runaway checks, all in one kernel call per segment.
 
-Lanes whose run a batch cannot step (sensors, motor lag or drag, 'model' compensation,
-a stack that is not compiled), and every lane where the compiled plant cannot be built
-(one notice line says why), run alone, each on a Simulator.  Results equal a Simulator
-per vehicle to rounding (tested to 1e-9).
+Lanes whose run a batch cannot step (a world with contact, sensors, motor lag or drag,
+'model' compensation, a stack that is not compiled), and every lane where the compiled
+plant cannot be built, run alone through the contract stepper, as a Simulator would (one
+notice line says how many and why).  Results equal a Simulator per vehicle to rounding
+(tested to 1e-9).
 """
 
 from __future__ import annotations
@@ -25,7 +26,7 @@ from ..errors import AerialManipError
 from ..sim import lanes as lanes_module
 from ..sim.lanes import LaneStepper, plant
 from ..sim.run import Run
-from ..sim.simulator import Simulator
+from ..sim.steppers import ContractStepper
 from ..sim.summary import summarize
 from .rows import failed_row, row_from_summary
 
@@ -69,23 +70,37 @@ def _run_lanes(vehicles, threads: int, progress) -> list[dict]:
             if id(robot) not in plants:
                 plants[id(robot)] = plant(robot.model, threads) is not None
             together = run.batchable and plants[id(robot)]
-            lane = Lane(vehicle, run if together else Simulator(scenario, robot=robot))
+            lane = Lane(vehicle, run)
         except AerialManipError as error:
             rows[vehicle.index] = failed_row(vehicle, str(error))
             continue
         (batches[lane.batch_key] if together else alone).append(lane)
+    reasons = [lane.sim.unbatchable_reason for lane in alone if lane.sim.unbatchable_reason]
+    if reasons:  # (lanes alone for want of the compiled plant: plant() has said so)
+        print(f"sweep: {len(reasons)} of {len(vehicles)} vehicles fly one at a time ({reasons[0]}; "
+              "a batch steps compiled stacks on the truth in empty space)", file=sys.stderr)
     for lanes in batches.values():
         BatchRun(lanes, threads).run(progress)
     for lane in alone:
-        lane.sim.run()
+        _fly_alone(lane.sim)
     for lanes in (*batches.values(), alone):
         for lane in lanes:
             rows[lane.vehicle.index] = lane.row()
     return [rows[vehicle.index] for vehicle in vehicles]
 
 
+def _fly_alone(run: Run) -> None:
+    """Fly ``run`` to its end through the contract stepper (what a Simulator of it would do)."""
+    started = time.perf_counter()
+    try:
+        ContractStepper().advance(run, run.total_steps)
+        run.complete_if_due()
+    finally:
+        run.wall_time += time.perf_counter() - started
+
+
 class Lane:
-    """One vehicle: its run (the run's pieces, log and result; a Simulator when it runs alone)."""
+    """One vehicle: its run (the run's pieces, log and result)."""
 
     def __init__(self, vehicle, run: Run):
         self.vehicle, self.sim = vehicle, run

@@ -18,11 +18,20 @@ def row_from_summary(vehicle: Vehicle, summary: dict) -> dict:
     for key, value in summary.items():
         if key in row or key in TIMING_KEYS or key in ("scenario", "controlled_axes"):
             continue
-        if isinstance(value, list):
-            row.update({f"{key}_{i}": float(x) for i, x in enumerate(value)})
-        else:
-            row[key] = value
+        row.update(_flat(key, value))
     return row
+
+
+def _flat(key: str, value) -> dict:
+    """A metric as row columns: a list of numbers as key_0, key_1 ...; a table (a world's
+    placements per object) as key_name_field; lists of records (grasps) are left to summary.json."""
+    if isinstance(value, dict):
+        return {name: x for sub, inner in value.items() for name, x in _flat(f"{key}_{sub}", inner).items()}
+    if isinstance(value, list):
+        if not all(isinstance(x, (int, float)) for x in value):
+            return {}
+        return {f"{key}_{i}": float(x) for i, x in enumerate(value)}
+    return {key: value}
 
 
 def failed_row(vehicle: Vehicle, message: str) -> dict:
