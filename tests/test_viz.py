@@ -607,3 +607,23 @@ def test_a_swallowed_interrupt_still_stops_the_replay(flight, robot):
         pass
     with pytest.raises(KeyboardInterrupt):
         viz.play(flight, robot, port=_free_port(), stop=stop, out=io.StringIO())
+
+
+def test_the_page_of_a_world_flight_draws_the_world_and_animates_its_objects(robot):
+    """play --html of a flight in a world (docs/world.md): the ground, the static objects and
+    the free ones are set; a free object's keyframes are its logged poses; the contact arrow."""
+    from aerialmanip import scenarios
+    from aerialmanip.sim.simulator import Simulator
+
+    sim = Simulator(scenarios.get("pick-and-place").replace(duration=0.3), robot=robot)
+    sim.run()
+    result = sim.result()
+    commands = _commands(viz.flight_html(result, robot))
+    objects = {c["path"] for c in commands if c["type"] == "set_object"}
+    assert {"/meshcat/world/ground", "/meshcat/world/static/table", "/meshcat/world/static/shelf",
+            "/meshcat/world/objects/box", "/meshcat/world/contact/shaft"} <= objects
+    clips = {a["path"]: a["clip"] for a in [c for c in commands if c["type"] == "set_animation"][0]["animations"]}
+    tracks = {track["name"]: track["keys"] for track in clips["/meshcat/world/objects/box"]["tracks"]}
+    indices, _ = viz.frame_samples(result.t)
+    np.testing.assert_allclose([key["value"] for key in tracks[".position"]], result.channels["objects_q"][indices, 0, :3],
+                               atol=1e-9)

@@ -253,3 +253,4 @@ values = [0.4, 0.8]
     notices = [line for line in capsys.readouterr().err.splitlines() if line.startswith("sweep:")]
     assert notices == ["sweep: 4 of 4 vehicles fly one at a time (a world with contact; "
                        "a batch steps compiled stacks on the truth in empty space)"]
+

@@ -19,7 +19,7 @@ def flight_animation(scene: FlightScene, flight: _Flight, fps: float = FRAME_RAT
     animation = Animation(default_framerate=fps)
     for i, playback_time in zip(flight.indices, flight.times):
         with animation.at_frame(scene.vis, float(playback_time * fps)) as frame:
-            scene.keyframe(frame, flight.q[i], flight.wrench(i))
+            scene.keyframe(frame, flight.q[i], flight.wrench(i), flight.world_state(i))
     return animation
 
 

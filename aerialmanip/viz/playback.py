@@ -69,7 +69,7 @@ class LiveViewer:
                     continue  # behind: drop this frame
                 if late < 0:
                     sleep(-late)
-                self.scene.display(flight.q[i], flight.wrench(i))
+                self.scene.display(flight.q[i], flight.wrench(i), flight.world_state(i))
             if not loop:
                 return
             check()

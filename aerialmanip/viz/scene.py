@@ -43,6 +43,10 @@ COLOURS = {
     "axis_y": 0x2CA02C,
     "axis_z": 0x1F5FD6,
     "grid": 0x9AA3AD,
+    "contact": 0x2E7D32,
+    "static_object": 0xA1887F,
+    "free_object": 0x1565C0,
+    "ground": 0xC8CFC0,
 }
 """Colours of what is drawn over the robot (0xRRGGBB)."""
 
@@ -529,11 +533,20 @@ class FlightScene:
         self.draw_ground(self.center, max(1.5, 0.5 * extent + 1.0))
 
     # -- moving parts -------------------------------------------------------------------
-    def poses(self, q: np.ndarray, wrench: dict[str, np.ndarray] | None = None) -> dict[str, dict[str, list[float]]]:
+    def draw_world(self, world_table: dict, free_names: list[str]) -> None:
+        """A scenario's world (its ``[world]`` table as the result's meta records it): the
+        ground as a plate, the static objects where they stand, the free objects (posed by
+        :meth:`poses`' ``world_state``) and the contact-force arrow."""
+        self.world = _WorldDrawing(self, world_table, free_names)
+
+    def poses(self, q: np.ndarray, wrench: dict[str, np.ndarray] | None = None,
+              world_state=None) -> dict[str, dict[str, list[float]]]:
         """Node path (relative to ``vis``) -> its position/quaternion/scale for configuration q.
 
         ``wrench`` maps the names in :data:`ARROWS` to world vectors (N or N m); arrows
-        not given are drawn with no length.
+        not given are drawn with no length.  ``world_state``: (objects_q (n, 7), contact
+        force on the robot (3,) N, the point it is drawn from (3,) m), world frame, for a
+        scene with a world (:meth:`draw_world`).
         """
         import pinocchio as pin
 
@@ -565,16 +578,19 @@ class FlightScene:
                                        "quaternion": quat.tolist()}
             for part, pose in shape.parts(length).items():
                 poses[f"wrench/{name}/{part}"] = pose
+        if world_state is not None and getattr(self, "world", None) is not None:
+            poses.update(self.world.poses(*world_state))
         return poses
 
-    def display(self, q: np.ndarray, wrench: dict[str, np.ndarray] | None = None) -> None:
-        """Show configuration q (and the wrench arrows) now."""
-        for node, pose in self.poses(q, wrench).items():
+    def display(self, q: np.ndarray, wrench: dict[str, np.ndarray] | None = None, world_state=None) -> None:
+        """Show configuration q (and the wrench arrows, and the world's state) now."""
+        for node, pose in self.poses(q, wrench, world_state).items():
             self.vis[node].set_transform(_matrix(pose.get("position"), pose.get("quaternion"), pose.get("scale")))
 
-    def keyframe(self, frame, q: np.ndarray, wrench: dict[str, np.ndarray] | None = None) -> None:
-        """Add configuration q (and the arrows) to an animation frame (``animation.at_frame(vis, k)``)."""
-        for node, pose in self.poses(q, wrench).items():
+    def keyframe(self, frame, q: np.ndarray, wrench: dict[str, np.ndarray] | None = None, world_state=None) -> None:
+        """Add configuration q (and the arrows, and the world's state) to an animation frame
+        (``animation.at_frame(vis, k)``)."""
+        for node, pose in self.poses(q, wrench, world_state).items():
             target = frame[node]
             if "position" in pose:
                 target.set_property("position", "vector3", pose["position"])
@@ -602,6 +618,17 @@ class _Flight:
         self.trail = self.q[:, 0:3]
         reference = np.asarray(result.channels.get("p_ref_W", np.zeros((0, 3))), dtype=float)
         self.reference = reference if reference.ndim == 2 and reference.shape[1:] == (3,) else None
+        self.world = _world_of(result)
+
+    def world_state(self, i: int):
+        """Sample i's world (see :meth:`FlightScene.poses`), None without a world."""
+        if self.world is None:
+            return None
+        channels = self.result.channels
+        points = channels["contact_points_W"][i]
+        points = points[np.all(np.isfinite(points), axis=1)]
+        anchor = points.mean(axis=0) if len(points) else self.q[i, :3]
+        return channels["objects_q"][i], channels["contact_force_W"][i], anchor
 
     def wrench(self, i: int) -> dict[str, np.ndarray]:
         return {name: getattr(self.wrenches, name)[i] for name, *_ in ARROWS}
@@ -614,12 +641,17 @@ class _Flight:
         scene.draw_paths(trail, reference)
         extent_points = trail if reference is None else np.vstack([trail, reference])
         scene.frame(extent_points)
+        if self.world is not None:
+            scene.draw_world(*self.world)
         first = self.indices[0]
-        scene.display(self.q[first], self.wrench(first))
+        scene.display(self.q[first], self.wrench(first), self.world_state(first))
 
     def legend(self, scene: FlightScene) -> tuple[list[tuple[str, str]], list[str]]:
         entries = [(f"#{COLOURS[colour]:06x}", label) for name, _kind, colour, label in ARROWS if name in scene.arrows]
         entries += [(f"#{COLOURS['trail']:06x}", "flown path p_WB"), (f"#{COLOURS['reference']:06x}", "reference p_ref_W (dashed)")]
+        if self.world is not None:
+            entries += [(f"#{COLOURS['contact']:06x}", "contact force on the robot"),
+                        (f"#{COLOURS['free_object']:06x}", "free objects"), (f"#{COLOURS['static_object']:06x}", "static objects")]
         entries += [(f"#{COLOURS['axis_x']:06x}", "body x (forward)"), (f"#{COLOURS['axis_y']:06x}", "body y (left)"),
                     (f"#{COLOURS['axis_z']:06x}", "body z (up)")]
         s = scene.settings
@@ -628,6 +660,72 @@ class _Flight:
             f"{self.robot.name}, scenario {self.result.meta.get('scenario', '?')}, {_status_text(self.result)}",
         ]
         return entries, notes
+
+
+WORLD_CHANNELS = ("objects_q", "contact_force_W", "contact_points_W")
+
+
+def _world_of(result):
+    """(the world table, the free objects' names) of a result flown in a world, else None."""
+    table = (result.meta.get("parameters") or {}).get("world")
+    names = (result.meta.get("world") or {}).get("objects")
+    if not isinstance(table, dict) or names is None or not all(key in result.channels for key in WORLD_CHANNELS):
+        return None
+    if np.shape(result.channels["objects_q"])[1:] != (len(names), 7):
+        raise AerialManipError(f"result's objects_q has shape {np.shape(result.channels['objects_q'])}, "
+                               f"its meta names {len(names)} free objects")
+    return table, list(names)
+
+
+class _WorldDrawing:
+    """The world's nodes under ``world/`` (see :meth:`FlightScene.draw_world`)."""
+
+    def __init__(self, scene: "FlightScene", table: dict, free_names: list[str]):
+        mg = scene._mg
+        vis = scene.vis["world"]
+        ground = table.get("ground")
+        if isinstance(ground, dict):
+            normal = np.asarray(ground.get("normal", (0.0, 0.0, 1.0)), dtype=float)
+            centre = scene.center.copy()
+            centre[2] = float(ground.get("height", 0.0)) - 0.005
+            vis["ground"].set_object(mg.Box([12.0, 12.0, 0.01]),
+                                     mg.MeshLambertMaterial(color=COLOURS["ground"], opacity=0.55, transparent=True))
+            vis["ground"].set_transform(_matrix(position=centre, quat_xyzw=_quat_z_to(normal)))
+        self.free = free_names
+        for obj in table.get("objects", []):
+            geometry = _object_geometry(mg, obj)
+            if "mass" in obj:
+                vis["objects"][obj["name"]].set_object(geometry, mg.MeshPhongMaterial(color=COLOURS["free_object"]))
+                continue
+            import pinocchio as pin
+
+            R = pin.rpy.rpyToMatrix(*obj.get("rpy", (0.0, 0.0, 0.0)))
+            vis["static"][obj["name"]].set_object(
+                geometry, mg.MeshLambertMaterial(color=COLOURS["static_object"], opacity=0.85, transparent=True))
+            vis["static"][obj["name"]].set_transform(_matrix(position=obj["p_W"], quat_xyzw=_quat_of(R)))
+        self.arrow = _ArrowShape(vis["contact"], COLOURS["contact"], radius=0.011, head_length=0.05, head_radius=0.024)
+        self.scale = scene.settings.force_scale
+        self.max_arrow = scene.settings.max_arrow
+
+    def poses(self, objects_q: np.ndarray, force_W: np.ndarray, anchor_W: np.ndarray) -> dict:
+        poses = {f"world/objects/{name}": {"position": objects_q[i, :3].tolist(),
+                                           "quaternion": np.asarray(objects_q[i, 3:7], float).tolist()}
+                 for i, name in enumerate(self.free)}
+        magnitude = float(np.linalg.norm(force_W)) if np.all(np.isfinite(force_W)) else 0.0
+        poses["world/contact"] = {"position": np.asarray(anchor_W, float).tolist(),
+                                  "quaternion": _quat_z_to(force_W).tolist() if magnitude > 1e-9 else [0.0, 0.0, 0.0, 1.0]}
+        for part, pose in self.arrow.parts(min(magnitude * self.scale, self.max_arrow)).items():
+            poses[f"world/contact/{part}"] = pose
+        return poses
+
+
+def _object_geometry(mg, obj: dict):
+    """A world object's shape as a meshcat geometry (a cylinder's axis along its z)."""
+    if obj["shape"] == "box":
+        return mg.Box(obj["size"])
+    if obj["shape"] == "sphere":
+        return mg.Sphere(obj["radius"])
+    return _IntrinsicCylinder(obj["length"], obj["radius"], _matrix(quat_xyzw=_QUAT_Y_TO_Z))
 
 
 def _finite_part(result):
