@@ -225,6 +225,8 @@ SUMMARY_ROWS = (
     ("contact_force_peak_N", "peak contact force on the robot", "{:.4g} N"),
     ("landing_impact_force_N", "landing impact (peak support)", "{:.4g} N"),
     ("landed_final", "landed at the end", "{}"),
+    ("push_force_rmse_N", "push force RMSE (true vs commanded)", "{:.4g} N"),
+    ("push_force_estimate_rmse_N", "push force estimate RMSE (vs true)", "{:.4g} N"),
     ("wall_time_s", "wall time", "{:.2f} s"),
     ("steps_per_second", "physics steps per second", "{:,.0f}"),
     ("real_time_factor", "real-time factor (simulated / wall)", "{:.3g}"),

@@ -254,3 +254,54 @@ values = [0.4, 0.8]
     assert notices == ["sweep: 4 of 4 vehicles fly one at a time (a world with contact; "
                        "a batch steps compiled stacks on the truth in empty space)"]
 
+
+
+@pytest.fixture(scope="module")
+def push(robot):
+    sim = Simulator(scenarios.get("wall-push"), robot=robot)
+    sim.run()
+    return sim.result()
+
+
+def test_wall_push_holds_the_commanded_force_on_the_wall(push):
+    """The admittance loop on the force observer's estimate: once ramped in, the true
+    contact force settles on the 2 N command; out of the window, the tip leaves the wall."""
+    c, t = push.channels, push.t
+    assert push.meta["status"] == "completed"
+    pushed = -c["contact_force_W"][:, 0]
+    settled = (t >= 8.0) & (t < 12.0)
+    assert np.max(np.abs(pushed[settled] - 2.0)) < 0.1
+    assert np.all(c["contact_count"][(t > 13.5)] == 0) and np.all(c["contact_count"][t < 5.0] == 0)
+    summary = summarize(push)
+    assert summary["push_force_rmse_N"] < 0.3 and abs(summary["push_force_final_error_N"]) < 0.02
+    assert summary["push_force_estimate_rmse_N"] < 0.2
+
+
+def test_the_force_observer_follows_the_wall_force_with_its_own_second_order_response(push):
+    """docs/observers.md: the estimate obeys F_hat'' + K_ve F_hat' + K_F F_hat = K_F F, F the
+    whole disturbance (the arm's reaction plus the contact force, per unit mass): with the
+    default K_ve = 10 1/s, K_F = 25 1/s^2 a double pole at -5 rad/s (time constant 0.2 s,
+    1 % settling 1.3 s).  Filtering the true disturbance along the wall's normal through
+    that response gives the logged estimate, to 2 % of the push (0.04 N), from the contact's
+    first second on (the impact at the touch is shorter than a log sample: the log cannot
+    carry it into the filter)."""
+    c, t = push.channels, push.t
+    gains = push.meta["gains"]["force_observer"]
+    K_ve, K_F = gains["K_ve"][0], gains["K_F"][0]
+    assert (K_ve, K_F) == (10.0, 25.0)
+    m_B = push.meta["robot"]["base_mass"]
+    disturbance = c["F_true_W"][:, 0] + c["contact_force_W"][:, 0] / m_B
+    start = int(np.searchsorted(t, 7.0))
+    F = c["F_hat_W"][start, 0]
+    dF = (c["F_hat_W"][start + 1, 0] - c["F_hat_W"][start - 1, 0]) / (t[start + 1] - t[start - 1])
+    predicted = [F]
+    for k in range(start, len(t) - 1):  # the linear response, stepped finely between log samples
+        h, steps = t[k + 1] - t[k], 20
+        for _ in range(steps):
+            ddF = K_F * (disturbance[k] - F) - K_ve * dF
+            dF += ddF * h / steps
+            F += dF * h / steps
+        predicted.append(F)
+    predicted = np.array(predicted) * m_B
+    window = slice(0, int(np.searchsorted(t, 12.0)) - start)
+    assert np.max(np.abs(predicted[window] - c["F_hat_W"][start:, 0][window] * m_B)) < 0.04

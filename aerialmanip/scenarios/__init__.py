@@ -2,7 +2,7 @@
 
 >>> from aerialmanip import scenarios
 >>> scenarios.names()
-['thesis-4.1', 'thesis-4.2', 'arm-sweep', 'figure8-grasp', 'ground-takeoff', 'pick-and-place']
+['thesis-4.1', 'thesis-4.2', 'arm-sweep', 'figure8-grasp', 'ground-takeoff', 'pick-and-place', 'wall-push']
 >>> scenario = scenarios.get("thesis-4.1", literal=True)
 """
 
@@ -19,6 +19,7 @@ _BUILDERS = {
     "figure8-grasp": lambda literal=False: _no_literal("figure8-grasp", literal) or beyond.figure8_grasp(),
     "ground-takeoff": lambda literal=False: _no_literal("ground-takeoff", literal) or world.ground_takeoff(),
     "pick-and-place": lambda literal=False: _no_literal("pick-and-place", literal) or world.pick_and_place(),
+    "wall-push": lambda literal=False: _no_literal("wall-push", literal) or world.wall_push(),
 }
 
 

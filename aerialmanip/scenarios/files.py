@@ -43,7 +43,7 @@ from pathlib import Path
 
 from ..errors import AerialManipError, ConfigError
 from ..inputs import check_tree, read_text_file, yaml_safe_load
-from ..sim.scenario import Grip, Gust, InitialState, Payload, References, Release, Scenario, SimConfig, check_event_times
+from ..sim.scenario import ForceTask, Grip, Gust, InitialState, Payload, References, Release, Scenario, SimConfig, check_event_times
 from ..timelines import JointTimelines
 from ..timelines import profile_from_dict
 
@@ -52,6 +52,7 @@ TABLES = {
     "sim": {f.name for f in dataclasses.fields(SimConfig)},
     "initial": {f.name for f in dataclasses.fields(InitialState)},
     "references": {"position", "arm", "angular_velocity", "yaw"},
+    "force_task": {f.name for f in dataclasses.fields(ForceTask)},
 }
 EVENT_TYPES = {"payload": Payload, "gust": Gust, "grip": Grip, "release": Release}
 
@@ -124,7 +125,7 @@ FIELD_KINDS = {
     "name": _TEXT, "description": _TEXT, "robot": _TEXT, "controller": _TEXT, "compensation": _TEXT, "gains": _TEXT_OR_TABLE,
     "observer_initial": _TEXT_OR_TABLE, "plant": _TABLE, "sensing": _TEXT_OR_TABLE,
     "duration": _NUMBER, "transient": _NUMBER, "actuator_limits": _FLAG, "literal": _FLAG,
-    "references": _TABLE, "initial": _TABLE, "world": _TABLE, "sim": _TABLE, "rotor_layout": _TABLE, "events": _LIST, "position_axes": _LIST,
+    "references": _TABLE, "initial": _TABLE, "world": _TABLE, "force_task": _TABLE, "sim": _TABLE, "rotor_layout": _TABLE, "events": _LIST, "position_axes": _LIST,
     "sim.dt": _NUMBER, "sim.control_dt": _NUMBER, "sim.log_dt": _NUMBER, "sim.joint_control_dt": _NUMBER,
     "sim.integrator": _TEXT, "rotor_layout.replace_urdf": _FLAG,
     "initial.p_WB": _LIST, "initial.rpy": _LIST, "initial.q_arm": _LIST, "initial.v_W": _LIST, "initial.w_B": _LIST,
@@ -268,6 +269,8 @@ def _scenario(data: dict, locate: _Locator, events_within: bool = True) -> Scena
         fields["initial"] = _table(InitialState, "initial", data["initial"], locate)
     if "world" in data:
         fields["world"] = _world(data["world"], locate)
+    if "force_task" in data:
+        fields["force_task"] = _table(ForceTask, "force_task", data["force_task"], locate)
     fields["events"] = tuple(_event(i, event, locate) for i, event in enumerate(data.get("events", [])))
     if "position_axes" in fields:
         fields["position_axes"] = tuple(bool(x) for x in fields["position_axes"])

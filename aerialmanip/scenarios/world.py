@@ -6,6 +6,9 @@ ground-takeoff
 pick-and-place
     a 150 g box on a table: fly over, descend, grip, carry it 2 m, set it on a shelf,
     release, fly away (24 s).
+wall-push
+    the arm held out forward, the tool tip presses a wall with 2 N, as in contact
+    inspection: an admittance loop on the position reference fed by the force observer (15 s).
 
 Both fly the SE(3) controller with observer compensation and step the world with contact
 (semi-implicit Euler at dt = 0.5 ms, whatever ``sim.integrator`` says).
@@ -13,7 +16,7 @@ Both fly the SE(3) controller with observer compensation and step the world with
 
 from __future__ import annotations
 
-from ..sim.scenario import Grip, InitialState, References, Release, Scenario, SimConfig
+from ..sim.scenario import ForceTask, Grip, InitialState, References, Release, Scenario, SimConfig
 from ..trajectories import Constant, Transition, Waypoints
 from ..world import World, WorldObject
 
@@ -84,4 +87,36 @@ def pick_and_place() -> Scenario:
         sim=WORLD_SIM,
         transient=1.0,
         world=World(objects=(table, shelf, box)),
+    )
+
+
+WALL_FACE_X, PUSH_FORCE = 1.0, 2.0  # m (the wall's face, x in W), N
+REACH_FORWARD = (1.5, 0.0)
+"""rad: the arm held out forward, near horizontal."""
+TIP_FORWARD_X = 0.2064
+"""m: the tool pad's front ahead of the base with the arm at REACH_FORWARD (-0.03 + 0.225 sin 1.5 + 0.012)."""
+
+
+def wall_push() -> Scenario:
+    """Approach a wall with the arm out, press it with 2 N for 6 s, back away."""
+    height = 1.2
+    touch = WALL_FACE_X - TIP_FORWARD_X
+    position = Waypoints((0.0, 0.0, height), (
+        Transition(1.0, 4.0, (touch - 0.05, 0.0, height)),
+        Transition(4.5, 5.5, (touch, 0.0, height)),
+        Transition(12.5, 14.0, (touch - 0.3, 0.0, height)),
+    ))
+    arm = Waypoints((0.0, 0.0), (Transition(0.5, 3.0, REACH_FORWARD),))
+    wall = WorldObject("wall", "box", size=(0.2, 2.0, 2.5), p_W=(WALL_FACE_X + 0.1, 0.0, 1.25), friction=1.0)
+    return Scenario(
+        name="wall-push",
+        description="press a wall with the tool tip at 2 N through an admittance loop on the force observer (15 s)",
+        duration=15.0,
+        references=References(position=position, arm=arm),
+        initial=InitialState(p_WB=(0.0, 0.0, height)),
+        controller="se3",
+        sim=WORLD_SIM,
+        transient=1.0,
+        world=World(objects=(wall,)),
+        force_task=ForceTask(start=5.5, end=12.0, force=PUSH_FORCE, normal_W=(1.0, 0.0, 0.0), ramp=1.0),
     )

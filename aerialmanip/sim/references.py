@@ -83,3 +83,44 @@ class ScenarioReferences:
         pack_rows(rows, references.position.derivatives_many(times), references.yaw.derivatives_many(times)[:, :, 0],
                   w[:, 0], w[:, 1], arm)
         return rows
+
+
+class AdmittanceReferences:
+    """A scenario's references with a force task's admittance loop on the position (a
+    :class:`~aerialmanip.stack.contract.ReferenceSource`; docs/world.md, "Pushing on a wall").
+
+    inner : the scenario's references.  task : :class:`~aerialmanip.sim.scenario.ForceTask`.
+    estimate_W : a callable giving the contact force the robot feels, as the force observer
+    estimates it, (3,) N, world frame (m_B F_hat_W of the last tick).  position_W : a
+    callable giving the base's position p_WB (3,) m, as the stack measures it.  During the
+    task the reference's component along the normal is the base's own plus
+    ``compliance (f_commanded - f_estimated)``, ``f_estimated = -estimate_W() . normal_W``
+    (the surface pushes back along -normal): the position loop sees an error proportional
+    to the force error, and the observer's integral action removes it, so the force
+    settles on the command whatever the surface's exact position (the nominal
+    reference's other components are kept).
+    """
+
+    fixed = False
+    """The loop reads the stack's estimate: it cannot be sampled ahead of the ticks."""
+
+    def __init__(self, inner, task, estimate_W, position_W):
+        self.inner, self.task, self.estimate_W, self.position_W = inner, task, estimate_W, position_W
+        self.n_arm = inner.n_arm
+        self._normal = np.array(task.normal_W)
+
+    def estimated_force(self) -> float:
+        """The contact force along the task's normal as the observer estimates it, N."""
+        return float(-self._normal @ self.estimate_W())
+
+    def sample(self, t: float) -> ReferenceSample:
+        sample = self.inner.sample(t)
+        commanded = self.task.commanded(t)
+        if commanded > 0.0:
+            n = self._normal
+            p_W = np.array(sample.p_W, dtype=float)
+            along = n @ (self.position_W() - p_W[0]) + self.task.compliance * (commanded - self.estimated_force())
+            p_W[0] += along * n
+            p_W[1:] -= np.outer(p_W[1:] @ n, n)  # no feed-forward along the normal: the loop owns it
+            sample = dataclasses.replace(sample, p_W=p_W)
+        return sample

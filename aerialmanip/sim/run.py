@@ -40,7 +40,7 @@ from ..stack.stacks import plant_rotors
 from .integrators import make_integrator
 from .observer_start import initial_estimates
 from .plant_effects import PlantEffects
-from .references import ScenarioReferences, fill_references
+from .references import AdmittanceReferences, ScenarioReferences, fill_references
 from .result import ExitStatus, SimResult
 from .scenario import TIMED_EVENTS, Grip, Gust, Payload, Scenario
 from .schedule import Schedule, event_step
@@ -102,6 +102,11 @@ class Run:
         self.rotor_command = np.zeros(self.stack.n_rotors)
         self.references = references if references is not None else ScenarioReferences(
             scenario.references, self.robot.n_arm, joint_names=self.robot.arm_joint_names, robot=self.robot.label)
+        if scenario.force_task is not None:  # the admittance loop reads the observer's last estimate
+            m_B = self.robot.base_mass
+            self.references = AdmittanceReferences(self.references, scenario.force_task,
+                                                   lambda: m_B * self.stack.output().F_hat_W,
+                                                   lambda: self.stack_state(self.t, self.q, self.v).q[:3])
         self.total_steps = int(round(scenario.duration / self.config.dt))
         self.schedule = Schedule(self.config, self.total_steps, scenario.events)
         self._timed = sorted((e for e in scenario.events if isinstance(e, TIMED_EVENTS)), key=lambda e: e.time)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ..params import MAX_MASS, at_most
+from ..params import MAX_MASS, at_most, finite_number, non_negative_number, positive_number, show, vector3
 from ..sensing.params import SensingConfig
 from ..stack import registry
 from ..trajectories import Constant, Profile
@@ -83,6 +83,50 @@ class Release:
     def __post_init__(self):
         object.__setattr__(self, "time", _finite(self.time, "release time")[0])
 
+
+@dataclass(frozen=True)
+class ForceTask:
+    """Press on a surface with a commanded force (docs/world.md, "Pushing on a wall").
+
+    Between ``start`` and ``end`` (s) the contact force along ``normal_W`` (3,), the
+    direction the tool pushes (into the surface, normalised), is commanded to ``force`` N,
+    ramped in over ``ramp`` s.  An admittance outer loop moves the position reference
+    along the normal by ``compliance`` (m/N) times the force error, the contact force
+    estimated by the force observer (m_B F_hat_W . normal_W): the observer's integral
+    action drives the error to zero (:class:`~aerialmanip.sim.references.AdmittanceReferences`).
+    """
+
+    start: float
+    end: float
+    force: float
+    normal_W: tuple[float, float, float] = (1.0, 0.0, 0.0)
+    ramp: float = 1.0
+    compliance: float = 0.05
+
+    def __post_init__(self):
+        owner = "force_task"
+        for name in ("start", "end"):
+            object.__setattr__(self, name, finite_number(owner, name, getattr(self, name)))
+        if self.end <= self.start:
+            raise ConfigError(f"force_task.end {self.end:g} s must be after its start {self.start:g} s")
+        object.__setattr__(self, "force", at_most("force_task.force", positive_number(owner, "force", self.force), MAX_TASK_FORCE, "N"))
+        normal = np.array(vector3(owner, "normal_W", self.normal_W, positive=False))
+        if np.linalg.norm(normal) < 1e-9:
+            raise ConfigError(f"force_task.normal_W must not be zero, got {show(self.normal_W)}")
+        object.__setattr__(self, "normal_W", tuple(float(x) for x in normal / np.linalg.norm(normal)))
+        object.__setattr__(self, "ramp", non_negative_number(owner, "ramp", self.ramp))
+        object.__setattr__(self, "compliance", at_most("force_task.compliance", positive_number(owner, "compliance", self.compliance),
+                                                       1.0, "m/N"))
+
+    def commanded(self, t: float) -> float:
+        """The commanded force at t, N (0 outside the window; ramped in linearly)."""
+        if not self.start <= t < self.end:
+            return 0.0
+        return self.force * (1.0 if self.ramp == 0.0 else min(1.0, (t - self.start) / self.ramp))
+
+
+MAX_TASK_FORCE = 100.0
+"""N: a force task beyond this is a typo (the shipped vehicle's rotors give 54 N in all)."""
 
 TIMED_EVENTS = (Payload, Grip, Release)
 """Events that happen at one physics step (the schedule's event steps)."""
@@ -219,7 +263,8 @@ class Scenario:
     ``{F_hat_W, T_hat_B}``; :mod:`aerialmanip.sim.observer_start`).
     plant : optional motor lag and body drag (:mod:`aerialmanip.sim.plant_effects`).
     world : the ground, objects and contact (:class:`~aerialmanip.world.World`, docs/world.md);
-    None: empty space, as the thesis flies.
+    None: empty space, as the thesis flies.  force_task : a commanded contact force
+    (:class:`ForceTask`; needs a world).
     sensing : what the stack reads: the plant's state ('truth', the default) or sensors
     through an estimator (:class:`~aerialmanip.sensing.SensingConfig`, docs/sensing.md).
     """
@@ -244,6 +289,7 @@ class Scenario:
     observer_initial: str | dict = "auto"
     plant: dict | None = None
     world: World | None = None
+    force_task: ForceTask | None = None
 
     def __post_init__(self):
         if not self.name:
@@ -264,6 +310,9 @@ class Scenario:
                 raise ConfigError(f"a {type(event).__name__.lower()} event needs a [world] table with an object to hold")
         if self.world is not None and not isinstance(self.world, World):
             raise ConfigError(f"world must be a World, got {self.world!r}")
+        if self.force_task is not None and (not isinstance(self.force_task, ForceTask) or self.world is None):
+            raise ConfigError("force_task needs a [world] table with a surface to push on" if self.world is None
+                              else f"force_task must be a ForceTask, got {self.force_task!r}")
         if not isinstance(self.sensing, SensingConfig):
             raise ConfigError(f"sensing must be a SensingConfig, got {self.sensing!r}")
 
@@ -300,6 +349,7 @@ class Scenario:
             "observer_initial": self.observer_initial,
             "plant": self.plant,
             **({} if self.world is None else {"world": self.world.to_dict()}),
+            **({} if self.force_task is None else {"force_task": dataclasses.asdict(self.force_task)}),
             "sim": dataclasses.asdict(self.sim),
             "initial": dataclasses.asdict(self.initial),
             "events": [dict(type=type(e).__name__.lower(), **dataclasses.asdict(e)) for e in self.events],

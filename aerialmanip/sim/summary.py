@@ -135,7 +135,23 @@ def _world(result: SimResult, after: np.ndarray) -> dict:
         placements[obj["name"]] = {"placement_error_m": float(distance[-1]), "placed_at_s": placed_at}
     if placements:
         out["placements"] = placements
+    task = result.meta.get("parameters", {}).get("force_task")
+    if task:
+        out.update(_push(result, task, m_B))
     return out
+
+
+def _push(result: SimResult, task: dict, m_B: float) -> dict:
+    """A force task's tracking, once ramped in (start + ramp to end): the true contact force
+    along the normal against the command, and the observer's estimate against the truth, N."""
+    t, normal = result.t, np.array(task["normal_W"])
+    window = (t >= task["start"] + task["ramp"]) & (t < task["end"])
+    if not window.any():
+        return {}
+    true = -result.channels["contact_force_W"][window] @ normal
+    estimate = -m_B * result.F_hat_W[window] @ normal
+    return {"push_force_rmse_N": _rms(true - task["force"]), "push_force_estimate_rmse_N": _rms(estimate - true),
+            "push_force_final_error_N": float(true[-1] - task["force"])}
 
 
 def _actuators(result: SimResult) -> dict:
