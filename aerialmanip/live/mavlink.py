@@ -33,7 +33,7 @@ from typing import Protocol
 import numpy as np
 
 from ..errors import ConfigError
-from . import px4
+from . import mission, px4
 from .mavlink_link import PX4_SITL_ORIGIN, GeodeticOrigin, Link, expand_urls, load_signing_key, require_libraries
 from .mavlink_receiver import Receiver
 from .mavlink_streams import DEFAULT_RATES_HZ, STREAMS, TICK_HZ, GeodeticCache, Sample, encode
@@ -82,7 +82,9 @@ class MavlinkEndpoint:
         self.origin = origin
         self.key = key
         self.machine = px4.Px4Machine(px4.Parameters(params), np.asarray(q_arm_lower, float), np.asarray(q_arm_upper, float),
-                                      ground_z=ground_z)
+                                      ground_z=ground_z, origin=origin)
+        self.missions = mission.MissionProtocol(self.machine.plans)
+        """The mission protocol's state (uploads in progress) over the machine's plans."""
         self.links = [Link(url, key) for url in expand_urls(urls)]
         self.periods = {name: 1.0 / stream.default_hz for name, stream in STREAMS.items()}
         """Each stream's period, s (inf: off)."""
@@ -143,6 +145,7 @@ class MavlinkEndpoint:
                 with self._lock:
                     self.receiver.handle(link, message)
                     self._flush_commands()
+                    self._announce_mission()
             except Exception as exc:  # a message we could not handle is dropped, never fatal  # noqa: BLE001
                 self.dropped["handler_error"] += 1
                 self.errors.append(f"{message.get_type()}: {exc!r}")
@@ -158,6 +161,8 @@ class MavlinkEndpoint:
                     self.machine.update(now, self._view if self._state_is_fresh(now) else None)
                     self._flush_commands()
                     self._announce_events()
+                    self.receiver.send_mission(self.missions.poll(now))
+                    self._announce_mission()
                     self._send_due_telemetry(now)
             except Exception as exc:  # noqa: BLE001 - keep flying; counted
                 self.dropped["tick_error"] += 1
@@ -171,15 +176,29 @@ class MavlinkEndpoint:
             # a little behind (a loaded machine): the next ticks run at once, the rates hold
 
     def _announce_events(self) -> None:
-        """Each mode change as a STATUSTEXT (QGC shows them; failsafes as warnings)."""
+        """Each mode change as a STATUSTEXT (QGC shows them; failsafes as warnings, a geofence breach as critical)."""
         events = self.machine.events
         for event in events[self._announced:]:
             severity = 4 if event.reason.startswith("failsafe") or "took control" in event.reason else 6  # WARNING / INFO
-            text = f"{event.mode}: {event.reason}"[:50]
-            message = self.links[0].conn.mav.statustext_encode(severity, text.encode("ascii", "replace"))
+            if event.reason.startswith("geofence"):
+                severity = 2  # MAV_SEVERITY_CRITICAL
+            self.broadcast_text(severity, f"{event.mode}: {event.reason}")
+        self._announced = len(events)
+
+    def broadcast_text(self, severity: int, text: str) -> None:
+        """A STATUSTEXT (MAV_SEVERITY, at most 50 characters) on every link."""
+        message = self.links[0].conn.mav.statustext_encode(severity, text[:50].encode("ascii", "replace"))
+        for link in self.links:
+            link.send(message)
+
+    def _announce_mission(self) -> None:
+        """MISSION_ITEM_REACHED for each item done, MISSION_CURRENT when the current item changes (both broadcast)."""
+        mav = self.links[0].conn.mav
+        for kind, seq in self.machine.mission_reports:
+            message = mav.mission_item_reached_encode(seq) if kind == "reached" else mav.mission_current_encode(*self.machine.mission_status())
             for link in self.links:
                 link.send(message)
-        self._announced = len(events)
+        self.machine.mission_reports.clear()
 
     def _refresh_state(self, now: float) -> None:
         state = self.port.state()

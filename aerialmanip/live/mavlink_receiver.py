@@ -10,6 +10,7 @@ own: it reads and writes the endpoint's (machine, counters, stream periods).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import struct
 import time
@@ -18,7 +19,7 @@ import numpy as np
 import pinocchio as pin
 
 from .. import frames
-from . import px4
+from . import mission, px4
 from .mavlink_link import COMPONENT_ID, SYSTEM_ID, Link
 from .mavlink_streams import INT16_MAX, STREAMS, TICK_HZ, autopilot_version
 
@@ -207,24 +208,55 @@ class Receiver:
         kind = 6 if spec.is_int else 9  # MAV_PARAM_TYPE_INT32 / REAL32
         return self._mav.param_value_encode(name.encode(), _encode_param(params[name], spec.is_int), kind, len(params.names()), index)
 
-    def _on_mission_request_list(self, link: Link, msg) -> None:
-        mission_type = getattr(msg, "mission_type", 0)
-        link.send(link.conn.mav.mission_count_encode(msg.get_srcSystem(), msg.get_srcComponent(), 0, mission_type))
+    # -- the mission protocol (aerialmanip.live.mission holds it; here: the wire) --------------------
+    def _partner(self, link: Link, msg) -> tuple:
+        return (link, msg.get_srcSystem(), msg.get_srcComponent())
+
+    def send_mission(self, replies: list[tuple]) -> None:
+        """Encode and send the mission protocol's replies, each to the link and ids it names."""
+        for kind, (link, system, component), *rest in replies:
+            mav = link.conn.mav
+            if kind == "item":
+                i = rest[0]
+                message = mav.mission_item_int_encode(system, component, i.seq, i.frame, i.command, i.current, i.autocontinue,
+                                                      i.param1, i.param2, i.param3, i.param4, i.x, i.y, i.z, i.mission_type)
+            else:
+                mission_type, value = rest
+                encoder = {"request": mav.mission_request_int_encode, "ack": mav.mission_ack_encode, "count": mav.mission_count_encode}[kind]
+                message = encoder(system, component, value, mission_type)
+            link.send(message)
 
     def _on_mission_count(self, link: Link, msg) -> None:
-        # No missions here: an empty upload is fine, anything else is refused.
-        result = 0 if msg.count == 0 else 3  # MAV_MISSION_ACCEPTED / MAV_MISSION_UNSUPPORTED
-        self._mission_ack(link, msg, result)
+        self.send_mission(self.endpoint.missions.on_count(time.monotonic(), self._partner(link, msg), _mission_type(msg), msg.count))
 
-    def _on_mission_clear_all(self, link: Link, msg) -> None:
-        self._mission_ack(link, msg, 0)
+    def _on_mission_item_int(self, link: Link, msg) -> None:
+        self.send_mission(self.endpoint.missions.on_item(time.monotonic(), self._partner(link, msg), mission.Item.from_message(msg)))
+
+    def _on_mission_item(self, link: Link, msg) -> None:
+        """The deprecated MISSION_ITEM (float lat/lon in deg): taken as its MISSION_ITEM_INT."""
+        item = mission.Item.from_message(msg)
+        if msg.frame in mission.GLOBAL_FRAMES and math.isfinite(msg.x) and math.isfinite(msg.y) and abs(msg.x) <= 90 and abs(msg.y) <= 180:
+            item = dataclasses.replace(item, x=int(round(msg.x * 1e7)), y=int(round(msg.y * 1e7)))
+        elif not (math.isfinite(msg.x) and math.isfinite(msg.y) and abs(msg.x) < 2**31 and abs(msg.y) < 2**31):
+            item = dataclasses.replace(item, x=2**31 - 1, y=2**31 - 1)  # refused by the item check as out of range
+        else:
+            item = dataclasses.replace(item, x=int(msg.x), y=int(msg.y))
+        self.send_mission(self.endpoint.missions.on_item(time.monotonic(), self._partner(link, msg), item))
+
+    def _on_mission_request_list(self, link: Link, msg) -> None:
+        self.send_mission(self.endpoint.missions.on_request_list(self._partner(link, msg), _mission_type(msg)))
 
     def _on_mission_request_item(self, link: Link, msg) -> None:
-        self._mission_ack(link, msg, 13)  # MAV_MISSION_INVALID_SEQUENCE: the mission is empty
+        """MISSION_REQUEST_INT, and the deprecated MISSION_REQUEST answered alike (with MISSION_ITEM_INT, as the protocol says)."""
+        current = self.endpoint.machine.mission_run().current
+        self.send_mission(self.endpoint.missions.on_request(self._partner(link, msg), _mission_type(msg), msg.seq, current))
 
-    def _mission_ack(self, link: Link, msg, result: int) -> None:
-        mission_type = getattr(msg, "mission_type", 0)
-        link.send(link.conn.mav.mission_ack_encode(msg.get_srcSystem(), msg.get_srcComponent(), result, mission_type))
+    def _on_mission_clear_all(self, link: Link, msg) -> None:
+        self.send_mission(self.endpoint.missions.on_clear_all(self._partner(link, msg), _mission_type(msg)))
+
+    def _on_mission_set_current(self, link: Link, msg) -> None:
+        if not self.endpoint.machine.set_mission_current(time.monotonic(), msg.seq):
+            self.endpoint.broadcast_text(3, f"MISSION: no item {msg.seq} to set current")  # MAV_SEVERITY_ERROR, as the protocol says
 
     def _on_timesync(self, link: Link, msg) -> None:
         if msg.tc1 == 0:
@@ -241,9 +273,12 @@ class Receiver:
         "PARAM_SET": _on_param_set,
         "MISSION_REQUEST_LIST": _on_mission_request_list,
         "MISSION_COUNT": _on_mission_count,
+        "MISSION_ITEM_INT": _on_mission_item_int,
+        "MISSION_ITEM": _on_mission_item,
         "MISSION_CLEAR_ALL": _on_mission_clear_all,
         "MISSION_REQUEST_INT": _on_mission_request_item,
         "MISSION_REQUEST": _on_mission_request_item,
+        "MISSION_SET_CURRENT": _on_mission_set_current,
         "TIMESYNC": _on_timesync,
     }
 
@@ -329,6 +364,22 @@ class Receiver:
         yaw = frames.yaw_enu_from_ned(p[3]) if math.isfinite(p[3]) else None
         return self.endpoint.machine.go_to(now, goal, yaw)
 
+    def _cmd_mission_start(self, link, now, p) -> int:
+        """MAV_CMD_MISSION_START: param1 the first item (NaN: the current one); param2 (last item) is not used, as in PX4."""
+        first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 0 else None
+        return self.endpoint.machine.start_mission(now, first)
+
+    def _cmd_set_mission_current(self, link, now, p) -> int:
+        """MAV_CMD_DO_SET_MISSION_CURRENT: param1 the item (-1: keep), param2 1: reset the mission (jump counters)."""
+        machine = self.endpoint.machine
+        if p[1] == 1.0:
+            machine.mission_run().restart()
+        seq = int(p[0]) if math.isfinite(p[0]) else -1
+        if seq == -1 or machine.set_mission_current(now, seq):
+            return px4.ACCEPTED
+        self.endpoint.broadcast_text(3, f"MISSION: no item {seq} to set current")
+        return px4.DENIED
+
     _COMMANDS = {
         400: _cmd_arm,  # MAV_CMD_COMPONENT_ARM_DISARM
         22: _cmd_takeoff,  # MAV_CMD_NAV_TAKEOFF
@@ -337,6 +388,8 @@ class Receiver:
         176: _cmd_set_mode,  # MAV_CMD_DO_SET_MODE
         187: _cmd_set_actuator,  # MAV_CMD_DO_SET_ACTUATOR
         192: _cmd_reposition,  # MAV_CMD_DO_REPOSITION
+        224: _cmd_set_mission_current,  # MAV_CMD_DO_SET_MISSION_CURRENT
+        300: _cmd_mission_start,  # MAV_CMD_MISSION_START
         410: _cmd_get_home,  # MAV_CMD_GET_HOME_POSITION
         511: _cmd_message_interval,  # MAV_CMD_SET_MESSAGE_INTERVAL
         512: _cmd_request_message,  # MAV_CMD_REQUEST_MESSAGE
@@ -394,6 +447,10 @@ def command_for_us(command: int, msg) -> bool:
     if command in BROADCAST_COMMANDS:
         return msg.target_system in (0, SYSTEM_ID)
     return msg.target_system == SYSTEM_ID and msg.target_component in (0, COMPONENT_ID)
+
+
+def _mission_type(msg) -> int:
+    return getattr(msg, "mission_type", mission.MISSION)  # a MAVLink 1 message: the flight plan
 
 
 def _px4_mode(custom: int) -> tuple[int, int]:

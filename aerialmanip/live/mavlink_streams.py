@@ -196,6 +196,11 @@ def debug_vectors(mav, s: Sample):
     return [mav.debug_vect_encode(label.encode(), int(s.now * 1e6), *vector) for label, vector in arm_vectors(s.view, s.machine)]
 
 
+def mission_current(mav, s: Sample):
+    """MISSION_CURRENT: the current item, the mission's length, its state and whether it is being flown."""
+    return mav.mission_current_encode(*s.machine.mission_status())
+
+
 def autopilot_version(mav):
     """AUTOPILOT_VERSION (on request only): capabilities, and aerialmanip's version."""
     from .. import __version__
@@ -229,6 +234,7 @@ STREAMS = {
     "BATTERY_STATUS": Stream(1.0, battery_status, needs_state=False),
     "HOME_POSITION": Stream(0.5, home_position),
     "DEBUG_VECT": Stream(10.0, debug_vectors),  # the arm: four vectors per period (arm_vectors)
+    "MISSION_CURRENT": Stream(1.0, mission_current, needs_state=False),  # and at once when it changes
 }
 """The telemetry streams by message name."""
 

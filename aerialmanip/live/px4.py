@@ -16,7 +16,10 @@ target themselves.
 
 Modes, with PX4's custom-mode numbers (main << 16 | sub << 24):
 POSITION (MANUAL_CONTROL sticks -> velocity), OFFBOARD (SET_POSITION_TARGET_LOCAL_NED,
-refused until setpoints arrive), and the AUTO modes TAKEOFF, LOITER (Hold), LAND, RTL.
+refused until setpoints arrive), and the AUTO modes TAKEOFF, LOITER (Hold), LAND, RTL,
+MISSION (the stored plan, flown by :class:`~aerialmanip.live.mission.MissionRun` on the
+session's clock).  The geofence of the fence plan acts by GF_ACTION; RTL goes to the
+closest of home and the rally points.
 
 Deviations from PX4, on purpose (docs/mavlink.md):
 - losing the operator (COM_OF_LOSS_T in Offboard, COM_RC_LOSS_T in Position) holds
@@ -28,7 +31,9 @@ Deviations from PX4, on purpose (docs/mavlink.md):
   it does not rest on anything;
 - disarming in the air is denied, forced or not (nothing here cuts the rotors);
 - the session starts hovering: if the vehicle is above the ground at start it is
-  reported armed, in the air, in Hold.
+  reported armed, in the air, in Hold;
+- a mission started on the ground must begin with its NAV_TAKEOFF (PX4 would insert one);
+  GF_ACTION terminate lands (nothing here cuts the rotors).
 """
 
 from __future__ import annotations
@@ -39,6 +44,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .. import frames
+from . import mission
+from .mavlink_link import GeodeticOrigin
+from .mission import Ramp
 
 # PX4 main modes and AUTO sub-modes (px4_custom_mode.h)
 MAIN_MANUAL, MAIN_ALTCTL, MAIN_POSCTL, MAIN_AUTO, MAIN_ACRO, MAIN_OFFBOARD, MAIN_STABILIZED = 1, 2, 3, 4, 5, 6, 7
@@ -50,12 +58,19 @@ TAKEOFF = (MAIN_AUTO, SUB_TAKEOFF)
 HOLD = (MAIN_AUTO, SUB_LOITER)
 LAND = (MAIN_AUTO, SUB_LAND)
 RTL = (MAIN_AUTO, SUB_RTL)
-MODE_NAMES = {POSITION: "POSITION", OFFBOARD: "OFFBOARD", TAKEOFF: "TAKEOFF", HOLD: "HOLD", LAND: "LAND", RTL: "RTL"}
+MISSION = (MAIN_AUTO, SUB_MISSION)
+MODE_NAMES = {POSITION: "POSITION", OFFBOARD: "OFFBOARD", TAKEOFF: "TAKEOFF", HOLD: "HOLD", LAND: "LAND", RTL: "RTL",
+              MISSION: "MISSION"}
 
 # COMMAND_ACK results (MAV_RESULT)
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
 UNSUPPORTED_MAV_FRAME = 9
 """MAV_RESULT_COMMAND_UNSUPPORTED_MAV_FRAME (common.xml, newer than pymavlink 2.4.50's dialect)."""
+
+# GF_ACTION (PX4's geofence_params)
+GF_NONE, GF_WARNING, GF_HOLD, GF_RETURN, GF_TERMINATE, GF_LAND = 0, 1, 2, 3, 4, 5
+GF_ACTION_NAMES = {GF_NONE: "none", GF_WARNING: "warning", GF_HOLD: "hold", GF_RETURN: "return", GF_TERMINATE: "terminate: land",
+                   GF_LAND: "land"}
 
 # EXTENDED_SYS_STATE.landed_state (MAV_LANDED_STATE)
 ON_GROUND, IN_AIR, TAKING_OFF, LANDING = 1, 2, 3, 4
@@ -87,12 +102,15 @@ PARAMS = (
     Param("MIS_TAKEOFF_ALT", 2.5, 0.5, 20.0, doc="takeoff altitude above home, m (a NaN takeoff altitude)"),
     Param("MPC_TKO_SPEED", 1.0, 0.2, 3.0, doc="takeoff climb speed, m/s"),
     Param("MPC_LAND_SPEED", 0.7, 0.2, 2.0, doc="landing descent speed, m/s"),
-    Param("MPC_XY_CRUISE", 1.0, 0.2, 5.0, doc="RTL horizontal speed, m/s"),
+    Param("MPC_XY_CRUISE", 1.0, 0.2, 5.0, doc="mission and RTL horizontal speed, m/s"),
     Param("RTL_RETURN_ALT", 3.0, 0.5, 20.0, doc="RTL climbs to at least this altitude above home, m"),
     Param("MPC_VEL_MANUAL", 2.0, 0.1, 10.0, doc="Position mode: horizontal speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_UP", 1.0, 0.1, 5.0, doc="Position mode: climb speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_DN", 1.0, 0.1, 5.0, doc="Position mode: descent speed at full stick, m/s"),
     Param("MPC_MAN_Y_MAX", 60.0, 5.0, 400.0, doc="Position mode: yaw rate at full stick, deg/s"),
+    Param("NAV_ACC_RAD", 0.3, 0.05, 10.0, doc="mission: horizontal acceptance radius of an item without its own, m"),
+    Param("NAV_MC_ALT_RAD", 0.3, 0.05, 10.0, doc="mission: vertical acceptance radius, m"),
+    Param("GF_ACTION", 2, 0, 5, is_int=True, doc="geofence breach: 0 none, 1 warning, 2 hold, 3 return, 4 terminate (lands), 5 land"),
     Param("MAV_SYS_ID", 1, 1, 1, is_int=True, doc="MAVLink system id: this vehicle is always 1 (read only)"),
     Param("MAV_TYPE", 2, 2, 2, is_int=True, doc="vehicle type: quadrotor (read only)"),
     Param("SYS_AUTOSTART", 10015, 10015, 10015, is_int=True, doc="airframe id, PX4 SITL's quadrotor (read only)"),
@@ -173,32 +191,12 @@ class VehicleView:
 
 @dataclass
 class Event:
-    """A transition the machine made: wall time (s), mode name, why."""
+    """A transition the machine made: wall time (s), mode name, why, and the session's time (s) then."""
 
     wall: float
     mode: str
     reason: str
-
-
-@dataclass
-class _Ramp:
-    """A position target moving at a bounded speed from ``start`` to ``goal`` (ENU, m)."""
-
-    start: np.ndarray
-    goal: np.ndarray
-    speed: float
-    t0: float
-
-    def at(self, now: float) -> np.ndarray:
-        delta = self.goal - self.start
-        distance = float(np.linalg.norm(delta))
-        if distance < 1e-9:
-            return self.goal.copy()
-        travelled = min(distance, self.speed * max(0.0, now - self.t0))
-        return self.start + delta * (travelled / distance)
-
-    def done(self, now: float) -> bool:
-        return self.speed * (now - self.t0) >= float(np.linalg.norm(self.goal - self.start))
+    t: float = math.nan
 
 
 LAND_DETECT_HEIGHT = 0.15
@@ -239,6 +237,8 @@ class Px4Machine:
     landed: bool = True
     view: VehicleView | None = None
     home_W: np.ndarray | None = None
+    origin: GeodeticOrigin = field(default_factory=GeodeticOrigin)
+    plans: mission.Plans = field(default_factory=mission.Plans)
     events: list[Event] = field(default_factory=list)
     outbox: list[tuple[str, dict]] = field(default_factory=list)
 
@@ -246,7 +246,7 @@ class Px4Machine:
         self._last_offboard = -math.inf
         self._offboard_fields: dict | None = None
         self._last_manual = -math.inf
-        self._ramps: list[_Ramp] = []
+        self._ramps: list[Ramp] = []
         self._rtl_phase = ""
         self._hold_W: np.ndarray | None = None
         self._hold_yaw = 0.0
@@ -257,6 +257,13 @@ class Px4Machine:
         self._arm_target: np.ndarray | None = None
         self._started = False
         self._took_over_t = -math.inf
+        self._mission_landing = False
+        self._run: mission.MissionRun | None = None
+        self._run_version = -1
+        self._fence: tuple[int, mission.Fence] | None = None
+        self._breached = False
+        self.mission_reports: list[tuple[str, int]] = []
+        """("reached", seq) and ("current", seq) for MISSION_ITEM_REACHED / MISSION_CURRENT, drained by the endpoint."""
 
     # -- state ------------------------------------------------------------------------------
     def take_commands(self) -> list[tuple[str, dict]]:
@@ -273,7 +280,7 @@ class Px4Machine:
             return ON_GROUND
         if self.mode == TAKEOFF:
             return TAKING_OFF
-        if self.mode == LAND or (self.mode == RTL and self._rtl_phase == "land"):
+        if self._descending():
             return LANDING
         return IN_AIR
 
@@ -287,7 +294,7 @@ class Px4Machine:
         return 0.0 if self.view is None else float(self.view.p_W[2] - self.ground_z)
 
     def _event(self, now: float, reason: str) -> None:
-        self.events.append(Event(now, self.mode_name, reason))
+        self.events.append(Event(now, self.mode_name, reason, self.view.t if self.view is not None else math.nan))
 
     # -- commands (each returns a MAV_RESULT) ---------------------------------------------------
     def _take_control(self) -> None:
@@ -346,6 +353,8 @@ class Px4Machine:
             return self.land(now)
         if mode == RTL:
             return self.rtl(now)
+        if mode == MISSION:
+            return self.start_mission(now)
         return UNSUPPORTED
 
     def takeoff(self, now: float, altitude_above_home: float) -> int:
@@ -366,7 +375,7 @@ class Px4Machine:
             goal[2] = p[2]
         self._enter(now, TAKEOFF, "takeoff" + (": already higher than takeoff altitude" if higher else ""))
         self._hold_yaw = self.view.yaw
-        self._ramps = [_Ramp(p.copy(), goal, self.params["MPC_TKO_SPEED"], now)]
+        self._ramps = [Ramp(p.copy(), goal, self.params["MPC_TKO_SPEED"], now)]
         self.landed = False
         self._fly_ramp(now)
         return ACCEPTED
@@ -380,31 +389,38 @@ class Px4Machine:
         p = self.view.p_W
         self._enter(now, LAND, "land")
         self._hold_yaw = self.view.yaw
-        self._ramps = [_Ramp(p.copy(), np.array([p[0], p[1], self.ground_z]), self.params["MPC_LAND_SPEED"], now)]
+        self._ramps = [Ramp(p.copy(), np.array([p[0], p[1], self.ground_z]), self.params["MPC_LAND_SPEED"], now)]
         self._fly_ramp(now)
         return ACCEPTED
 
     def rtl(self, now: float) -> int:
-        """Climb to RTL_RETURN_ALT (if lower), fly over home at MPC_XY_CRUISE, land."""
+        """Climb to RTL_RETURN_ALT (if lower), fly over the closest safe point (home or a
+        rally point, PX4's RTL_TYPE 0) at MPC_XY_CRUISE, land there."""
         if self.view is None or self.home_W is None or not self.armed:
             return DENIED
         if self.landed:
             return DENIED
         self._take_control()
         p = self.view.p_W.copy()
+        safe = self.safe_point(p)
         up = np.array([p[0], p[1], max(p[2], self.home_W[2] + self.params["RTL_RETURN_ALT"])])
-        over_home = np.array([self.home_W[0], self.home_W[1], up[2]])
-        down = np.array([self.home_W[0], self.home_W[1], self.ground_z])
+        over_home = np.array([safe[0], safe[1], up[2]])
+        down = np.array([safe[0], safe[1], self.ground_z])
         self._enter(now, RTL, "return")
         self._hold_yaw = self.view.yaw
         self._ramps = [
-            _Ramp(p, up, self.params["MPC_TKO_SPEED"], now),
-            _Ramp(up, over_home, self.params["MPC_XY_CRUISE"], math.inf),
-            _Ramp(over_home, down, self.params["MPC_LAND_SPEED"], math.inf),
+            Ramp(p, up, self.params["MPC_TKO_SPEED"], now),
+            Ramp(up, over_home, self.params["MPC_XY_CRUISE"], math.inf),
+            Ramp(over_home, down, self.params["MPC_LAND_SPEED"], math.inf),
         ]
         self._rtl_phase = "climb"
         self._fly_ramp(now)
         return ACCEPTED
+
+    def safe_point(self, p_W: np.ndarray) -> np.ndarray:
+        """The closest (horizontally) of home and the rally points, W (3,) m."""
+        points = [self.home_W] + [self._place(item, p_W) for item in self.plans.items[mission.RALLY]]
+        return min(points, key=lambda q: float(np.linalg.norm(q[:2] - p_W[:2]))).copy()
 
     def go_to(self, now: float, goal_W: np.ndarray, yaw: float | None = None) -> int:
         """Fly to goal_W (3,) m and hold there, turned to ``yaw`` (ENU, rad; None: as it
@@ -427,13 +443,7 @@ class Px4Machine:
             return DENIED
         if all(not math.isfinite(a) for a in values):
             return ACCEPTED
-        base = self._arm_target if self._arm_target is not None else (
-            self.view.q_arm.copy() if self.view is not None else 0.5 * (self.q_arm_lower + self.q_arm_upper))
-        target = base.copy()
-        for i, a in enumerate(values):
-            if math.isfinite(a):
-                target[i] = self.q_arm_lower[i] + 0.5 * (a + 1.0) * (self.q_arm_upper[i] - self.q_arm_lower[i])
-        self._arm_target = target
+        target = self._set_arm_actuators(values)
         self._take_control()
         if self._holding_for_another():
             self._hold_actively(now)  # nothing would re-send the target: hold, and re-send both
@@ -441,9 +451,129 @@ class Px4Machine:
             self.outbox.append(("setpoint", {"arm_target": target.copy(), "timeout": AUTO_TIMEOUT}))
         return ACCEPTED
 
+    def _set_arm_actuators(self, values: list[float]) -> np.ndarray:
+        """The arm's new target from actuator values in -1..1 (NaN: that joint's as it is)."""
+        base = self._arm_target if self._arm_target is not None else (
+            self.view.q_arm.copy() if self.view is not None else 0.5 * (self.q_arm_lower + self.q_arm_upper))
+        target = base.copy()
+        for i, a in enumerate(values[:len(target)]):
+            if math.isfinite(a):
+                target[i] = self.q_arm_lower[i] + 0.5 * (a + 1.0) * (self.q_arm_upper[i] - self.q_arm_lower[i])
+        self._arm_target = target
+        return target
+
     @property
     def arm_target(self) -> np.ndarray | None:
         return None if self._arm_target is None else self._arm_target.copy()
+
+    # -- missions (PX4's navigator in AUTO.MISSION) ------------------------------------------------
+    def mission_run(self) -> mission.MissionRun:
+        """The run of the stored mission (a new one when the mission was replaced)."""
+        version = self.plans.version[mission.MISSION]
+        if self._run is None or self._run_version != version:
+            was_flying = self._run is not None and self.mode == MISSION
+            self._run = mission.MissionRun(self.plans.items[mission.MISSION], self._place, self.params, self.ground_z)
+            self._run_version = version
+            if was_flying:
+                self._run.resume()  # a new mission in AUTO.MISSION: flown from its start
+            self.mission_reports.append(("current", self._run.current))
+        return self._run
+
+    def start_mission(self, now: float, first: int | None = None) -> int:
+        """AUTO.MISSION (DO_SET_MODE, MAV_CMD_MISSION_START): fly the mission from its
+        current item (``first``: from that one); a finished mission starts again."""
+        run = self.mission_run()
+        if not run.items or not self.armed or self.view is None:
+            return DENIED
+        if first is not None and not run.set_current(first):
+            return DENIED
+        if self.landed and run.items[run.current].command != mission.NAV_TAKEOFF:
+            return DENIED  # from the ground a mission starts with its takeoff (module doc)
+        self._take_control()
+        self._enter(now, MISSION, "mission")
+        self._hold_yaw = self.view.yaw
+        run.resume()
+        self.mission_reports.append(("current", run.current))
+        self._fly_mission(now)
+        return ACCEPTED
+
+    def set_mission_current(self, now: float, seq: int) -> bool:
+        """MISSION_SET_CURRENT / DO_SET_MISSION_CURRENT: continue at item ``seq``."""
+        run = self.mission_run()
+        if not run.set_current(seq):
+            return False
+        if self.mode == MISSION:
+            run.resume()
+        self.mission_reports.append(("current", run.current))
+        return True
+
+    def mission_status(self) -> tuple[int, int, int, int]:
+        """MISSION_CURRENT's (seq, total, mission_state, mission_mode)."""
+        run = self.mission_run()
+        return run.current, len(run.items), run.state, mission.IN_MISSION_MODE if self.mode == MISSION else mission.SUSPENDED
+
+    def _fly_mission(self, now: float) -> None:
+        run, view = self.mission_run(), self.view
+        if not run.items:
+            self._enter_hold(now, "mission cleared")
+            return
+        before = run.current
+        step = run.step(view.t, view.p_W, view.yaw, self.landed)
+        for seq in step.reached:
+            self.mission_reports.append(("reached", seq))
+        if run.current != before or step.reached:
+            self.mission_reports.append(("current", run.current))
+        if step.actuators is not None:
+            self._set_arm_actuators(step.actuators)
+        if step.takeoff and self.landed:
+            self.landed = False
+            self._event(now, "mission takeoff")
+        self._mission_landing = step.landing
+        if step.rtl:
+            self.rtl(now)
+            return
+        if step.target_W is not None and (now - self._last_resend >= RESEND_PERIOD or step.reached or step.actuators is not None):
+            self._hold_yaw = step.yaw
+            self._send_setpoint(now, {"position_W": step.target_W, "yaw": step.yaw})
+
+    def _place(self, item: mission.Item, p_now_W: np.ndarray | None = None) -> np.ndarray:
+        """Where a plan item is, W (3,) m: lat/lon (1e-7 deg; both 0: above p_now_W), altitude
+        in the item's frame (AMSL, or above home: the terrain frames too, the ground is flat)."""
+        home_z = self.home_W[2] if self.home_W is not None else self.ground_z
+        if item.frame in mission.AMSL_FRAMES:
+            altitude = item.z
+        else:
+            altitude = self.origin.geodetic(np.array([0.0, 0.0, home_z]))[2] + item.z
+        if item.has_place or p_now_W is None:
+            return self.origin.enu(item.x * 1e-7, item.y * 1e-7, altitude)
+        up = self.origin.enu(self.origin.lat_deg, self.origin.lon_deg, altitude)[2]
+        return np.array([p_now_W[0], p_now_W[1], up])
+
+    def fence(self) -> mission.Fence:
+        version = self.plans.version[mission.FENCE]
+        if self._fence is None or self._fence[0] != version:
+            self._fence = (version, mission.Fence.from_items(self.plans.items[mission.FENCE], self._place))
+        return self._fence[1]
+
+    def _check_fence(self, now: float, view: VehicleView) -> None:
+        """A breach (flying, outside the fence) acts once, by GF_ACTION, until back inside."""
+        fence = self.fence()
+        if not self.armed or self.landed or fence.empty or fence.inside(view.p_W):
+            self._breached = False
+            return
+        if self._breached:
+            return
+        self._breached = True
+        action = int(self.params["GF_ACTION"])
+        if action == GF_NONE:
+            return
+        self._event(now, f"geofence breached: {GF_ACTION_NAMES[action]}")
+        if action == GF_HOLD:
+            self._enter_hold(now, "geofence breach")
+        elif action == GF_RETURN:
+            self.rtl(now)
+        elif action in (GF_TERMINATE, GF_LAND):
+            self.land(now)  # no flight termination here: a simulated manipulator lands instead
 
     # -- operator streams -------------------------------------------------------------------------
     def offboard_setpoint(self, now: float, fields: dict) -> None:
@@ -487,10 +617,13 @@ class Px4Machine:
             self._failsafe(now, "offboard setpoints lost (COM_OF_LOSS_T)")
         elif self.mode == POSITION and now - self._last_manual > self.params["COM_RC_LOSS_T"]:
             self._failsafe(now, "manual control lost (COM_RC_LOSS_T)")
-        if self.mode in (TAKEOFF, LAND, RTL):
+        if self.mode == MISSION and self.has_control():
+            self._fly_mission(now)
+        elif self.mode in (TAKEOFF, LAND, RTL):
             self._fly_ramp(now)
         elif self.mode == HOLD and self._hold_W is not None and now - self._last_resend >= RESEND_PERIOD:
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+        self._check_fence(now, view)
         self._detect_landing(now, view)
         self._auto_disarm(now)
 
@@ -504,6 +637,9 @@ class Px4Machine:
 
     # -- helpers ------------------------------------------------------------------------------------
     def _enter(self, now: float, mode: tuple[int, int], reason: str) -> None:
+        if self.mode == MISSION and mode != MISSION and self._run is not None:
+            self._run.pause()  # Hold (or anything else) pauses; AUTO.MISSION resumes at the current item
+        self._mission_landing = False
         self.mode = mode
         self._ramps = []
         self._rtl_phase = ""
@@ -576,7 +712,7 @@ class Px4Machine:
             self._rtl_phase = "cruise" if len(self._ramps) == 2 else "land"
 
     def _detect_landing(self, now: float, view: VehicleView) -> None:
-        descending_mode = self.mode == LAND or (self.mode == RTL and self._rtl_phase == "land")
+        descending_mode = self._descending()
         low = (view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT and float(np.linalg.norm(view.v_W)) < LAND_DETECT_SPEED)
         if self.landed or not descending_mode or not low:
             self._low_since = None
@@ -586,6 +722,9 @@ class Px4Machine:
         elif now - self._low_since >= LAND_DETECT_TIME:
             self.landed, self._landed_at = True, now
             self._event(now, "landed")
+
+    def _descending(self) -> bool:
+        return self.mode == LAND or (self.mode == RTL and self._rtl_phase == "land") or (self.mode == MISSION and self._mission_landing)
 
     def _auto_disarm(self, now: float) -> None:
         if not self.armed or not self.landed:
