@@ -264,6 +264,8 @@ class Px4Machine:
         self._breached = False
         self.mission_reports: list[tuple[str, int]] = []
         """("reached", seq) and ("current", seq) for MISSION_ITEM_REACHED / MISSION_CURRENT, drained by the endpoint."""
+        self.reached_log: list[tuple[float, int, np.ndarray]] = []
+        """(session time s, seq, p_W (3,) m) of each mission item completed: what was flown, for diagnosis."""
 
     # -- state ------------------------------------------------------------------------------
     def take_commands(self) -> list[tuple[str, dict]]:
@@ -521,6 +523,7 @@ class Px4Machine:
         step = run.step(view.t, view.p_W, view.yaw, self.landed)
         for seq in step.reached:
             self.mission_reports.append(("reached", seq))
+            self.reached_log.append((view.t, seq, view.p_W.copy()))
         if run.current != before or step.reached:
             self.mission_reports.append(("current", run.current))
         if step.actuators is not None:
