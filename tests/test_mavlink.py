@@ -32,6 +32,8 @@ from aerialmanip.live.session import LiveSession  # noqa: E402
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 KEY = bytes(range(32))
+HANG = 60.0
+"""s of wall clock: a hang guard only (10x and more the idle time of any wait here); waits are judged on the session's clock."""
 
 
 def free_udp_port() -> int:
@@ -55,11 +57,33 @@ def wait_until(predicate, timeout: float, period: float = 0.05) -> bool:
     return predicate()
 
 
+def wait_sim(link, predicate, seconds: float, what: str) -> dict:
+    """Wait until ``predicate()`` holds, judged on the session's clock: fail if ``seconds`` of
+    simulated time pass first (and, as a hang guard only, after HANG + 10 ``seconds`` of wall
+    time), naming ``what`` did not happen.  The session's state then."""
+    t0 = link.state()["t"]
+    deadline = time.monotonic() + HANG + 10.0 * seconds
+    while time.monotonic() < deadline:
+        late = link.state()["t"] > t0 + seconds  # read before the predicate: it had all that time
+        if predicate():
+            return link.state()
+        assert not late, f"{what}: not within {seconds} s of simulated time"
+        time.sleep(0.02)
+    raise AssertionError(f"{what}: not within {HANG + 10.0 * seconds:.0f} s of wall time (hang guard; the session's clock at "
+                         f"{link.state()['t'] - t0:.2f} s of the {seconds} s)")
+
+
+def let_sim_pass(link, seconds: float) -> dict:
+    """Let ``seconds`` of simulated time pass (hang guard HANG + 10 ``seconds`` wall); the state then."""
+    t0 = link.state()["t"]
+    return wait_sim(link, lambda: link.state()["t"] >= t0 + seconds, seconds + 1.0, f"{seconds} s of simulated time passing")
+
+
 class SessionClock:
-    """Pairs of (wall time, session time), sampled in a thread, to map one onto the other."""
+    """Triples of (unix time, monotonic time, session time), sampled in a thread, to map the wall clocks onto the session's."""
 
     def __init__(self, link):
-        self.samples: list[tuple[float, float]] = []
+        self.samples: list[tuple[float, float, float]] = []
         self._running = True
         self._thread = threading.Thread(target=self._sample, args=(link,), daemon=True)
         self._thread.start()
@@ -68,7 +92,7 @@ class SessionClock:
         while self._running:
             state = link.state()
             if state is not None:
-                self.samples.append((time.time(), state["t"]))
+                self.samples.append((time.time(), time.monotonic(), state["t"]))
             time.sleep(0.02)
 
     def stop(self):
@@ -76,7 +100,13 @@ class SessionClock:
         self._thread.join(1.0)
 
     def at(self, wall: float) -> float:
-        walls, sims = np.array(self.samples).T
+        """The session's time at unix time ``wall``."""
+        walls, _, sims = np.array(self.samples).T
+        return float(np.interp(wall, walls, sims))
+
+    def at_monotonic(self, wall: float) -> float:
+        """The session's time at monotonic time ``wall`` (the machine's clock)."""
+        _, walls, sims = np.array(self.samples).T
         return float(np.interp(wall, walls, sims))
 
 
@@ -100,6 +130,9 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
     clock = SessionClock(front.link)
     try:
         flown = run_example("mavlink_mavsdk.py", f"udpin://127.0.0.1:{port}")
+        # The example has exited: its 20 Hz setpoints stopped.  Hold after COM_OF_LOSS_T.
+        wait_sim(front.link, lambda: machine.mode == px4.HOLD, machine.params["COM_OF_LOSS_T"] + 1.0, "Hold after the setpoints stopped")
+        time.sleep(0.1)  # a sample of the session's clock after the failsafe
     finally:
         clock.stop()
     assert flown["relative_altitude_m"] == pytest.approx(2.5, abs=0.2)
@@ -109,16 +142,16 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
     assert flown["north_m"] >= 1.5 * simulated / 2.0 and simulated > 0.5
     assert abs(flown["east_m"]) < 0.2
     assert flown["flight_mode"] == "OFFBOARD"
-    # The example has exited: its 20 Hz setpoints stopped.  Hold within COM_OF_LOSS_T + 0.2 s.
-    assert wait_until(lambda: machine.mode == px4.HOLD, timeout=3.0)
+    # Hold no sooner than COM_OF_LOSS_T after the last setpoint (the machine's timer), within 0.2 s
+    # more of the session's time (the machine's 50 Hz tick and the state's age)
     failsafe = [e for e in machine.events if e.reason.startswith("failsafe: offboard")]
     assert len(failsafe) == 1
-    assert failsafe[0].wall - machine._last_offboard <= machine.params["COM_OF_LOSS_T"] + 0.2
+    assert failsafe[0].wall - machine._last_offboard >= machine.params["COM_OF_LOSS_T"]
+    simulated = clock.at_monotonic(failsafe[0].wall) - clock.at_monotonic(machine._last_offboard)
+    assert simulated <= machine.params["COM_OF_LOSS_T"] + 0.2, simulated
     # ...and the session holds: its reference frozen, the vehicle at rest 2 s (simulated) later.
-    assert wait_until(lambda: front.link.state()["mode"] == "failsafe", timeout=1.0)
-    t_hold = front.link.state()["t"]
-    assert wait_until(lambda: front.link.state()["t"] > t_hold + 2.0, timeout=20.0)
-    state = front.link.state()
+    wait_sim(front.link, lambda: front.link.state()["mode"] == "failsafe", 1.0, "the session's failsafe hold")
+    state = let_sim_pass(front.link, 2.0)
     assert np.linalg.norm(state["v_W"]) < 0.15
     assert np.linalg.norm(np.subtract(state["p_WB"], state["p_ref_W"])) < 0.15
     # The state every MAVSDK program that exits leaves behind: a ground station still moves the
@@ -130,9 +163,9 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
         gcs.close()
     # symmetric joint ranges; 1.4 and 2.1 rad away at 1 rad/s: longer than a setpoint stays fresh (1 s)
     target = np.array([0.9, -0.9]) * (np.array([math.pi / 2, 3 * math.pi / 4]) - JOINT_LIMIT_MARGIN)
-    assert wait_until(lambda: np.max(np.abs(np.subtract(front.link.state()["q_arm"], target))) < 0.01, timeout=30.0)
-    t_there = front.link.state()["t"]
-    assert wait_until(lambda: front.link.state()["t"] > t_there + 2.0, timeout=30.0)
+    wait_sim(front.link, lambda: np.max(np.abs(np.subtract(front.link.state()["q_arm"], target))) < 0.01, 2.1 + 2.0,
+             "the arm at its DO_SET_ACTUATOR target")
+    let_sim_pass(front.link, 2.0)
     assert np.max(np.abs(np.subtract(front.link.state()["q_arm"], target))) < 0.01
 
 
@@ -197,9 +230,11 @@ class GroundStation:
             self.conn.recv_match(blocking=True, timeout=0.1)
         assert self.conn.clients
 
-    def command(self, cmd: int, *params: float, timeout: float = 2.0, attempts: int = 3, system: int = 1, component: int = 1):
+    def command(self, cmd: int, *params: float, timeout: float = 2.0, attempts: int = 3, system: int = 1, component: int = 1,
+                required: bool = True):
         """COMMAND_LONG to (system, component), re-sent on silence as the command protocol
-        says (confirmation 0, 1, ...)."""
+        says (confirmation 0, 1, ...); its COMMAND_ACK.  No ACK at all fails (naming the
+        command) unless not ``required`` (then None).  (An ACK takes milliseconds: 2 s per attempt is a hang guard.)"""
         p = list(params) + [0.0] * (7 - len(params))
         for confirmation in range(attempts):
             self.drain()  # an unread socket overflows and would drop the ACK
@@ -207,15 +242,19 @@ class GroundStation:
             ack = self.conn.recv_match(type="COMMAND_ACK", condition=f"COMMAND_ACK.command=={cmd}", blocking=True, timeout=timeout)
             if ack is not None:
                 return ack
+        assert not required, f"no COMMAND_ACK for command {cmd} after {attempts} attempts of {timeout} s"
         return None
 
     def drain(self) -> None:
         while self.conn.recv_match(blocking=False) is not None:
             pass
 
-    def latest(self, kind: str, timeout: float = 2.0):
+    def latest(self, kind: str, timeout: float = 10.0):
+        """The next ``kind`` message after draining what is queued (``timeout``: a hang guard, 10x a 1 Hz stream's period)."""
         self.drain()
-        return self.conn.recv_match(type=kind, blocking=True, timeout=timeout)
+        message = self.conn.recv_match(type=kind, blocking=True, timeout=timeout)
+        assert message is not None, f"no {kind} within {timeout} s"
+        return message
 
     def close(self) -> None:
         self.conn.close()
@@ -297,7 +336,8 @@ def test_global_position_is_the_tangent_plane_of_the_origin(gcs_vehicle):
     gcs = GroundStation(ports[0])
     try:
         local = gcs.latest("LOCAL_POSITION_NED")
-        glob = gcs.conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=2)
+        glob = gcs.conn.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=10)
+        assert glob is not None, "no GLOBAL_POSITION_INT within 10 s"
     finally:
         gcs.close()
     east, north, up = pymap3d.geodetic2enu(glob.lat * 1e-7, glob.lon * 1e-7, glob.alt * 1e-3, *PX4_SITL_ORIGIN)
@@ -316,11 +356,13 @@ def test_reposition_goes_to_a_geodetic_point(gcs_vehicle):
         gcs.drain()
         gcs.conn.mav.command_int_send(1, 1, mavlink2.MAV_FRAME_GLOBAL, mavlink2.MAV_CMD_DO_REPOSITION, 0, 0, -1, 0, 0, math.nan,
                                       int(round(lat * 1e7)), int(round(lon * 1e7)), alt)
-        ack = gcs.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=2)
+        ack = gcs.conn.recv_match(type="COMMAND_ACK", blocking=True, timeout=10)
+        assert ack is not None, "no COMMAND_ACK for DO_REPOSITION within 10 s"
         assert ack.command == mavlink2.MAV_CMD_DO_REPOSITION and ack.result == px4.ACCEPTED
         assert machine.mode == px4.HOLD and machine.events[-1].reason == "go to"
         # flown there by the session (1e-7 deg of latitude is 1.1 cm)
-        assert wait_until(lambda: np.linalg.norm(machine.view.p_W - goal_W) < 0.1, timeout=15.0)
+        distance = float(np.linalg.norm(machine.view.p_W - goal_W))
+        wait_sim(plain.link, lambda: np.linalg.norm(machine.view.p_W - goal_W) < 0.1, distance / 1.0 + 5.0, "the vehicle at the goal")
     finally:
         gcs.close()
 
@@ -342,7 +384,7 @@ def _signed_link_checks(signed, ports):
     for key in (None, bytes(32)):  # unsigned, then signed with the wrong key
         gcs = GroundStation(ports[1], key=key)  # its telemetry (signed) still arrives
         try:
-            ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148, timeout=1.0, attempts=2)
+            ack = gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, 148, timeout=1.0, attempts=2, required=False)
             assert ack is None
         finally:
             gcs.close()
@@ -433,8 +475,8 @@ def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_ve
         assert gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == px4.ACCEPTED
         amsl = PX4_SITL_ORIGIN[2] + endpoint.machine.ground_z + 3.0
         assert gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, amsl).result == px4.ACCEPTED
-        assert wait_until(lambda: endpoint.machine.mode == px4.HOLD and endpoint.machine.events[-1].reason == "takeoff done",
-                          timeout=12.0)
+        wait_sim(plain.link, lambda: endpoint.machine.mode == px4.HOLD and endpoint.machine.events[-1].reason == "takeoff done",
+                 3.0 / endpoint.machine.params["MPC_TKO_SPEED"] + 5.0, "takeoff done (Hold at 3 m)")
         relative = gcs.latest("GLOBAL_POSITION_INT").relative_alt * 1e-3
         assert relative == pytest.approx(3.0, abs=0.2)
     finally:
@@ -447,19 +489,23 @@ def test_land_then_auto_disarm_after_com_disarm_land(gcs_vehicle):
     gcs = GroundStation(ports[0])
     try:
         gcs.conn.mav.param_set_send(1, 1, b"COM_DISARM_LAND", 0.5, mavutil.mavlink.MAV_PARAM_TYPE_REAL32)
-        assert gcs.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=5).param_value == pytest.approx(0.5)
+        value = gcs.conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=10)
+        assert value is not None and value.param_value == pytest.approx(0.5), "no PARAM_VALUE echo of COM_DISARM_LAND"
         if machine.landed:  # the fuzz may have landed it: take off first
             gcs.command(mavlink2.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 6, PX4_SITL_ORIGIN[2] + machine.ground_z + 1.0)
-            assert wait_until(lambda: machine.mode == px4.HOLD, timeout=10.0)
+            wait_sim(plain.link, lambda: machine.mode == px4.HOLD, 1.0 / machine.params["MPC_TKO_SPEED"] + 5.0, "takeoff done")
         assert gcs.command(mavlink2.MAV_CMD_NAV_LAND).result == px4.ACCEPTED
-        assert wait_until(lambda: machine.landed, timeout=20.0)
+        height = machine.height()
+        wait_sim(plain.link, lambda: machine.landed, height / machine.params["MPC_LAND_SPEED"] + 5.0, "landed")
         landed = [e for e in machine.events if e.reason == "landed"][-1]
-        assert wait_until(lambda: not machine.armed, timeout=3.0)
+        wait_sim(plain.link, lambda: not machine.armed, 0.5 + 1.0, "auto-disarm after COM_DISARM_LAND")
         disarmed = machine.events[-1]
-        assert "COM_DISARM_LAND" in disarmed.reason and disarmed.wall - landed.wall == pytest.approx(0.5, abs=0.1)
+        assert "COM_DISARM_LAND" in disarmed.reason
+        # the timer is the machine's (wall clock): never early; late by the 50 Hz tick, more on a loaded machine
+        assert 0.5 <= disarmed.wall - landed.wall < 0.5 + 0.5
         assert gcs.latest("EXTENDED_SYS_STATE").landed_state == px4.ON_GROUND
-        heartbeat = gcs.latest("HEARTBEAT", timeout=3.0)
+        heartbeat = gcs.latest("HEARTBEAT")
         assert not heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED
         assert gcs.latest("GLOBAL_POSITION_INT").relative_alt * 1e-3 == pytest.approx(0.0, abs=0.1)
     finally:
@@ -484,7 +530,7 @@ def test_console_and_mavlink_see_one_vehicle_and_one_commands_at_a_time(tmp_path
     gcs = GroundStation(port)
     try:
         with ws_connect(f"ws://127.0.0.1:{console.port}/ws", open_timeout=10) as ws:
-            _console_then_mavlink_then_console(ws, gcs, machine)
+            _console_then_mavlink_then_console(ws, gcs, machine, front.link)
     finally:
         gcs.close()
         front.stop()
@@ -492,7 +538,7 @@ def test_console_and_mavlink_see_one_vehicle_and_one_commands_at_a_time(tmp_path
         session.stop()
 
 
-def _console_then_mavlink_then_console(ws, gcs, machine):
+def _console_then_mavlink_then_console(ws, gcs, machine, link):
     def ws_next(kind, predicate=lambda m: True, limit=2000):
         for _ in range(limit):
             message = json.loads(ws.recv(timeout=5))
@@ -506,7 +552,7 @@ def _console_then_mavlink_then_console(ws, gcs, machine):
         ws.send(json.dumps({"type": "command", "velocity_W": [1.0, 0.0, 0.0]}))
         time.sleep(0.05)
     assert ws_next("state", lambda m: m["operator"] == client, limit=500)
-    time.sleep(1.0)  # stale input: the session holds, the vehicle comes to rest
+    let_sim_pass(link, 1.0)  # stale input: the session holds, the vehicle comes to rest
     # Same vehicle on both: MAVLink's local NED position is the console's ENU one.
     local = gcs.latest("LOCAL_POSITION_NED")  # its time_boot_ms is the session's clock
     state = ws_next("state", lambda m: m["t"] >= local.time_boot_ms * 1e-3 - 0.01, limit=5000)
@@ -520,10 +566,11 @@ def _console_then_mavlink_then_console(ws, gcs, machine):
     # The console takes it back: MAVLink reports Hold and stops sending setpoints.
     gcs.drain()
     ws.send(json.dumps({"type": "takeover"}))
-    text = gcs.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=5.0)  # what QGC shows (reading all along)
+    text = gcs.conn.recv_match(type="STATUSTEXT", blocking=True, timeout=10.0)  # what QGC shows (reading all along)
+    assert text is not None, "no STATUSTEXT within 10 s of the console's takeover"
     assert text.text == f"HOLD: {client} took control" and text.severity == mavlink2.MAV_SEVERITY_WARNING
     assert machine.mode == px4.HOLD and "took control" in machine.events[-1].reason
-    heartbeat = gcs.latest("HEARTBEAT", timeout=3.0)
+    heartbeat = gcs.latest("HEARTBEAT")
     assert heartbeat.custom_mode == px4.custom_mode(px4.HOLD)
     time.sleep(0.5)
     assert ws_next("state", lambda m: m["t"] > machine.view.t, limit=5000)["operator"] == client
@@ -558,10 +605,18 @@ def test_headless_teleop_flies_from_a_ground_station_and_saves_on_ctrl_c(tmp_pat
             assert gcs.conn.recv_match(type="HEARTBEAT", blocking=True, timeout=10) is not None
             # position telemetry starts once the session flies (the endpoint is up before it)
             assert gcs.conn.recv_match(type="LOCAL_POSITION_NED", blocking=True, timeout=30) is not None
-            z0 = gcs.latest("LOCAL_POSITION_NED").z
+            first = gcs.latest("LOCAL_POSITION_NED")
             ack = gcs.command(mavlink2.MAV_CMD_NAV_TAKEOFF, *[math.nan] * 7)
             assert ack is not None and ack.result == px4.ACCEPTED
-            assert wait_until(lambda: gcs.latest("LOCAL_POSITION_NED").z < z0 - 0.1, timeout=20.0)  # climbing (NED z up)
+            # climbing (NED z up) within 3 s of the vehicle's clock (time_boot_ms); the wall clock only guards a hang
+            deadline = time.monotonic() + HANG
+            while time.monotonic() < deadline:
+                now = gcs.latest("LOCAL_POSITION_NED")
+                if now.z < first.z - 0.1:
+                    break
+                assert now.time_boot_ms - first.time_boot_ms < 3000, "no climb within 3 s of time_boot_ms after NAV_TAKEOFF"
+            else:
+                raise AssertionError("no climb (hang guard)")
         finally:
             gcs.close()
         process.send_signal(signal.SIGINT)

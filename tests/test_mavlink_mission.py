@@ -196,7 +196,8 @@ def test_mavsdk_flies_a_four_waypoint_mission_with_the_arm_to_the_end(vehicle):
                           capture_output=True, text=True, timeout=HANG)
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
     out = json.loads(done.stdout.strip().splitlines()[-1])
-    assert out["progress"][-1][:2] == [5, 5] and out["finished"], out
+    assert out["progress"][-1][:2] == [5, 5], out  # mission_progress read to the end
+    assert out["finished"], out
     reached = machine.reached_log[start:]
     assert [seq for _, seq, _ in reached] == [0, 1, 2, 3, 4]
     ground = machine.ground_z
