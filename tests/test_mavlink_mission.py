@@ -212,7 +212,9 @@ def test_mavsdk_flies_a_four_waypoint_mission_with_the_arm_to_the_end(vehicle):
     cruise = machine.params["MPC_XY_CRUISE"]
     started = [e for e in machine.events if e.reason == "mission"][-1].t  # AUTO.MISSION entered (session time)
     leg_times = np.diff([started] + legs)
-    print("leg times, s (simulated):", np.round(leg_times, 2), "each 1.5 m at MPC_XY_CRUISE", cruise, "m/s")
+    misses = [float(np.linalg.norm(reached[seq][2][:2] - np.array(corners[c]))) for seq, c in waypoints.items()]
+    print("leg times, s (simulated):", np.round(leg_times, 2), "each 1.5 m at MPC_XY_CRUISE", cruise, "m/s;",
+          "horizontal distance to each waypoint when reached, m:", np.round(misses, 3))
     for leg_time in leg_times:
         # the target moves at MPC_XY_CRUISE; reached within the radius, after the controller's tracking lag
         assert (side - 2 * radius) / cruise <= leg_time <= side / cruise + 1.0, leg_times

@@ -521,11 +521,11 @@ class Px4Machine:
             return
         before = run.current
         step = run.step(view.t, view.p_W, view.yaw, self.landed)
+        if run.current != before or step.reached:  # PX4's order: MISSION_CURRENT, then MISSION_ITEM_REACHED
+            self.mission_reports.append(("current", run.current))
         for seq in step.reached:
             self.mission_reports.append(("reached", seq))
             self.reached_log.append((view.t, seq, view.p_W.copy()))
-        if run.current != before or step.reached:
-            self.mission_reports.append(("current", run.current))
         if step.actuators is not None:
             self._set_arm_actuators(step.actuators)
         if step.takeoff and self.landed:
