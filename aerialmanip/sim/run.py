@@ -195,11 +195,39 @@ class Run:
                 self.payload_mass += event.mass
                 changed = True
                 continue
-            kind = "grip" if isinstance(event, Grip) else "release"
-            held = self.world.grip(self.q, self.v) if kind == "grip" else self.world.release(self.q, self.v)
-            self.grasps.append({"t": k * self.config.dt, "kind": kind, "object": held})
+            held = self.grip() if isinstance(event, Grip) else self.release()
             changed = changed or held is not None
         return changed
+
+    def grip(self) -> str | None:
+        """Close the gripper now (a scenario's grip event, a live operator's or MAVLink's
+        DO_GRIPPER): returns the name of the object it holds (None: nothing in reach, or no
+        world).  Recorded in the result's meta (``world.grasps``)."""
+        return self._grasp("grip")
+
+    def release(self) -> str | None:
+        """Open the gripper now: returns the name of the object let go (None: none held)."""
+        return self._grasp("release")
+
+    def _grasp(self, kind: str) -> str | None:
+        if self.world is None:
+            return None
+        held = self.world.grip(self.q, self.v) if kind == "grip" else self.world.release(self.q, self.v)
+        self.grasps.append({"t": self.t, "kind": kind, "object": held})
+        return held
+
+    @property
+    def held(self) -> str | None:
+        """The name of the object the gripper holds (None: none, or no world)."""
+        if self.world is None or self.world.held is None:
+            return None
+        return self.world.free[self.world.held].name
+
+    @property
+    def landed(self) -> bool:
+        """The vehicle stands on the ground or a static object (a fact of contact; False
+        without a world)."""
+        return self.world is not None and self.world.landed
 
     @property
     def next_event_step(self) -> float:
