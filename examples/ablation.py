@@ -8,7 +8,9 @@ exact arm reaction (an oracle, for comparison: no real vehicle has it).
 
 A second table flies SE(3) + observers with the plant effects of
 :mod:`aerialmanip.sim.plant_effects` (motor lag, body drag) that the stack does not
-model: what they cost.
+model: what they cost.  A third flies the world scenarios (docs/world.md) under SE(3)
+without compensation, with the observers and with the model's arm reaction: landing,
+pushing and placing.
 """
 
 from __future__ import annotations
@@ -30,6 +32,9 @@ CONFIGURATIONS = (
     ("se3", "observer", "SE(3) + observers"),
     ("se3", "model", "SE(3) + model feed-forward (oracle)"),
 )
+
+WORLD_SCENARIOS = ("ground-takeoff", "pick-and-place", "wall-push")
+WORLD_CONFIGURATIONS = CONFIGURATIONS[1:]  # SE(3): the thesis controller regulates z only
 
 PLANT_SCENARIOS = ("arm-sweep", "figure8-grasp")
 PLANT_VARIANTS = (
@@ -73,12 +78,12 @@ def plant_table(runs: dict) -> str:
     return "\n".join(lines)
 
 
-def run_all(duration: float | None = None, names=SCENARIOS) -> dict:
+def run_all(duration: float | None = None, names=SCENARIOS, configurations=CONFIGURATIONS) -> dict:
     """{scenario: {label: (SimResult, summary)}}; ``duration`` shortens every run (for tests)."""
     runs: dict = {}
     for name in names:
         runs[name] = {}
-        for controller, compensation, label in CONFIGURATIONS:
+        for controller, compensation, label in configurations:
             scenario = scenarios.get(name).replace(controller=controller, compensation=compensation)
             if duration is not None:
                 scenario = scenario.replace(duration=min(duration, scenario.duration))
@@ -115,7 +120,8 @@ def table(runs: dict) -> str:
     return "\n".join(lines)
 
 
-def write_report(runs: dict, doc: Path, images: Path, wall: float, plant_runs: dict | None = None) -> list[Path]:
+def write_report(runs: dict, doc: Path, images: Path, wall: float, plant_runs: dict | None = None,
+                 world_runs: dict | None = None) -> list[Path]:
     from aerialmanip.plots import fig_position_error_comparison
 
     images.mkdir(parents=True, exist_ok=True)
@@ -147,12 +153,42 @@ def write_report(runs: dict, doc: Path, images: Path, wall: float, plant_runs: d
         "start turned by w_ref). Under SE(3), thesis-4.2's angular-velocity reference is not used: SE(3) holds "
         "the position instead of rotating. The model feed-forward is an oracle (the arm's true reaction from RNEA), "
         "shown to bound what compensation can achieve.\n\n"
-        + goal + "\n" + table(runs) + "\n\n" + _plant_section(plant_runs)
+        + goal + "\n" + table(runs) + "\n\n" + _plant_section(plant_runs) + _world_section(world_runs)
         + SENSING_SECTION
         + "## Position error over time\n\n" + "\n".join(figure_lines)
     )
     written.append(doc)
     return written
+
+
+def world_table(runs: dict) -> str:
+    header = ("| scenario | configuration | position RMSE (cm) | landing impact (N) | push force RMSE (N) "
+              "| push estimate RMSE (N) | placement error (mm) | placed at (s) | force observer RMSE, arm + contact (m/s^2) |")
+    lines = [header, "|" + "---|" * 9]
+    for name, by_label in runs.items():
+        for label, (_, s) in by_label.items():
+            placement = next(iter((s.get("placements") or {}).values()), {})
+            lines.append(
+                f"| {name} | {label} | {_cell(s, 'position_rmse_m', 100)} | {_cell(s, 'landing_impact_force_N')} "
+                f"| {_cell(s, 'push_force_rmse_N')} | {_cell(s, 'push_force_estimate_rmse_N')} "
+                f"| {_cell(placement, 'placement_error_m', 1000)} | {_cell(placement, 'placed_at_s')} "
+                f"| {_cell(s, 'force_observer_rmse_with_contact_m_s2')} |")
+    return "\n".join(lines)
+
+
+def _world_section(world_runs: dict | None) -> str:
+    if not world_runs:
+        return ""
+    return (
+        "## In a world: landing, pushing, placing\n\n"
+        "The world scenarios (docs/world.md) with frictional contact: the vehicle standing on its feet, the "
+        "tool tip on a wall, a box gripped and set on a shelf. Landing impact is the peak support force once the "
+        "vehicle has flown; the push force is the true contact force along the wall's normal against the "
+        "2 N command once ramped in, and the observer's estimate against it; placement is the box's final "
+        "distance from its place on the shelf, and the time from which it stays within 1 cm of it. The force "
+        "observer's error is against the whole disturbance on the base: the arm's reaction plus the contact "
+        "force. The model feed-forward knows the arm's reaction, not the contact.\n\n" + world_table(world_runs) + "\n\n"
+    )
 
 
 def _plant_section(plant_runs: dict | None) -> str:
@@ -190,12 +226,14 @@ def main(argv=None) -> int:
     parser.add_argument("--doc", type=Path, default=ROOT / "docs" / "results.md", help="the report to write")
     parser.add_argument("--images", type=Path, default=ROOT / "docs" / "images", help="folder for the figures")
     parser.add_argument("--duration", type=float, help="shorten every run to at most this many seconds (quick check)")
-    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS), choices=SCENARIOS, metavar="NAME")
+    parser.add_argument("--scenarios", nargs="+", default=list(SCENARIOS + WORLD_SCENARIOS),
+                        choices=SCENARIOS + WORLD_SCENARIOS, metavar="NAME")
     args = parser.parse_args(argv)
     started = time.perf_counter()
-    runs = run_all(args.duration, args.scenarios)
+    runs = run_all(args.duration, [name for name in args.scenarios if name in SCENARIOS])
     plant_runs = run_plant_effects(args.duration, [name for name in PLANT_SCENARIOS if name in args.scenarios])
-    for path in write_report(runs, args.doc, args.images, time.perf_counter() - started, plant_runs):
+    world_runs = run_all(args.duration, [name for name in args.scenarios if name in WORLD_SCENARIOS], WORLD_CONFIGURATIONS)
+    for path in write_report(runs, args.doc, args.images, time.perf_counter() - started, plant_runs, world_runs):
         print(f"wrote {path}")
     return 0
 

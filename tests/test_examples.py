@@ -18,8 +18,11 @@ def _example(name: str):
 def test_ablation_writes_its_table_and_figures(tmp_path):
     ablation = _example("ablation")
     doc, images = tmp_path / "results.md", tmp_path / "images"
-    assert ablation.main(["--duration", "0.4", "--scenarios", "arm-sweep", "--doc", str(doc), "--images", str(images)]) == 0
+    assert ablation.main(["--duration", "0.4", "--scenarios", "arm-sweep", "ground-takeoff", "--doc", str(doc),
+                          "--images", str(images)]) == 0
     text = doc.read_text()
+    world_rows = [line for line in text.splitlines() if line.startswith("| ground-takeoff |")]
+    assert len(world_rows) == 3 and "## In a world" in text
     rows = [line for line in text.splitlines() if line.startswith("| arm-sweep |")]
     assert len(rows) == 4 and any("model feed-forward (oracle)" in row for row in rows)
     assert "**arm-sweep goal**" in text

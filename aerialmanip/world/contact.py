@@ -172,6 +172,11 @@ class ContactSolver:
         pin.computeCollisions(self.model, data, self.geometry, self.geometry_data, q, False)
         pin.computeContactPatches(self.geometry, self.geometry_data)
 
+    def touching(self) -> bool:
+        """True when the last :meth:`detect` found an active pair within the margin (else no
+        solve is needed: the step is free)."""
+        return any(active and result.numContactPatches() for active, result in zip(self._active, self._patch_results))
+
     def _patches(self):
         """The active pairs' patches: (pair index, R_WC (3, 3) the contact frame (z: the normal
         from shape 1 to shape 2), gap m, points on shape 1 (size, 3), on shape 2 (size, 3))."""
@@ -393,7 +398,8 @@ class ContactWorld:
         model, data, q, v = self.model, self.data, self.q, self.v
         tau = self._zero if tau is None else tau
         self.solver.detect(data, q)
-        pin.crba(model, data, q, pin.Convention.WORLD)    # data.J and oMi for the constraints
+        if self.solver.touching():
+            pin.crba(model, data, q, pin.Convention.WORLD)    # data.J and oMi for the constraints
         v_free = v + dt * pin.aba(model, data, q, v, tau)
         J, lam, contacts = self.solver.solve(data, v_free, dt)
         v_next = v_free if J is None else v + dt * pin.aba(model, data, q, v, tau + J.T @ (lam / dt))

@@ -148,9 +148,11 @@ class WorldPlant:
                 self._f_ext[j] = force
             args = args + (self._f_ext,)
         self.solver.detect(data, q_c)
-        pin.crba(model, data, q_c, pin.Convention.WORLD)   # data.J and oMi for the constraints
+        touching = self.solver.touching()
+        if touching:
+            pin.crba(model, data, q_c, pin.Convention.WORLD)   # data.J and oMi for the constraints
         v_free = v_c + dt * pin.aba(*args)
-        J, lam, contacts = self.solver.solve(data, v_free, dt)
+        J, lam, contacts = self.solver.solve(data, v_free, dt)  # (None, ... at once when not touching)
         if J is None:
             v_next = v_free
         else:
