@@ -194,7 +194,8 @@ def test_builtin_sweeps_have_their_documented_shape():
 
 
 @pytest.mark.parametrize("name, literal", [("thesis-4.1", False), ("thesis-4.1", True), ("thesis-4.2", True),
-                                           ("arm-sweep", False), ("figure8-grasp", False), ("pick-and-place", False)])
+                                           ("arm-sweep", False), ("figure8-grasp", False), ("pick-and-place", False),
+                                           ("wall-push", False)])
 def test_a_written_scenario_file_reads_back_as_the_same_scenario(tmp_path, name, literal):
     from aerialmanip import scenarios
     from aerialmanip.scenarios.files import load_scenario_file, write_scenario_file
