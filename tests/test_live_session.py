@@ -186,3 +186,30 @@ def test_a_chunk_is_one_advance_to_and_flies_as_step_by_step(robot):
     assert len(calls) == 25 and chunked.sim.step_index == stepped.sim.step_index == 25 * steps
     np.testing.assert_array_equal(chunked.sim.q, stepped.sim.q)
     np.testing.assert_array_equal(chunked.sim.v, stepped.sim.v)
+
+
+def test_an_operator_grips_a_box_in_a_world_and_the_state_says_so(robot):
+    """A live session in a world (docs/world.md): the operator's gripper_close holds the box
+    under the tip; a watcher may not; the snapshot carries the held object, the objects'
+    poses, the contact force and the landed state; a world-less session refuses the gripper."""
+    from aerialmanip import scenarios
+    from aerialmanip.scenarios.world import _over
+    from aerialmanip.sim.scenario import InitialState
+
+    base = scenarios.get("pick-and-place")
+    grasp_at = _over((1.0, 0.0), 0.4 + 0.06 + 0.016)
+    core = SessionCore(live_scenario(base.replace(events=(), initial=InitialState(p_WB=grasp_at))), robot=robot)
+    core.advance(0.2)
+    assert core.handle("watcher", Control("gripper_close")) == "take control before using the gripper"
+    core.handle("pilot", Control("takeover"))
+    assert core.handle("pilot", Control("gripper_close")) is None
+    state = core.snapshot()
+    assert state["held"] == "box" and state["landed"] is False
+    assert [obj["name"] for obj in state["objects"]] == ["box"] and len(state["contact_force_W"]) == 3
+    core.advance(0.1)
+    assert core.handle("pilot", Control("gripper_open")) is None and core.snapshot()["held"] is None
+    assert core.commands[-1]["kind"] == "gripper_open" and core.commands[-1]["object"] == "box"
+    empty = SessionCore(live_scenario(), robot=robot)
+    empty.handle("pilot", Control("takeover"))
+    assert empty.handle("pilot", Control("gripper_close")).startswith("no world")
+    assert empty.snapshot()["held"] is None and empty.snapshot()["objects"] is None

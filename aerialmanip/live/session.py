@@ -178,6 +178,15 @@ class SessionCore:
             self.references.hold(t, failsafe=True)
         elif kind == "stop":
             self.stop_requested = message.reason or f"stopped by {client_id}"
+        elif kind in ("gripper_close", "gripper_open"):
+            if self.operator != client_id:
+                self.refused += 1
+                return f"{self.operator} has control" if self.operator else "take control before using the gripper"
+            if self.sim.world is None:
+                return "no world: there is nothing to grip (fly a scenario with a [world] table)"
+            held = self.sim.grip() if kind == "gripper_close" else self.sim.release()
+            self._log_command(t, client_id, kind, "", {"object": held})
+            return None
         self._log_command(t, client_id, kind, "", {"reason": message.reason} if message.reason else {})
         return None
 
@@ -195,8 +204,10 @@ class SessionCore:
         operator's references); ee_target_W m or None; mode ("flying", "hold",
         "failsafe") and mode_since s; source and input_t s (of the last input, None
         before any); operator (client id or None);
-        status ("running", or why the simulation ended); and from ``pacing``: rtf,
-        lateness_p50_ms, lateness_p99_ms, overruns.
+        status ("running", or why the simulation ended); in a world (else None): landed,
+        held (the held object's name or None), contact_force_W N (on the robot, W) and
+        objects (each free object's name, p_W m and quat (x, y, z, w)); and from
+        ``pacing``: rtf, lateness_p50_ms, lateness_p99_ms, overruns.
         """
         sim, robot, references = self.sim, self.robot, self.references
         q, v = sim.q, sim.v
@@ -219,10 +230,20 @@ class SessionCore:
             "input_t": references.last_input_t if math.isfinite(references.last_input_t) else None, "operator": self.operator,
             "status": sim.status.value if sim.status else "running",
             "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0,
+            **self._world_state(q),
         }
         if pacing:
             snapshot.update(pacing)
         return snapshot
+
+    def _world_state(self, q: np.ndarray) -> dict:
+        world = self.sim.world
+        if world is None:
+            return {"landed": None, "held": None, "contact_force_W": None, "objects": None}
+        objects = [{"name": obj.name, "p_W": _plain(world.q_objects[7 * i:7 * i + 3]),
+                    "quat": _plain(world.q_objects[7 * i + 3:7 * i + 7])} for i, obj in enumerate(world.free)]
+        return {"landed": self.sim.landed, "held": self.sim.held,
+                "contact_force_W": _plain(world.contact_wrench_W(q[:3])[0]), "objects": objects}
 
     # -- recording ------------------------------------------------------------------------------
     def save(self, out_dir: str | os.PathLike, reason: str = "", pacing: dict | None = None, mcap: bool = False) -> Path:
