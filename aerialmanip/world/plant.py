@@ -84,7 +84,9 @@ class WorldPlant:
         names = [geometry.geometryObjects[i].name for i in range(len(geometry.geometryObjects))]
         friction = [np.sqrt(friction_of[names[a]] * friction_of[names[b]]) for a, b in pairs]
         self._pairs = pairs
-        self._moving, self._fixed = moving, set(fixed)
+        self._moving = moving
+        on_base = [obj.parentJoint == 1 for obj in geometry.geometryObjects]  # joint 1: the free flyer, the base
+        self._standing = np.array([float((a in fixed and on_base[b]) or (b in fixed and on_base[a])) for a, b in pairs])
         self.model, self.geometry = model, geometry
         self.data = model.createData()
         self.solver = ContactSolver(model, geometry, friction, world.contact)
@@ -178,17 +180,18 @@ class WorldPlant:
         return forces.sum(axis=0), np.cross(contacts.points_W - p_WB, forces).sum(axis=0)
 
     def support_force(self) -> float:
-        """The upward force (N, world z) the ground and static objects put on the robot in the last step."""
+        """The upward force (N, world z) the ground and static objects put on the robot's base
+        (its feet: the shapes of the base link; not the tool tip) in the last step."""
         contacts = self.last_contacts
         if not contacts.pairs.size:
             return 0.0
-        fixed = np.array([a in self._fixed or b in self._fixed for a, b in self._pairs])[contacts.pairs]
-        forces = contacts.forces_W[:, 2] * self._robot_sign[contacts.pairs] * fixed
+        forces = contacts.forces_W[:, 2] * self._robot_sign[contacts.pairs] * self._standing[contacts.pairs]
         return float(forces.sum())
 
     @property
     def landed(self) -> bool:
-        """Standing: the ground and static objects carry more than LANDED_SUPPORT of the robot's weight."""
+        """Standing on its feet: the ground and static objects carry more than LANDED_SUPPORT of
+        the robot's weight through the base link's shapes."""
         return self.support_force() > LANDED_SUPPORT * self.weight
 
     # -- grasping ------------------------------------------------------------------------------
