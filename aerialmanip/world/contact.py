@@ -62,8 +62,19 @@ class Contacts:
         self.names = names
         self._patches, self._impulses, self._dt = patches, impulses, dt
         self.solver, self.iterations, self.converged = solver, iterations, converged
-        self.pairs = np.array([k for patch in patches for k in [patch[0]] * len(patch[3])], dtype=int)
-        self.gaps = np.array([patch[2] for patch in patches for _ in patch[3]], dtype=float)
+
+    @cached_property
+    def pairs(self) -> np.ndarray:
+        return np.array([k for patch in self._patches for k in [patch[0]] * len(patch[3])], dtype=int)
+
+    @cached_property
+    def gaps(self) -> np.ndarray:
+        return np.array([patch[2] for patch in self._patches for _ in patch[3]], dtype=float)
+
+    @property
+    def count(self) -> int:
+        """How many contact points."""
+        return sum(len(patch[3]) for patch in self._patches)
 
     @cached_property
     def _frames(self) -> np.ndarray:
