@@ -25,6 +25,11 @@ topic                 type                        content
 /arm_reaction/        geometry_msgs/WrenchStamped the observers' estimate in newtons, base link:
   estimated                                       m_B R_WB^T F_hat_W and J_B T_hat_B
 /rotors/thrust        std_msgs/Float64MultiArray  each rotor's thrust, N (dimension "rotors")
+/contact/wrench       geometry_msgs/WrenchStamped with a world: the total contact wrench on the robot,
+                                                  contact_force_B (N), contact_torque_B (N m) about the
+                                                  base origin, base link
+/world/markers        visualization_msgs/         with a world: ground, objects (free ones at their
+                        MarkerArray               logged poses), contact points and forces (.markers)
 /imu                  sensor_msgs/Imu             with sensors: gyro (rad/s), accelerometer (m/s^2),
                                                   base link, white-noise variances on the diagonals;
                                                   no orientation (covariance[0] = -1)
@@ -235,6 +240,7 @@ def flight_streams(result, robot, summary: dict | None = None) -> list[Stream]:
                _wrench(base, wrenches["force_estimate"], wrenches["torque_estimate"], t_ns), t_ns),
         Stream("/rotors/thrust", "std_msgs/msg/Float64MultiArray", _rotor_thrusts(result, t_ns), t_ns),
     ]
+    streams += _world_streams(result, base, t_ns)
     return streams + _sensing_streams(result.channels, base, result.meta.get("parameters", {}).get("sensing") or {})
 
 
@@ -333,6 +339,20 @@ def _rotor_thrusts(result, t_ns) -> np.ndarray:
     layout = ros2.CdrLayout().uint32(1).string("rotors").uint32(r).uint32(r)  # layout.dim[0]: label, size, stride
     layout.uint32(0).float64_sequence("data", r)  # data_offset, data
     return layout.fill(t_ns, data=thrusts) if r else layout.fill(t_ns)
+
+
+def _world_streams(result, base: str, t_ns) -> list[Stream]:
+    """With a world: the contact wrench on the robot in the base link, and the scene's markers."""
+    from .markers import has_world, world_markers
+
+    if not has_world(result):
+        return []
+    channels = result.channels
+    return [
+        Stream("/contact/wrench", "geometry_msgs/msg/WrenchStamped",
+               _wrench(base, channels["contact_force_B"], channels["contact_torque_B"], t_ns), t_ns),
+        Stream("/world/markers", "visualization_msgs/msg/MarkerArray", world_markers(result, t_ns), t_ns),
+    ]
 
 
 def imu_covariances(sensing: dict) -> tuple[np.ndarray, np.ndarray]:

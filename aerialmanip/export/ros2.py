@@ -9,9 +9,12 @@ profile: the top-level text first, then each dependency after a line of 80 ``=``
 
 :class:`CdrLayout` writes one message in CDR (little endian, ``CDR_LE`` encapsulation; each
 primitive aligned to its size counted from the end of the 4-byte encapsulation header), with
-every float64 field left as a named block.  The messages a flight needs have the same layout
+every float64 field left as a named block.  Most messages a flight needs have the same layout
 at every sample (fixed names and array lengths), so :meth:`CdrLayout.fill` writes N messages
 at once with numpy: the template repeated, stamps and float blocks copied in as columns.
+Messages whose sequences change length from sample to sample (the world's contact points)
+take one layout per distinct shape: :func:`fill_varying` fills each group of samples that
+share one at once.
 """
 
 from __future__ import annotations
@@ -289,6 +292,168 @@ geometry_msgs/TwistWithCovariance twist
     "tf2_msgs/msg/TFMessage": """\
 geometry_msgs/TransformStamped[] transforms
 """,
+    "builtin_interfaces/msg/Duration": """\
+# Duration defines a period between two time points.
+# Messages of this datatype are of ROS Time following this design:
+# https://design.ros2.org/articles/clock_and_time.html
+
+# Seconds component, range is valid over any possible int32 value.
+int32 sec
+
+# Nanoseconds component in the range of [0, 1e9).
+uint32 nanosec
+""",
+    "std_msgs/msg/ColorRGBA": """\
+float32 r
+float32 g
+float32 b
+float32 a
+""",
+    "sensor_msgs/msg/CompressedImage": """\
+# This message contains a compressed image.
+
+std_msgs/Header header # Header timestamp should be acquisition time of image
+                             # Header frame_id should be optical frame of camera
+                             # origin of frame should be optical center of cameara
+                             # +x should point to the right in the image
+                             # +y should point down in the image
+                             # +z should point into to plane of the image
+
+string format                # Specifies the format of the data
+                             # Acceptable values differ by the image transport used:
+                             # - compressed_image_transport:
+                             #     ORIG_PIXFMT; CODEC compressed [COMPRESSED_PIXFMT]
+                             #   where:
+                             #   - ORIG_PIXFMT is pixel format of the raw image, i.e.
+                             #     the content of sensor_msgs/Image/encoding with
+                             #     values from include/sensor_msgs/image_encodings.h
+                             #   - CODEC is one of [jpeg, png, tiff]
+                             #   - COMPRESSED_PIXFMT is only appended for color images
+                             #     and is the pixel format used by the compression
+                             #     algorithm. Valid values for jpeg encoding are:
+                             #     [bgr8, rgb8]. Valid values for png encoding are:
+                             #     [bgr8, rgb8, bgr16, rgb16].
+                             #   If the field is empty or does not correspond to the
+                             #   above pattern, the image is treated as bgr8 or mono8
+                             #   jpeg image (depending on the number of channels).
+                             # - compressed_depth_image_transport:
+                             #     ORIG_PIXFMT; compressedDepth CODEC
+                             #   where:
+                             #   - ORIG_PIXFMT is pixel format of the raw image, i.e.
+                             #     the content of sensor_msgs/Image/encoding with
+                             #     values from include/sensor_msgs/image_encodings.h
+                             #     It is usually one of [16UC1, 32FC1].
+                             #   - CODEC is one of [png, rvl]
+                             #   If the field is empty or does not correspond to the
+                             #   above pattern, the image is treated as png image.
+                             # - Other image transports can store whatever values they
+                             #   need for successful decoding of the image. Refer to
+                             #   documentation of the other transports for details.
+
+uint8[] data                 # Compressed image buffer
+""",
+    "visualization_msgs/msg/Marker": """\
+# See:
+#  - http://www.ros.org/wiki/rviz/DisplayTypes/Marker
+#  - http://www.ros.org/wiki/rviz/Tutorials/Markers%3A%20Basic%20Shapes
+#
+# for more information on using this message with rviz.
+
+int32 ARROW=0
+int32 CUBE=1
+int32 SPHERE=2
+int32 CYLINDER=3
+int32 LINE_STRIP=4
+int32 LINE_LIST=5
+int32 CUBE_LIST=6
+int32 SPHERE_LIST=7
+int32 POINTS=8
+int32 TEXT_VIEW_FACING=9
+int32 MESH_RESOURCE=10
+int32 TRIANGLE_LIST=11
+int32 ARROW_STRIP=12
+
+int32 ADD=0
+int32 MODIFY=0
+int32 DELETE=2
+int32 DELETEALL=3
+
+# Header for timestamp and frame id.
+std_msgs/Header header
+# Namespace in which to place the object.
+# Used in conjunction with id to create a unique name for the object.
+string ns
+# Object ID used in conjunction with the namespace for manipulating and deleting the object later.
+int32 id
+# Type of object.
+int32 type
+# Action to take; one of:
+#  - 0 add/modify an object
+#  - 1 (deprecated)
+#  - 2 deletes an object (with the given ns and id)
+#  - 3 deletes all objects (or those with the given ns if any)
+int32 action
+# Pose of the object with respect the frame_id specified in the header.
+geometry_msgs/Pose pose
+# Scale of the object; 1,1,1 means default (usually 1 meter square).
+geometry_msgs/Vector3 scale
+# Color of the object; in the range: [0.0-1.0]
+std_msgs/ColorRGBA color
+# How long the object should last before being automatically deleted.
+# 0 indicates forever.
+builtin_interfaces/Duration lifetime
+# If this marker should be frame-locked, i.e. retransformed into its frame every timestep.
+bool frame_locked
+
+# Only used if the type specified has some use for them (eg. POINTS, LINE_STRIP, ARROW_STRIP, etc.)
+geometry_msgs/Point[] points
+# Only used if the type specified has some use for them (eg. POINTS, LINE_STRIP, etc.)
+# The number of colors provided must either be 0 or equal to the number of points provided.
+# NOTE: alpha is not yet used
+std_msgs/ColorRGBA[] colors
+
+# Texture resource is a special URI that can either reference a texture file in
+# a format acceptable to (resource retriever)[https://docs.ros.org/en/rolling/p/resource_retriever/]
+# or an embedded texture via a string matching the format:
+#   "embedded://texture_name"
+string texture_resource
+# An image to be loaded into the rendering engine as the texture for this marker.
+# This will be used iff texture_resource is set to embedded.
+sensor_msgs/CompressedImage texture
+# Location of each vertex within the texture; in the range: [0.0-1.0]
+UVCoordinate[] uv_coordinates
+
+# Only used for text markers
+string text
+
+# Only used for MESH_RESOURCE markers.
+# Similar to texture_resource, mesh_resource uses resource retriever to load a mesh.
+# Optionally, a mesh file can be sent in-message via the mesh_file field. If doing so,
+# use the following format for mesh_resource:
+#   "embedded://mesh_name"
+string mesh_resource
+MeshFile mesh_file
+bool mesh_use_embedded_materials
+""",
+    "visualization_msgs/msg/MarkerArray": """\
+Marker[] markers
+""",
+    "visualization_msgs/msg/MeshFile": """\
+# Used to send raw mesh files.
+
+# The filename is used for both debug purposes and to provide a file extension
+# for whatever parser is used.
+string filename
+
+# This stores the raw text of the mesh file.
+uint8[] data
+""",
+    "visualization_msgs/msg/UVCoordinate": """\
+# Location of the pixel as a ratio of the width of a 2D texture.
+# Values should be in range: [0.0-1.0].
+float32 u
+float32 v
+""",
 }
 """The .msg text of each message type used, by its full name (package/msg/Type)."""
 
@@ -363,6 +528,21 @@ class CdrLayout:
         self.buffer += struct.pack("<I", value)
         return self
 
+    def int32(self, value: int) -> "CdrLayout":
+        self._align(4)
+        self.buffer += struct.pack("<i", value)
+        return self
+
+    def boolean(self, value: bool) -> "CdrLayout":
+        self.buffer += b"\x01" if value else b"\x00"
+        return self
+
+    def float32s(self, values) -> "CdrLayout":
+        """Consecutive fixed float32 fields (a std_msgs/ColorRGBA)."""
+        self._align(4)
+        self.buffer += np.asarray(values, dtype="<f4").reshape(-1).tobytes()
+        return self
+
     def string(self, text: str) -> "CdrLayout":
         data = text.encode("utf-8")
         self.uint32(len(data) + 1)
@@ -397,9 +577,11 @@ class CdrLayout:
         self.buffer += values.astype("<f8").tobytes()
         return self
 
-    def float64_sequence(self, name: str | None, count: int, values=None) -> "CdrLayout":
-        """A ``float64[]`` of ``count`` elements (its length, then the block)."""
-        return self.uint32(count).float64s(name, count, values) if count else self.uint32(0)  # no block when empty
+    def float64_sequence(self, name: str | None, count: int, values=None, width: int = 1) -> "CdrLayout":
+        """A sequence of ``count`` elements of ``width`` float64 each (its length, then one block of
+        count x width): a ``float64[]``, or with width 3 a ``geometry_msgs/Point[]``."""
+        self.uint32(count)
+        return self.float64s(name, count * width, values) if count else self  # no block when empty
 
     def message(self) -> bytes:
         """The message as built (blocks and stamps as they are)."""
@@ -427,3 +609,21 @@ class CdrLayout:
             column = np.ascontiguousarray(np.asarray(values, dtype="<f8").reshape(n, count))
             rows[:, offset:offset + 8 * count] = column.view(np.uint8)
         return rows
+
+
+def fill_varying(keys, layout_of, t_ns, blocks_of) -> list[bytes]:
+    """N messages whose layout depends on the sample: ``keys`` (N,) hashable, one per sample;
+    ``layout_of(key)`` the :class:`CdrLayout` of that key; ``blocks_of(key, rows)`` the named
+    blocks' values at the sample indices ``rows`` (as :meth:`CdrLayout.fill` takes them).
+    Each distinct key is laid out once and its samples filled together; returns the payloads
+    in sample order."""
+    t_ns = np.asarray(t_ns, dtype=np.int64).reshape(-1)
+    groups: dict = {}
+    for index, key in enumerate(keys):
+        groups.setdefault(key, []).append(index)
+    payloads: list[bytes] = [b""] * len(t_ns)
+    for key, rows in groups.items():
+        rows = np.asarray(rows)
+        for index, message in zip(rows.tolist(), layout_of(key).fill(t_ns[rows], **blocks_of(key, rows))):
+            payloads[index] = message.tobytes()
+    return payloads
