@@ -24,7 +24,7 @@ from mcap_ros2._dynamic import serialize_dynamic
 from mcap_ros2.decoder import DecoderFactory
 
 from aerialmanip.cli import main
-from aerialmanip.export import ros2, write_mcap
+from aerialmanip.export import markers, ros2, write_mcap
 from aerialmanip.export.mcap_file import body_wrenches, flight_summary
 from aerialmanip.runner import scenario_from_arguments
 from aerialmanip.sim.result import SimResult
@@ -341,12 +341,153 @@ def test_sensing_topics_carry_the_sensor_samples(sensed, robot):
     assert all(a <= b for a, b in zip(log_times, log_times[1:]))
 
 
+# -- a world flight ----------------------------------------------------------------------------
+
+WORLD_TOPICS = {"/contact/wrench": "geometry_msgs/msg/WrenchStamped", "/world/markers": "visualization_msgs/msg/MarkerArray"}
+
+
+def _scene(arrays, scene=None) -> dict:
+    """What a marker display holds after ``arrays`` (MarkerArrays), as Foxglove's 3D panel and rviz
+    keep it: ADD puts a marker under (ns, id), DELETE removes it."""
+    scene = {} if scene is None else scene
+    for array in arrays:
+        for marker in array.markers:
+            assert marker.action in (markers.ADD, markers.DELETE)
+            if marker.action == markers.ADD:
+                scene[(marker.ns, marker.id)] = marker
+            else:
+                scene.pop((marker.ns, marker.id), None)
+    return scene
+
+
+def _thinned(result, counts, rng) -> SimResult:
+    """``result`` with its first ``counts[i]`` logged contacts kept at sample i (the rest NaN) and a
+    random contact wrench: contacts that come and go, and a wrench that is not zero."""
+    channels = {key: np.array(value, copy=True) for key, value in result.channels.items()}
+    for name in ("contact_points_W", "contact_forces_W"):
+        values = channels[name]
+        values[:, 4:] = np.nan
+        values[:, :4] = rng.normal(size=values[:, :4].shape)
+        for i, count in enumerate(counts):
+            values[i, count:] = np.nan
+    channels["contact_force_B"] = rng.normal(size=(len(result), 3)) * 10
+    channels["contact_torque_B"] = rng.normal(size=(len(result), 3))
+    return SimResult(channels, result.meta)
+
+
+@pytest.fixture(scope="module")
+def world(tmp_path_factory):
+    """0.3 s of pick-and-place: a box resting on a table, a shelf, the ground; the vehicle hovers."""
+    from aerialmanip import scenarios
+
+    result = Simulator(scenarios.get("pick-and-place").replace(duration=0.3)).run()
+    path = tmp_path_factory.mktemp("world") / "flight.mcap"
+    write_mcap(result, path)
+    return result, Flight(path)
+
+
+@pytest.fixture(scope="module")
+def world_contacts(world, tmp_path_factory):
+    """The world flight with contacts coming and going (:func:`_thinned`), and its file."""
+    result, _ = world
+    counts = np.resize([4, 4, 2, 0, 0, 3, 4, 1, 0, 4], len(result))
+    thinned = _thinned(result, counts, np.random.default_rng(18))
+    path = tmp_path_factory.mktemp("world_contacts") / "flight.mcap"
+    write_mcap(thinned, path)
+    return thinned, counts, Flight(path)
+
+
+def test_a_world_flight_adds_the_contact_wrench_and_the_scene(world, truth):
+    result, flight = world
+    assert result.meta["world"]["objects"] == ["box"]
+    assert flight.schemas() == {**ONCE, **PER_SAMPLE, **WORLD_TOPICS}
+    counts = {channel.topic: flight.summary.statistics.channel_message_counts[channel_id]
+              for channel_id, channel in flight.summary.channels.items()}
+    assert {topic: counts[topic] for topic in WORLD_TOPICS} == {topic: len(result) for topic in WORLD_TOPICS}
+    t_ns = np.rint(result.t * 1e9).astype(np.int64).tolist()
+    for topic in WORLD_TOPICS:
+        assert [entry[0] for entry in flight.topics[topic]] == t_ns, topic
+        assert [entry[1] for entry in flight.topics[topic]] == t_ns, topic
+    for array in flight.decoded("/world/markers"):
+        assert {_stamp(marker.header) for marker in array.markers} == {_stamp(array.markers[0].header)}
+    assert [_stamp(array.markers[0].header) for array in flight.decoded("/world/markers")] == t_ns
+    _, without = truth
+    assert not set(WORLD_TOPICS) & set(without.schemas())  # no world, none of these topics
+
+
+def test_the_contact_wrench_is_the_logged_one_in_the_base_link(world, world_contacts, robot):
+    for result, flight in (world, world_contacts[::2]):
+        wrenches = flight.decoded("/contact/wrench")
+        assert {m.header.frame_id for m in wrenches} == {robot.base_link}
+        np.testing.assert_allclose([_vector(m.wrench.force) for m in wrenches], result.channels["contact_force_B"], rtol=0, atol=TOL)
+        np.testing.assert_allclose([_vector(m.wrench.torque) for m in wrenches], result.channels["contact_torque_B"], rtol=0, atol=TOL)
+    assert np.abs(world_contacts[0].channels["contact_torque_B"]).max() > 0.1  # a wrench swapped or dropped would show
+
+
+def _shape_of(marker) -> tuple:
+    return marker.type, _vector(marker.scale)
+
+
+def test_the_scene_has_the_ground_the_static_objects_and_the_free_box_where_it_was(world):
+    result, flight = world
+    spec = {obj["name"]: obj for obj in result.meta["parameters"]["world"]["objects"]}
+    objects_q = result.channels["objects_q"]
+    arrays = flight.decoded("/world/markers")
+    for i, array in enumerate(arrays):
+        scene = _scene([array])  # each message alone: what a display holds after a seek to it
+        for name in ("table", "shelf"):
+            marker = scene[(name, 0)]
+            assert _shape_of(marker) == (markers.CUBE, spec[name]["size"])
+            np.testing.assert_allclose(_pose(marker.pose), spec[name]["p_W"] + [0, 0, 0, 1], rtol=0, atol=TOL)
+        box = scene[("box", 0)]
+        assert _shape_of(box) == (markers.CUBE, spec["box"]["size"])
+        np.testing.assert_allclose(_pose(box.pose), objects_q[i, 0], rtol=0, atol=TOL)
+        ground = scene[("ground", 0)]
+        assert ground.type == markers.CUBE
+        assert ground.pose.position.z + ground.scale.z / 2 == pytest.approx(0.0, abs=TOL)  # the top face is the plane z = 0
+        np.testing.assert_allclose(_pose(ground.pose)[3:], [0, 0, 0, 1], rtol=0, atol=TOL)
+        reach = max(np.abs(result.q[:, :2]).max(), 1.5)  # the flight, the table at x = 1 and the shelf at y = 2
+        assert min(ground.scale.x, ground.scale.y) / 2 >= reach + 1.0
+        for marker in array.markers:
+            assert marker.header.frame_id == "world" and not marker.frame_locked
+            assert (marker.lifetime.sec, marker.lifetime.nanosec) == (0, 0)
+            assert 0 < marker.color.a <= 1
+
+
+def test_contact_points_and_force_arrows_come_and_go_with_the_contacts(world, world_contacts):
+    result, _ = world
+    assert np.isfinite(result.channels["contact_points_W"][:, :, 0]).sum(axis=1).min() == 4  # the box's four corners on the table
+    thinned, counts, flight = world_contacts
+    points_W, forces_W = thinned.channels["contact_points_W"], thinned.channels["contact_forces_W"]
+    arrays = flight.decoded("/world/markers")
+    played = {}
+    for i, (array, count) in enumerate(zip(arrays, counts)):
+        for scene in (_scene([array], played), _scene([array])):  # played from the start, and after a seek to i
+            contacts = {key: marker for key, marker in scene.items() if key[0].startswith("contact_")}
+            expected = ({("contact_points", 0)} if count else set()) | {("contact_forces", k) for k in range(count)}
+            assert set(contacts) == expected, i
+            assert {"ground", "table", "shelf", "box"} <= {key[0] for key in scene}
+            if not count:
+                continue
+            spheres = contacts[("contact_points", 0)]
+            assert spheres.type == markers.SPHERE_LIST
+            np.testing.assert_allclose([_vector(p) for p in spheres.points], points_W[i, :count], rtol=0, atol=TOL)
+            for k in range(count):
+                arrow = contacts[("contact_forces", k)]
+                assert arrow.type == markers.ARROW and len(arrow.points) == 2
+                np.testing.assert_allclose(_vector(arrow.points[0]), points_W[i, k], rtol=0, atol=TOL)
+                np.testing.assert_allclose(_vector(arrow.points[1]), points_W[i, k] + markers.FORCE_SCALE * forces_W[i, k],
+                                           rtol=0, atol=TOL)
+    assert sorted(set(counts.tolist())) == [0, 1, 2, 3, 4]
+
+
 # -- the encoding ------------------------------------------------------------------------------
 
 
-def test_definitions_are_rosbag2_ros2msg_with_every_dependency(truth):
-    _, flight = truth
-    for schema in flight.summary.schemas.values():
+def test_definitions_are_rosbag2_ros2msg_with_every_dependency(truth, world):
+    schemas = [schema for _, flight in (truth, world) for schema in flight.summary.schemas.values()]
+    assert "visualization_msgs/msg/MarkerArray" in {schema.name for schema in schemas}
+    for schema in schemas:
         if schema.encoding != "ros2msg":
             continue
         text = schema.data.decode()
@@ -369,8 +510,8 @@ def test_definitions_are_rosbag2_ros2msg_with_every_dependency(truth):
     assert "float64 w 1" in ros2.MSG_DEFINITIONS["geometry_msgs/msg/Quaternion"]
 
 
-def test_every_message_reencodes_byte_for_byte_with_mcap_ros2(truth, sensed):
-    for _, flight in (truth, sensed):
+def test_every_message_reencodes_byte_for_byte_with_mcap_ros2(truth, sensed, world, world_contacts):
+    for _, flight in (truth, sensed, world, world_contacts[::2]):
         for topic, entries in flight.topics.items():
             schema = entries[0][4]
             if schema.encoding != "ros2msg":
@@ -404,7 +545,7 @@ def _with_mcap_writer(stream, channels, profile, library, metadata, chunk_size):
 
 
 @pytest.mark.parametrize("chunk_size", [1024 * 1024, 20_000, 333])
-def test_the_bulk_container_is_byte_for_byte_mcaps_writer(truth, sensed, robot, chunk_size, monkeypatch):
+def test_the_bulk_container_is_byte_for_byte_mcaps_writer(truth, sensed, world_contacts, robot, chunk_size, monkeypatch):
     """Chunks of 1 MiB (one chunk here), and small ones: many chunks, a chunk closed by its last message."""
     import io
 
@@ -413,7 +554,7 @@ def test_the_bulk_container_is_byte_for_byte_mcaps_writer(truth, sensed, robot, 
 
     monkeypatch.setattr(container, "CHUNK_SIZE", chunk_size)
     monkeypatch.setattr(container._chunk_bounds, "__defaults__", (chunk_size,))
-    for result, _ in (truth, sensed):
+    for result, _ in (truth, sensed, world_contacts[::2]):  # the world's markers: messages of varying sizes
         channels = container_channels(flight_streams(result, robot))
         metadata = {"aerialmanip": {"scenario": "x", "version": "1"}, "second": {}}
         ours, theirs = io.BytesIO(), io.BytesIO()
