@@ -481,6 +481,18 @@ def test_contact_points_and_force_arrows_come_and_go_with_the_contacts(world, wo
     assert sorted(set(counts.tolist())) == [0, 1, 2, 3, 4]
 
 
+def test_a_tilted_ground_is_drawn_along_its_normal():
+    from aerialmanip.frames import rotation_from_quat_xyzw
+    from aerialmanip.world import Ground
+
+    ground = Ground(height=0.3, normal=(0.2, -0.1, 1.0))
+    pose = markers._ground_pose(ground)
+    n = np.array(ground.normal)
+    np.testing.assert_allclose(rotation_from_quat_xyzw(pose[3:]) @ [0, 0, 1], n, rtol=0, atol=TOL)
+    top = pose[:3] + markers.GROUND_THICKNESS / 2 * n  # the top face's centre lies on the plane n . p = offset
+    assert n @ top == pytest.approx(ground.offset, abs=TOL)
+
+
 # -- the encoding ------------------------------------------------------------------------------
 
 

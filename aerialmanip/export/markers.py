@@ -24,7 +24,7 @@ import numpy as np
 
 from .. import frames
 from . import ros2
-from .mcap_file import WORLD_FRAME
+from .ros2 import WORLD_FRAME
 
 ARROW, CUBE, SPHERE, CYLINDER, SPHERE_LIST = 0, 1, 2, 3, 7
 """visualization_msgs/Marker types."""

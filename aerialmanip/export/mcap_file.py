@@ -58,8 +58,7 @@ import numpy as np
 from .. import __version__
 from ..errors import AerialManipError, ConfigError
 from . import ros2
-
-WORLD_FRAME = "world"
+from .ros2 import WORLD_FRAME
 
 _NS = 1_000_000_000
 

@@ -24,6 +24,9 @@ import struct
 
 import numpy as np
 
+WORLD_FRAME = "world"
+"""The tf frame of the world W (ENU), the root of every flight's tree."""
+
 MSG_DEFINITIONS = {
     "builtin_interfaces/msg/Time": """\
 # This message communicates ROS Time defined here:
