@@ -21,6 +21,22 @@ def borinot() -> aerialmanip.Robot:
 
 
 @pytest.fixture
+def warm_xdg_cache(tmp_path):
+    """An ``XDG_CACHE_HOME`` of its own for a subprocess, whose aerialmanip folder links the
+    user's compiled kernels, native plant and URDF readings: a test about another cached
+    thing (the console's certificate) does not pay a cold start (25-60 s) for them."""
+    from aerialmanip import cache
+
+    root = tmp_path / "cache"
+    (root / "aerialmanip").mkdir(parents=True)
+    for name in ("numba", "native", "urdf"):
+        source = cache.folder(name)
+        if source is not None:
+            (root / "aerialmanip" / name).symlink_to(source, target_is_directory=True)
+    return root
+
+
+@pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20261212)
 

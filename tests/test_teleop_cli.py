@@ -170,12 +170,12 @@ def test_falling_behind_is_reported_rarely_and_with_the_factor_it_ran_at():
     assert "s behind" in lines[0]
 
 
-def test_serving_beyond_loopback_prints_a_warning_the_token_url_and_the_fingerprint(tmp_path):
+def test_serving_beyond_loopback_prints_a_warning_the_token_url_and_the_fingerprint(tmp_path, warm_xdg_cache):
     import hashlib
     import os
     import ssl
 
-    env = {**os.environ, "XDG_CACHE_HOME": str(tmp_path / "cache")}
+    env = {**os.environ, "XDG_CACHE_HOME": str(warm_xdg_cache)}
     process = subprocess.Popen([sys.executable, "-m", "aerialmanip.cli", "teleop", "--host", "0.0.0.0", "--https", "--port", "0",
                                 "--record", str(tmp_path / "rec")], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                                env=env)
