@@ -25,6 +25,7 @@ import numpy as np
 from .errors import ConfigError
 from .jit import kernel
 from .model import Rotor
+from .params import MAX_LENGTH, at_most
 
 STRATEGIES = ("prioritized", "clip")
 """Saturation strategies of :class:`RotorAllocator`."""
@@ -345,6 +346,7 @@ def _check_layout(owner, arm_length, height, thrust_coefficient, moment_coeffici
     ):
         if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value) and value > 0):
             raise ConfigError(f"{owner}: {name} must be positive and finite, got {value!r}")
+    at_most(f"{owner}: arm_length", arm_length, MAX_LENGTH, "m")
     if not (isinstance(height, (int, float)) and not isinstance(height, bool) and math.isfinite(height)):
         raise ConfigError(f"{owner}: height must be finite (m), got {height!r}")
 

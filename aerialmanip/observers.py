@@ -50,12 +50,10 @@ from . import frames
 from .errors import ConfigError
 from .jit import kernel
 from .params import inertia_matrix as _inertia
+from .params import non_negative_number
 from .params import positive_number as _positive
-from .params import show as _show
+from .params import state3 as _state3
 from .params import vector3 as _vector3
-
-
-
 
 INTEGRATORS = ("implicit", "explicit")
 """``update``'s time stepping: backward Euler (default) or forward Euler (thesis literal)."""
@@ -75,22 +73,7 @@ TORQUE_PARAM_SIZE = 31
 l1 (3) rad/s^3, l2 (3) 1/s, eps (3) rad/s, implicit (1.0/0.0)."""
 
 
-# -- parameter validation (kept local: these modules import no sibling but frames/errors/model/dynamics)
-
-
-
-
-def _state3(owner: str, name: str, value) -> np.ndarray:
-    if value is None:
-        return np.zeros(3)
-    array = np.array(value, dtype=float).reshape(-1)
-    if array.shape != (3,) or not np.all(np.isfinite(array)):
-        raise ConfigError(f"{owner}.{name} must be a finite 3-vector, got {_show(value)}")
-    return array
-
-
-
-
+# -- checks particular to the observers (the general ones: aerialmanip.params) ----------
 def _integrator(owner: str, integrator: str) -> str:
     if integrator not in INTEGRATORS:
         raise ConfigError(f"{owner}: integrator must be one of {INTEGRATORS}, got {integrator!r}")
@@ -98,10 +81,7 @@ def _integrator(owner: str, integrator: str) -> str:
 
 
 def _step(owner: str, dt) -> float:
-    dt = float(dt)
-    if not (math.isfinite(dt) and dt >= 0.0):
-        raise ConfigError(f"{owner}.update: dt must be finite and >= 0 s, got {dt!r}")
-    return dt
+    return non_negative_number(f"{owner}.update", "dt", dt)
 
 
 # -- gains ----------------------------------------------------------------------------

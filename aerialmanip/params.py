@@ -1,13 +1,16 @@
 """Checks for parameters and gains: each failure is one line naming the owner, field and value.
 
-Used by the frozen gain dataclasses of the observers and controllers (their
-``__post_init__``) and by their constructors.  Layer: next to ``errors``, below
-``observers`` and ``control``.
+The one home of "finite", "positive", "3-vector" and of the physical bounds: used by
+the frozen parameter dataclasses (gains, sensing, scenarios, setpoints, world objects:
+their ``__post_init__``), by the readers of scenario, plant and sweep tables and by
+the observers' and controllers' constructors.  Every message reads ``owner.field must
+be ..., got VALUE`` on one line.  Layer: next to ``errors``, below everything else.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -44,30 +47,60 @@ def vector3(owner: str, name: str, value, positive: bool = True) -> tuple[float,
     return tuple(float(x) for x in array)
 
 
-def _number(owner: str, name: str, value, kind: str, accept) -> float:
-    """A finite float that ``accept`` takes; ``kind`` ("positive", ...) words the error."""
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a {kind + ' ' if kind else ''}number, got {show(value)}") from None
-    if not (math.isfinite(number) and accept(number)):
+def is_number(value) -> bool:
+    """A real number: not a bool or a string (TOML's true and JSON's "1" are not numbers)."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+_KINDS = {"": lambda x: True, "positive": lambda x: x > 0.0, "non-negative": lambda x: x >= 0.0}
+
+
+def _number(owner: str, name: str, value, kind: str) -> float:
+    """A finite float that ``kind`` ("", "positive" or "non-negative") accepts."""
+    if not is_number(value):
+        raise ConfigError(f"{owner}.{name} must be a {kind + ' ' if kind else ''}number, got {show(value)}")
+    number = float(value)
+    if not (math.isfinite(number) and _KINDS[kind](number)):
         raise ConfigError(f"{owner}.{name} must be {kind + ' and ' if kind else ''}finite, got {show(value)}")
     return number
 
 
 def positive_number(owner: str, name: str, value) -> float:
     """A finite float > 0."""
-    return _number(owner, name, value, "positive", lambda x: x > 0.0)
+    return _number(owner, name, value, "positive")
 
 
 def non_negative_number(owner: str, name: str, value) -> float:
     """A finite float >= 0."""
-    return _number(owner, name, value, "non-negative", lambda x: x >= 0.0)
+    return _number(owner, name, value, "non-negative")
 
 
 def finite_number(owner: str, name: str, value) -> float:
     """A finite float."""
-    return _number(owner, name, value, "", lambda x: True)
+    return _number(owner, name, value, "")
+
+
+def finite_numbers(owner: str, name: str, value, length: int | None = None, scalar: bool = False,
+                   kind: str = "") -> tuple[float, ...]:
+    """A list of finite floats (``length`` of them when given) that ``kind`` ("",
+    "positive" or "non-negative") accepts; with ``scalar`` a lone number is a list of one."""
+    items = [value] if scalar and is_number(value) else value
+    if isinstance(items, np.ndarray):
+        items = items.tolist() if items.ndim == 1 else None
+    if not isinstance(items, (list, tuple)) or not all(is_number(x) for x in items):
+        what = f"{kind} numbers" if kind else "numbers"
+        raise ConfigError(f"{owner}.{name} must be {'a number or ' if scalar else ''}a list of {what}, got {show(value)}")
+    if length is not None and len(items) != length:
+        raise ConfigError(f"{owner}.{name} must be {length} numbers, got {show(value)}")
+    floats = tuple(float(x) for x in items)
+    if not all(math.isfinite(x) and _KINDS[kind](x) for x in floats):
+        raise ConfigError(f"{owner}.{name} must be {kind + ' and ' if kind else ''}finite, got {show(value)}")
+    return floats
+
+
+def state3(owner: str, name: str, value) -> np.ndarray:
+    """A (3,) array of finite floats; None is zeros (an initial estimate not given)."""
+    return np.zeros(3) if value is None else np.array(finite_numbers(owner, name, value, 3))
 
 
 def inertia_matrix(owner: str, J_B) -> np.ndarray:
@@ -102,6 +135,12 @@ MAX_ROTOR_SPEED = 1e5
 """Fastest rotor, rad/s (about 1e6 rpm; real props: 1e3 rad/s)."""
 MAX_MOMENT_COEFFICIENT = 1.0
 """Largest yaw moment per newton of thrust, m (real props: about 0.01 to 0.05 m)."""
+MAX_LENGTH = 100.0
+"""Longest rotor arm or payload radius, m (real ones: centimetres to a metre)."""
+MAX_FORCE = 1e6
+"""Largest external force (a gust's norm), N: ten times :data:`MAX_ROTOR_THRUST`."""
+MAX_TORQUE = 1e6
+"""Largest external torque (a gust's norm), N m."""
 
 
 def at_most(what: str, value: float, limit: float, unit: str, error=ConfigError) -> float:

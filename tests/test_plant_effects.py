@@ -193,7 +193,7 @@ def test_a_rotor_layout_that_replaces_the_urdf_rotors_flies_them_ideal(tmp_path)
     ({"motor_lag": 0.03}, "plant.motor_lag: unknown field"),
     ({"motor_time_constant": 0.0}, "plant.motor_time_constant must be positive"),
     ({"motor_time_constant": "fast"}, "plant.motor_time_constant must be a number"),
-    ({"motor_time_constant": float("nan")}, "must be finite"),
+    ({"motor_time_constant": float("nan")}, "must be positive and finite, got nan"),
     ({"drag_B": [0.1, 0.2]}, "plant.drag_B must be 3 non-negative numbers"),
     ({"drag_B": [-0.1, 0.2, 0.3]}, "plant.drag_B must be 3 non-negative numbers"),
     ([0.03], "plant must be a table"),

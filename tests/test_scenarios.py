@@ -169,14 +169,14 @@ def test_a_yaml_scenario_file_runs_from_the_command_line(tmp_path, capsys):
     "edit, message",
     [
         (("duration = 3.0", "durration = 3.0"), r"gusty.toml:4: field 'durration': unknown field"),
-        (("duration = 3.0", "duration = -3.0"), r"gusty.toml:4: field 'duration': duration must be positive"),
+        (("duration = 3.0", "duration = -3.0"), r"gusty.toml:4: field 'duration': scenario.duration must be positive"),
         (('controller = "se3"', 'controller = "pid"'), r"gusty.toml:5: field 'controller': unknown controller 'pid'"),
         (('type = "waypoints"', 'type = "spline"'), r"field 'references.arm': unknown profile type 'spline'"),
-        (("mass = 0.05", "mass = -0.05"), r"field 'events': events\[1\]: payload mass must be positive"),
+        (("mass = 0.05", "mass = -0.05"), r"field 'events': events\[1\]: payload.mass must be positive"),
         (('type = "gust"', 'type = "storm"'), r"field 'events': events\[0\]: needs type = 'payload', 'gust', 'grip' or 'release'"),
-        (("dt = 5e-4", "dt = 0"), r"field 'sim.dt': dt must be positive"),
+        (("dt = 5e-4", "dt = 0"), r"field 'sim.dt': sim.dt must be positive"),
         (("[initial]", "[initial\n"), r"gusty.toml: malformed TOML"),
-        (("p_WB = [0.0, 0.0, 1.5]", "p_WB = [0.0, 1.5]"), r"field 'initial.p_WB': initial p_WB: needs 3 components"),
+        (("p_WB = [0.0, 0.0, 1.5]", "p_WB = [0.0, 1.5]"), r"field 'initial.p_WB': initial.p_WB must be 3 numbers, got \[0.0, 1.5\]"),
     ],
 )
 def test_a_malformed_scenario_file_is_refused_with_line_and_field(tmp_path, edit, message):

@@ -273,11 +273,11 @@ def test_a_corrupt_result_file_is_refused_in_one_line(tmp_path):
     "make, message",
     [
         (lambda: SimConfig(dt=0.0), "dt must be positive"),
-        (lambda: SimConfig(dt=float("nan")), "is not finite"),
+        (lambda: SimConfig(dt=float("nan")), "sim.dt must be positive and finite, got nan"),
         (lambda: SimConfig(dt=1e-3, control_dt=1.5e-3), "control_dt = 0.0015 s must be a whole multiple of dt"),
         (lambda: SimConfig(integrator="leapfrog"), "unknown integrator 'leapfrog'"),
         (lambda: scenarios.get("thesis-9"), "unknown scenario 'thesis-9'"),
-        (lambda: Payload(time=1.0, mass=-0.1), "payload mass must be positive"),
+        (lambda: Payload(time=1.0, mass=-0.1), "payload.mass must be positive"),
         (lambda: Gust(start=2.0, end=1.0), "gust end 1.0 s must be after its start"),
         (lambda: scenarios.get("thesis-4.1").replace(controller="pid"), "unknown controller 'pid'"),
         (lambda: Simulator(scenarios.get("thesis-4.1").replace(gains="fast")), "unknown gain set 'fast'"),

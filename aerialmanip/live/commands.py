@@ -27,7 +27,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..stack.contract import ReferenceSample
-from ..params import show, vector3
+from ..params import finite_number, finite_numbers, positive_number, show, vector3
 
 SOURCES = ("keyboard", "gamepad", "xr", "ws", "mavlink", "script")
 FRAMES = ("world", "heading")
@@ -37,40 +37,9 @@ TARGET_GAIN = 2.0  # 1/s: absolute targets are approached no faster than this ex
 ARRIVED_M = 1e-4  # m (or rad): a target closer than this is reached
 
 
-def _is_number(value) -> bool:
-    """A real number, not a bool or a string (JSON's true and "1" are not numbers)."""
-    return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
-def _finite_tuple(owner: str, name: str, value, length: int | None = None) -> tuple[float, ...] | None:
-    if value is None:
-        return None
-    if isinstance(value, (str, bytes)) or not all(_is_number(x) for x in np.ravel(np.asarray(value, dtype=object))):
-        raise ConfigError(f"{owner}.{name} must be a list of numbers, got {show(value)}")
-    try:
-        array = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a list of numbers, got {show(value)}") from None
-    if array.ndim != 1 or (length is not None and array.size != length):
-        expected = f"{length} numbers" if length is not None else "a list of numbers"
-        raise ConfigError(f"{owner}.{name} must be {expected}, got {show(value)}")
-    if not np.all(np.isfinite(array)):
-        raise ConfigError(f"{owner}.{name} must be finite, got {show(value)}")
-    return tuple(float(x) for x in array)
-
-
-def _finite_number(owner: str, name: str, value) -> float | None:
-    if value is None:
-        return None
-    if not _is_number(value):
-        raise ConfigError(f"{owner}.{name} must be a number, got {show(value)}")
-    try:
-        number = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(f"{owner}.{name} must be a number, got {show(value)}") from None
-    if not math.isfinite(number):
-        raise ConfigError(f"{owner}.{name} must be finite, got {show(value)}")
-    return number
+def _optional(check, owner: str, name: str, value, *args):
+    """None (not given), or ``value`` as the :mod:`aerialmanip.params` ``check`` takes it."""
+    return None if value is None else check(owner, name, value, *args)
 
 
 @dataclass(frozen=True)
@@ -102,20 +71,16 @@ class Setpoint:
     def __post_init__(self):
         owner = "Setpoint"
         for name in ("velocity_W", "position_W", "ee_target_W"):
-            object.__setattr__(self, name, _finite_tuple(owner, name, getattr(self, name), 3))
+            object.__setattr__(self, name, _optional(finite_numbers, owner, name, getattr(self, name), 3))
         for name in ("arm_rate", "arm_target"):
-            object.__setattr__(self, name, _finite_tuple(owner, name, getattr(self, name)))
+            object.__setattr__(self, name, _optional(finite_numbers, owner, name, getattr(self, name)))
         for name in ("yaw_rate", "yaw"):
-            object.__setattr__(self, name, _finite_number(owner, name, getattr(self, name)))
+            object.__setattr__(self, name, _optional(finite_number, owner, name, getattr(self, name)))
         if self.source not in SOURCES:
             raise ConfigError(f"{owner}.source must be one of {', '.join(SOURCES)}, got {show(self.source)}")
         if self.frame not in FRAMES:
             raise ConfigError(f"{owner}.frame must be one of {', '.join(FRAMES)}, got {show(self.frame)}")
-        if self.timeout is not None:
-            timeout = _finite_number(owner, "timeout", self.timeout)
-            if timeout <= 0.0:
-                raise ConfigError(f"{owner}.timeout must be positive, got {show(self.timeout)}")
-            object.__setattr__(self, "timeout", timeout)
+        object.__setattr__(self, "timeout", _optional(positive_number, owner, "timeout", self.timeout))
 
     def given(self) -> dict:
         """The fields that were given, JSON-plain (for the recording)."""
@@ -149,10 +114,7 @@ class CommandLimits:
         object.__setattr__(self, "max_speed_W", vector3(owner, "max_speed_W", self.max_speed_W))
         for name in ("max_acceleration", "max_yaw_rate", "max_yaw_acceleration", "max_joint_rate", "max_ee_speed",
                      "max_ee_distance", "stale_timeout"):
-            value = _finite_number(owner, name, getattr(self, name))
-            if value is None or value <= 0.0:
-                raise ConfigError(f"{owner}.{name} must be positive and finite, got {show(getattr(self, name))}")
-            object.__setattr__(self, name, value)
+            object.__setattr__(self, name, positive_number(owner, name, getattr(self, name)))
         low = vector3(owner, "geofence_min_W", self.geofence_min_W, positive=False)
         high = vector3(owner, "geofence_max_W", self.geofence_max_W, positive=False)
         if not all(a < b for a, b in zip(low, high)):

@@ -30,15 +30,12 @@ SENSING_MODES = ("truth", "sensors")
 FIX_KINDS = ("mocap", "gnss")
 
 
-_non_negative = non_negative_number
-
-
 def _check_fields(instance, positive=(), non_negative=(), optional_positive=()) -> None:
     owner = type(instance).__name__
     for name in positive:
         object.__setattr__(instance, name, positive_number(owner, name, getattr(instance, name)))
     for name in non_negative:
-        object.__setattr__(instance, name, _non_negative(owner, name, getattr(instance, name)))
+        object.__setattr__(instance, name, non_negative_number(owner, name, getattr(instance, name)))
     for name in optional_positive:
         if getattr(instance, name) is not None:
             object.__setattr__(instance, name, positive_number(owner, name, getattr(instance, name)))
@@ -111,13 +108,9 @@ class PositionFixParams:
         if self.kind not in FIX_KINDS:
             raise ConfigError(f"PositionFixParams.kind must be one of {', '.join(FIX_KINDS)}, got {show(self.kind)}")
         _check_fields(self, positive=("rate",), non_negative=("latency",), optional_positive=("attitude_noise",))
-        object.__setattr__(self, "position_noise", _positive3("position_noise", self.position_noise))
+        object.__setattr__(self, "position_noise", vector3("PositionFixParams", "position_noise", self.position_noise))
         if self.velocity_noise is not None:
-            object.__setattr__(self, "velocity_noise", _positive3("velocity_noise", self.velocity_noise))
-
-
-def _positive3(name: str, value) -> tuple[float, float, float]:
-    return vector3("PositionFixParams", name, value)
+            object.__setattr__(self, "velocity_noise", vector3("PositionFixParams", "velocity_noise", self.velocity_noise))
 
 
 @dataclass(frozen=True)

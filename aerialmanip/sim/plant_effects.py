@@ -55,13 +55,12 @@ wrench as it is.
 
 from __future__ import annotations
 
-import math
 
 import numpy as np
 
 from ..actuation import rotor_wrench_matrix
 from ..errors import ConfigError
-from ..params import MAX_BODY_DRAG, MAX_TIME_CONSTANT, at_most
+from ..params import MAX_BODY_DRAG, MAX_TIME_CONSTANT, at_most, finite_numbers, show
 
 PLANT_FIELDS = ("motor_time_constant", "motor_time_constant_down", "drag_B")
 
@@ -78,10 +77,10 @@ def check_plant(value) -> dict | None:
     checked = {}
     for name in ("motor_time_constant", "motor_time_constant_down"):
         if name in value:
-            checked[name] = _positive_numbers(f"plant.{name}", value[name])
+            checked[name] = list(_numbers(name, value[name], kind="positive"))
             at_most(f"plant.{name}", max(checked[name]), MAX_TIME_CONSTANT, "s")
     if "drag_B" in value:
-        drag = _numbers("plant.drag_B", value["drag_B"])
+        drag = _numbers("drag_B", value["drag_B"])
         if len(drag) == 1:
             drag = drag * 3
         if len(drag) != 3 or min(drag) < 0.0:
@@ -91,21 +90,12 @@ def check_plant(value) -> dict | None:
     return checked
 
 
-def _numbers(where: str, value) -> tuple[float, ...]:
-    items = value if isinstance(value, (list, tuple)) else [value]
-    if not items or any(isinstance(x, (bool, str)) or not isinstance(x, (int, float)) for x in items):
-        raise ConfigError(f"{where} must be a number or a list of numbers, got {value!r}")
-    numbers = tuple(float(x) for x in items)
-    if not all(math.isfinite(x) for x in numbers):
-        raise ConfigError(f"{where} must be finite, got {value!r}")
+def _numbers(name: str, value, kind: str = "") -> tuple[float, ...]:
+    """plant.``name``: a number or a non-empty list of them (:func:`aerialmanip.params.finite_numbers`)."""
+    numbers = finite_numbers("plant", name, value, scalar=True, kind=kind)
+    if not numbers:
+        raise ConfigError(f"plant.{name} must be a number or a list of numbers, got {show(value)}")
     return numbers
-
-
-def _positive_numbers(where: str, value) -> list[float]:
-    numbers = _numbers(where, value)
-    if min(numbers) <= 0.0:
-        raise ConfigError(f"{where} must be positive (s), got {value!r}")
-    return list(numbers)
 
 
 def effect_values(plant: dict | None, rotors, urdf_rotors, urdf_drag_B) -> tuple:

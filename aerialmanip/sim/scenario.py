@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ConfigError
-from ..params import MAX_MASS, at_most, finite_number, non_negative_number, positive_number, show, vector3
+from ..params import (MAX_FORCE, MAX_LENGTH, MAX_MASS, MAX_TORQUE, at_most, finite_number, finite_numbers,
+                      non_negative_number, positive_number, show, vector3)
 from ..sensing.params import SensingConfig
 from ..stack import registry
 from ..trajectories import Constant, Profile
@@ -25,23 +26,6 @@ from .plant_effects import check_plant
 
 CONTROLLERS = registry.names(registry.CONTROLLERS)
 COMPENSATIONS = registry.names(registry.COMPENSATIONS)
-
-
-def _finite(values, what: str) -> tuple[float, ...]:
-    try:
-        numbers = tuple(float(x) for x in np.atleast_1d(values))
-    except (TypeError, ValueError):
-        raise ConfigError(f"{what}: {values!r} is not a list of numbers") from None
-    if not all(math.isfinite(x) for x in numbers):
-        raise ConfigError(f"{what}: {values!r} is not finite")
-    return numbers
-
-
-def _positive(value, what: str) -> float:
-    number = _finite(value, what)[0]
-    if number <= 0.0:
-        raise ConfigError(f"{what} must be positive, got {value!r}")
-    return number
 
 
 @dataclass(frozen=True)
@@ -58,9 +42,10 @@ class Payload:
     radius: float = 0.02
 
     def __post_init__(self):
-        object.__setattr__(self, "time", _finite(self.time, "payload time")[0])
-        object.__setattr__(self, "mass", at_most("payload mass", _positive(self.mass, "payload mass"), MAX_MASS, "kg"))
-        object.__setattr__(self, "radius", _positive(self.radius, "payload radius"))
+        object.__setattr__(self, "time", finite_number("payload", "time", self.time))
+        object.__setattr__(self, "mass", at_most("payload.mass", positive_number("payload", "mass", self.mass), MAX_MASS, "kg"))
+        radius = positive_number("payload", "radius", self.radius)
+        object.__setattr__(self, "radius", at_most("payload.radius", radius, MAX_LENGTH, "m"))
 
 
 @dataclass(frozen=True)
@@ -71,7 +56,7 @@ class Grip:
     time: float
 
     def __post_init__(self):
-        object.__setattr__(self, "time", _finite(self.time, "grip time")[0])
+        object.__setattr__(self, "time", finite_number("grip", "time", self.time))
 
 
 @dataclass(frozen=True)
@@ -81,7 +66,7 @@ class Release:
     time: float
 
     def __post_init__(self):
-        object.__setattr__(self, "time", _finite(self.time, "release time")[0])
+        object.__setattr__(self, "time", finite_number("release", "time", self.time))
 
 
 @dataclass(frozen=True)
@@ -146,19 +131,14 @@ class Gust:
     torque_B: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
     def __post_init__(self):
-        object.__setattr__(self, "start", _finite(self.start, "gust start")[0])
-        object.__setattr__(self, "end", _finite(self.end, "gust end")[0])
+        object.__setattr__(self, "start", finite_number("gust", "start", self.start))
+        object.__setattr__(self, "end", finite_number("gust", "end", self.end))
         if self.end <= self.start:
             raise ConfigError(f"gust end {self.end} s must be after its start {self.start} s")
-        object.__setattr__(self, "force_W", _vector3(self.force_W, "gust force_W"))
-        object.__setattr__(self, "torque_B", _vector3(self.torque_B, "gust torque_B"))
-
-
-def _vector3(values, what: str) -> tuple[float, float, float]:
-    numbers = _finite(values, what)
-    if len(numbers) != 3:
-        raise ConfigError(f"{what}: needs 3 components, got {len(numbers)}")
-    return numbers  # type: ignore[return-value]
+        for name, limit, unit in (("force_W", MAX_FORCE, "N"), ("torque_B", MAX_TORQUE, "N m")):
+            value = finite_numbers("gust", name, getattr(self, name), 3)
+            at_most(f"gust.{name}'s norm", math.hypot(*value), limit, unit)
+            object.__setattr__(self, name, value)
 
 
 @dataclass(frozen=True)
@@ -174,9 +154,9 @@ class InitialState:
 
     def __post_init__(self):
         for name in ("p_WB", "rpy", "v_W", "w_B"):
-            object.__setattr__(self, name, _vector3(getattr(self, name), f"initial {name}"))
+            object.__setattr__(self, name, finite_numbers("initial", name, getattr(self, name), 3))
         if self.q_arm is not None:
-            object.__setattr__(self, "q_arm", _finite(self.q_arm, "initial q_arm"))
+            object.__setattr__(self, "q_arm", finite_numbers("initial", "q_arm", self.q_arm, scalar=True))
 
 
 @dataclass(frozen=True)
@@ -223,7 +203,7 @@ class SimConfig:
         if self.joint_control_dt is None:
             object.__setattr__(self, "joint_control_dt", self.control_dt)
         for name in ("dt", "control_dt", "log_dt", "joint_control_dt"):
-            object.__setattr__(self, name, _positive(getattr(self, name), name))
+            object.__setattr__(self, name, positive_number("sim", name, getattr(self, name)))
         if self.control_every % self.joint_control_every:
             raise ConfigError(f"joint_control_dt = {self.joint_control_dt:g} s must divide control_dt = {self.control_dt:g} s")
         for name in ("control_dt", "log_dt", "joint_control_dt"):
@@ -294,8 +274,8 @@ class Scenario:
     def __post_init__(self):
         if not self.name:
             raise ConfigError("a scenario needs a name")
-        object.__setattr__(self, "duration", _positive(self.duration, "duration"))
-        object.__setattr__(self, "transient", _finite(self.transient, "transient")[0])
+        object.__setattr__(self, "duration", positive_number("scenario", "duration", self.duration))
+        object.__setattr__(self, "transient", finite_number("scenario", "transient", self.transient))
         registry.check("controller", registry.CONTROLLERS, self.controller)
         registry.check("compensation", registry.COMPENSATIONS, self.compensation)
         object.__setattr__(self, "observer_initial", check_observer_initial(self.observer_initial))

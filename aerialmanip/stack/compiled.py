@@ -28,6 +28,7 @@ from ..control.thesis import rate_law, rate_params, thrust_law, thrust_params
 from ..errors import ConfigError
 from ..jit import kernel
 from ..observers import force_observer_params, force_observer_step, torque_observer_params, torque_observer_step
+from ..params import state3
 from . import layout as L
 from .contract import ReferenceSample, StackOutput, VehicleState
 from .gains import gain_set
@@ -336,8 +337,8 @@ class CompiledStack:
         x = self.W
         x[:L.STATE.size] = 0.0
         f, o = L.S_FORCE, L.S_TORQUE_OBS
-        x[f:f + 3], x[f + 3:f + 6], x[f + 6:f + 9] = v_W, _vector3(F_hat_W), v_W
-        x[o:o + 3], x[o + 3:o + 6], x[o + 6:o + 9] = w_B, _vector3(T_hat_B), w_B
+        x[f:f + 3], x[f + 3:f + 6], x[f + 6:f + 9] = v_W, state3("CompiledStack.reset", "F_hat_W", F_hat_W), v_W
+        x[o:o + 3], x[o + 3:o + 6], x[o + 6:o + 9] = w_B, state3("CompiledStack.reset", "T_hat_B", T_hat_B), w_B
         x[L.S_LAST_T] = t
         x[L.S_R_APPLIED:L.S_R_APPLIED + 9] = R_WB.ravel()
         x[L.S_R_REF:L.S_R_REF + 9] = R_WB.ravel()
@@ -399,15 +400,6 @@ class CompiledStack:
             control_ticks=int(x[L.S_TICKS]), rotor_saturated_ticks=int(x[L.S_ROTOR_SAT_TICKS]),
             joint_ticks=int(x[L.S_JOINT_TICKS]), arm_saturated_ticks=int(x[L.S_ARM_SAT_TICKS]),
         )
-
-
-def _vector3(value) -> np.ndarray:
-    if value is None:
-        return np.zeros(3)
-    array = np.asarray(value, dtype=float).reshape(-1)
-    if array.shape != (3,) or not np.all(np.isfinite(array)):
-        raise ConfigError(f"initial disturbance estimates must be finite 3-vectors, got {value!r}")
-    return array
 
 
 def make_stack(config, robot, oracle=None) -> CompiledStack:

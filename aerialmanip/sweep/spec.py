@@ -43,6 +43,7 @@ import numpy as np
 
 from ..errors import ConfigError
 from ..inputs import MAX_SWEEP_VEHICLES
+from ..params import finite_number, finite_numbers, positive_number
 
 DISTRIBUTIONS = ("uniform", "normal")
 SPEC_FIELDS = {"name", "description", "scenario", "vehicles", "seed", "duration", "base", "parameters"}
@@ -68,7 +69,7 @@ class Parameter:
         if (self.values is None) == (self.distribution is None):
             raise ConfigError(f"parameter '{self.path}': give either values (a grid) or a distribution")
         if self.values is not None:
-            values = tuple(_number(x, f"parameter '{self.path}' values") for x in self.values)
+            values = finite_numbers(f"parameter '{self.path}'", "values", self.values)
             if not values:
                 raise ConfigError(f"parameter '{self.path}': values is empty")
             if len(values) > MAX_SWEEP_VEHICLES:
@@ -80,7 +81,7 @@ class Parameter:
             raise ConfigError(f"parameter '{self.path}': unknown distribution {self.distribution!r}: choose uniform or normal")
         needed = ("low", "high") if self.distribution == "uniform" else ("mean", "std")
         for name in needed:
-            object.__setattr__(self, name, _number(getattr(self, name), f"parameter '{self.path}' {name}"))
+            object.__setattr__(self, name, finite_number(f"parameter '{self.path}'", name, getattr(self, name)))
         if self.distribution == "uniform" and not self.high > self.low:
             raise ConfigError(f"parameter '{self.path}': high {self.high} must exceed low {self.low}")
         if self.distribution == "normal" and not self.std > 0:
@@ -129,10 +130,7 @@ class SweepSpec:
         if not _is_whole(self.seed):
             raise ConfigError(f"sweep '{self.name}': seed must be a whole number, got {self.seed!r}")
         if self.duration is not None:
-            duration = _number(self.duration, f"sweep '{self.name}' duration")
-            if duration <= 0:
-                raise ConfigError(f"sweep '{self.name}': duration must be positive, got {duration}")
-            object.__setattr__(self, "duration", duration)
+            object.__setattr__(self, "duration", positive_number(f"sweep '{self.name}'", "duration", self.duration))
 
     @property
     def grid_size(self) -> int:
@@ -170,12 +168,6 @@ def _is_whole(value) -> bool:
     return isinstance(value, int) and not isinstance(value, bool)  # true is not 1 vehicle
 
 
-def _number(value, what: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise ConfigError(f"{what}: {value!r} is not a finite number")
-    return float(value)
-
-
 def parameter_from_dict(data, where: str) -> Parameter:
     if not isinstance(data, dict):
         raise ConfigError(f"{where}: expected a table with a path and values or a distribution")
@@ -191,7 +183,7 @@ def parameter_from_dict(data, where: str) -> Parameter:
             raise ConfigError(f"{where}: grid needs start, stop and num (a positive whole number)")
         if grid["num"] > MAX_SWEEP_VEHICLES:  # before linspace allocates it
             raise ConfigError(f"{where}: grid num {grid['num']:,} is more than a sweep's {MAX_SWEEP_VEHICLES:,} vehicles")
-        start, stop = _number(grid["start"], f"{where} grid start"), _number(grid["stop"], f"{where} grid stop")
+        start, stop = (finite_number(where, f"grid.{name}", grid[name]) for name in ("start", "stop"))
         fields["values"] = tuple(float(x) for x in np.linspace(start, stop, grid["num"]))
     elif "values" in fields and not isinstance(fields["values"], (list, tuple)):
         raise ConfigError(f"{where}: values must be a list of numbers")
