@@ -42,8 +42,8 @@ def test_cluster_rows_equal_in_process_rows_in_any_chunk_order(client, vehicles)
     from aerialmanip.sweep.distributed import run_on_client
 
     in_process = run_vehicles(vehicles)
-    forward = run_on_client(client, vehicles, chunk_size=2, timeout=TIMEOUT)
-    backward = run_on_client(client, vehicles, chunk_size=2, order=[2, 1, 0], timeout=TIMEOUT)
+    forward = run_on_client(client, vehicles, chunk_size=2, answer_timeout=TIMEOUT)
+    backward = run_on_client(client, vehicles, chunk_size=2, order=[2, 1, 0], answer_timeout=TIMEOUT)
     assert [row["vehicle"] for row in forward] == list(range(6))
     assert rows_equal(in_process, forward, 1e-12) is None
     assert rows_equal(in_process, backward, 1e-12) is None
@@ -84,3 +84,56 @@ def test_the_command_line_starts_a_local_cluster(tmp_path, capsys):
     assert record["scheduler"] == "local:2" and record["status_counts"] == {"completed": 3}
     assert main(["sweep", "gust-sweep", "--out", str(tmp_path / "bad"), "--scheduler", "localhost"]) == 2
     assert "give tcp://HOST:PORT" in capsys.readouterr().err
+
+
+def test_a_scheduler_that_stops_answering_mid_sweep_ends_it_in_one_line(tmp_path):
+    """A real scheduler process, stopped (SIGSTOP) after the first chunk: its socket still
+    accepts, nothing answers.  The sweep ends with one line within a few answer timeouts."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    from aerialmanip.errors import ConfigError
+    from aerialmanip.sweep.distributed import run_on_client
+
+    dask = str(Path(sys.executable).parent / "dask")
+    file = tmp_path / "scheduler.json"
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL}
+    scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                                  "--scheduler-file", str(file)], **quiet)
+    processes, client = [scheduler], None
+    try:
+        deadline = time.monotonic() + TIMEOUT
+        while not file.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert file.exists(), f"the dask scheduler wrote no {file.name} within {TIMEOUT} s"
+        address = json.loads(file.read_text())["address"]
+        processes.append(subprocess.Popen([dask, "worker", address, "--nworkers", "1", "--nthreads", "1",
+                                           "--host", "127.0.0.1", "--no-dashboard"], **quiet))
+        client = distributed.Client(address, timeout=TIMEOUT, set_as_default=False)
+        client.wait_for_workers(1, timeout=TIMEOUT)
+        vehicles = make_vehicles(SweepSpec(name="silent", scenario="arm-sweep", duration=3.0, vehicles=4, seed=5,
+                                           parameters=(Parameter("initial.p_WB[2]", distribution="normal", mean=1.5,
+                                                                 std=0.05),)))
+        stopped = []
+
+        def stop_the_scheduler(done, total):
+            if not stopped:
+                os.kill(scheduler.pid, signal.SIGSTOP)
+                stopped.append(time.monotonic())
+
+        with pytest.raises(ConfigError) as refused:
+            run_on_client(client, vehicles, chunk_size=1, progress=stop_the_scheduler, answer_timeout=2.0)
+        message = str(refused.value)
+        assert stopped, "no chunk finished before the scheduler was to be stopped"
+        assert message == (f"--scheduler {address}: the Dask scheduler stopped answering mid-sweep "
+                           "(no chunk finished in 2 s, no answer in 2 s more)")
+        assert time.monotonic() - stopped[0] < TIMEOUT  # hang guard: about 4 s
+    finally:
+        os.kill(scheduler.pid, signal.SIGCONT)
+        if client is not None:
+            client.close(timeout=TIMEOUT)
+        for process in processes:
+            process.kill()
+            process.wait(timeout=TIMEOUT)

@@ -133,30 +133,49 @@ def connect(address: str):
 
 
 def run_on_client(client, vehicles: list, engine: str = "batch", threads: int = 1, chunk_size: int | None = None,
-                  order=None, progress=None, timeout: float | None = None) -> list[dict]:
+                  order=None, progress=None, answer_timeout: float | None = None) -> list[dict]:
     """Rows of ``vehicles`` (in their order), computed on ``client``'s cluster in chunks.
 
     chunk_size : vehicles per task (default: about 4 chunks per worker).  order : the
     order in which chunks are submitted (a permutation of their indices; default
-    as they come).  progress(done, total) is called as vehicles finish.  timeout : s
-    to wait for all chunks (None: no limit).
+    as they come).  progress(done, total) is called as vehicles finish.
+    answer_timeout : s (default :data:`SCHEDULER_TIMEOUT_S`): when no chunk finishes
+    for this long the scheduler is asked for its identity, and a scheduler that stays
+    silent that long again ends the sweep with a one-line error (a slow sweep on a
+    live scheduler waits on).
     """
-    from distributed import as_completed
+    from distributed import wait
 
+    answer_timeout = SCHEDULER_TIMEOUT_S if answer_timeout is None else answer_timeout
     if chunk_size is None:
         workers = max(1, len(client.scheduler_info().get("workers", {})))
         chunk_size = max(1, math.ceil(len(vehicles) / (DEFAULT_CHUNKS_PER_WORKER * workers)))
     chunks = chunked(vehicles, chunk_size)
     order = range(len(chunks)) if order is None else order
-    futures = [client.submit(run_chunk, chunks[i], engine, threads, pure=False, retries=2) for i in order]
+    pending = {client.submit(run_chunk, chunks[i], engine, threads, pure=False, retries=2) for i in order}
     by_index, done = {}, 0
-    for future in as_completed(futures, timeout=timeout):
-        rows = future.result()
+    while pending:
+        try:
+            with client.as_current():  # wait() serves the default client: make it this one
+                finished, pending = wait(pending, timeout=answer_timeout, return_when="FIRST_COMPLETED")
+            rows = [row for future in finished for row in future.result(timeout=answer_timeout)]
+        except TimeoutError:
+            _still_answering(client.scheduler.address, answer_timeout)
+            continue
         by_index.update((row["vehicle"], row) for row in rows)
         done += len(rows)
-        if progress is not None:
+        if progress is not None and rows:
             progress(done, len(vehicles))
     return [by_index[vehicle.index] for vehicle in vehicles]
+
+
+def _still_answering(address: str, timeout: float) -> None:
+    """Refuse (one line) a scheduler that stopped answering mid-sweep."""
+    try:
+        probe_scheduler(address, timeout)
+    except ConfigError:
+        raise ConfigError(f"--scheduler {address}: the Dask scheduler stopped answering mid-sweep (no chunk finished "
+                          f"in {timeout:g} s, no answer in {timeout:g} s more)") from None
 
 
 def run_on_cluster(address: str, vehicles: list, engine: str = "batch", threads: int = 1, chunk_size: int | None = None,
@@ -166,6 +185,6 @@ def run_on_cluster(address: str, vehicles: list, engine: str = "batch", threads:
     try:
         return run_on_client(client, vehicles, engine, threads, chunk_size, progress=progress)
     finally:
-        client.close()
+        client.close(timeout=SCHEDULER_TIMEOUT_S)  # bounded: a silent scheduler does not answer the goodbye either
         if cluster is not None:
             cluster.close()
