@@ -84,8 +84,8 @@ def vee(matrix: np.ndarray) -> np.ndarray:
 def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Cross product of two 3-vectors.
 
-    ``np.cross`` costs about 17 us on 3-vectors (numpy 2.x); this costs about 1 us,
-    which matters in the simulator's inner loop.
+    ``np.cross``'s per-call cost dwarfs the arithmetic on 3-vectors; this is several
+    times cheaper, which matters in the simulator's inner loop (docs/se3.md).
     """
     return np.array(
         (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])

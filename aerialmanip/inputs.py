@@ -158,8 +158,8 @@ def check_tree(data, where: str) -> None:
 
 MAX_SWEEP_VEHICLES = 100_000
 """Most vehicles in one sweep (and grid points in its spec): building each vehicle's
-checked scenario alone takes about 6 ms and 6 kB, so this is ten minutes before the
-first step; the built-in sweeps fly 256."""
+checked scenario alone takes milliseconds and kilobytes (docs/sweeps.md), so this is
+minutes before the first step; the built-in sweeps fly 256."""
 
 
 def log_bytes_per_sample(robot) -> int:

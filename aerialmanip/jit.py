@@ -8,7 +8,7 @@ caches the machine code in the user's cache directory, so later runs start warm:
   (default ``~/.cache/aerialmanip/numba``; :mod:`aerialmanip.cache`);
 * where that is not writable, a folder in the system's temporary directory, with
   one notice line on stderr (after the command; none after a one-line error);
-* where nothing is writable, no cache (every run compiles, ~2 s), with one notice.
+* where nothing is writable, no cache (every run compiles: docs/performance.md), with one notice.
 
 Import this module before numba is imported elsewhere, so that numba reads the
 cache directory from the environment.  Layer: next to ``frames`` (imported by the

@@ -98,8 +98,8 @@ def _yourdfpy_reading(text: bytes, where: str) -> dict:
     joints (name, type, parent, child, axis, limits, in the file's order) and mesh file
     names.
 
-    Importing yourdfpy costs about 0.5 s (it imports trimesh), more than a short
-    simulation: a successful reading is kept in the user's cache
+    Importing yourdfpy (it imports trimesh) costs more than a short simulation
+    (docs/performance.md): a successful reading is kept in the user's cache
     (:mod:`aerialmanip.cache`, ``urdf/``), keyed by the file's bytes, yourdfpy's
     version and :data:`READING_FORMAT`, so a URDF is read through yourdfpy once.
     Failures are never cached.

@@ -22,7 +22,7 @@ LAYERS = (
     (3, ("observers", "control", "actuation")),
     (4, ("stack",)),
     (5, ("sim", "scenarios", "world")),
-    (6, ("live", "viz", "viz_html", "plots", "sweep", "runner", "export")),
+    (6, ("live", "viz", "plots", "sweep", "runner", "export")),
     (7, ("console", "cli", "cli_input")),  # the console is a front end over live and viz, as the command line is
 )
 NEVER = {("observers", "control"), ("control", "observers")}

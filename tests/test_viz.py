@@ -21,7 +21,7 @@ import pytest
 import aerialmanip
 from aerialmanip import viz
 from aerialmanip.sim.result import REQUIRED_KEYS, SimResult
-from aerialmanip.viz_html import external_references
+from aerialmanip.viz.page import external_references
 
 EXTRA_KEYS = ("f_arm_B", "tau_arm_B", "payload_mass", "rotor_saturated", "arm_saturated")
 
@@ -82,7 +82,7 @@ def _one_error_line(captured, *needles: str) -> str:
 
 def test_import_does_not_load_meshcat():
     code = (
-        "import sys, aerialmanip.viz, aerialmanip.viz_html\n"
+        "import sys, aerialmanip.viz, aerialmanip.viz.page\n"
         "print(sorted(m for m in sys.modules if m.split('.')[0] in ('meshcat', 'zmq', 'tornado', 'trimesh')"
         " or m.startswith('pinocchio.visualize')))"
     )

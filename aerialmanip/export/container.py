@@ -1,7 +1,7 @@
 """The MCAP container written in bulk: the records ``mcap.writer.Writer`` writes, byte for byte.
 
-``Writer.add_message`` costs about 25 us in Python, 2 s for the 84,000 messages of a 60 s
-flight.  :func:`write_container` writes the same file (the Writer's defaults: zstd chunks of
+``Writer.add_message`` is one Python call per message: seconds for the tens of thousands of
+messages of a minute's flight (docs/export.md, "Bulk container").  :func:`write_container` writes the same file (the Writer's defaults: zstd chunks of
 1 MiB, every index, schemas and channels repeated in the summary, statistics, summary offsets,
 CRCs) from whole streams at once: each stream's Message records are laid out with numpy (its
 payloads have one size), then cut into chunks where the Writer would cut them.  Every other

@@ -108,11 +108,6 @@ def tip_velocity(target_W, p_ee_W, max_speed: float) -> np.ndarray:
     return unit * (speed / length)
 
 
-def tip_position(robot, q) -> np.ndarray:
-    """The end effector's position in W (3,) m at configuration q (nq,)."""
-    return np.array(robot.ee_placement(q).translation)
-
-
 def heading(quat_xyzw) -> float:
     """Yaw (rad) of an attitude quaternion (x, y, z, w)."""
     R_WB = frames.rotation_from_quat_xyzw(np.asarray(quat_xyzw))

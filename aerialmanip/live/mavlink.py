@@ -126,10 +126,6 @@ class MavlinkEndpoint:
     def __exit__(self, *exc):
         self.stop()
 
-    def local_ports(self) -> list[int | None]:
-        """The local port of each link (for ``udpin:127.0.0.1:0``: the one the OS chose)."""
-        return [link.local_port() for link in self.links]
-
     # -- loops ----------------------------------------------------------------------------------
     def _receive_loop(self, link: Link) -> None:
         while self._running:

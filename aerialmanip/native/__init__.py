@@ -3,7 +3,7 @@
 The batch engine (:mod:`aerialmanip.sweep.batch`) steps hundreds of vehicles together.
 ``pin.abaInParallel`` takes one :class:`pin.ModelPool`, that is one model, so once the
 vehicles carry different payloads the plant costs one Python call per vehicle and step
-(about 1 us each, as much as the dynamics), and Pinocchio has no batched gravity.
+(as much as the dynamics: docs/performance.md), and Pinocchio has no batched gravity.
 ``batch_dynamics.cpp`` is a loop over the lanes, each with its own inertias (its payloads),
 calling Pinocchio's own compiled ``aba`` and ``computeGeneralizedGravity`` (the latter on the
 arm alone, with the gravity seen from the base).  It contains no dynamics of its own, and
@@ -11,7 +11,7 @@ its results equal ``pin.abaInParallel`` and ``pin.rneaInParallel`` on each lane'
 for bit (checked on the robot before every batch uses it).
 
 It is compiled once per Pinocchio installation with the system's C++ compiler (``$CXX``,
-else ``c++``; about 8 s) into the user's cache (``$AERIALMANIP_CACHE_DIR/native``; see
+else ``c++``; seconds, see docs/performance.md) into the user's cache (``$AERIALMANIP_CACHE_DIR/native``; see
 :mod:`aerialmanip.cache`), against the headers that the ``pin`` and ``cmeel-eigen`` wheels
 install.  Where it cannot be built or fails its check, the batch engine says so in one
 notice line and uses ``pin.abaInParallel`` per plant model instead: the same numbers,
@@ -92,7 +92,7 @@ def _library_path(command: list[str]) -> Path:
 
 
 def build() -> Path:
-    """The compiled library's path, building it first if it is not cached (about 8 s)."""
+    """The compiled library's path, building it first if it is not cached (docs/performance.md)."""
     probe = compile_command(Path("OUTPUT"))
     target = _library_path(probe)
     if target.is_file():

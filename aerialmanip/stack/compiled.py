@@ -37,7 +37,7 @@ from .stacks import make_actuator
 
 # -- the fused tick ------------------------------------------------------------------------------
 # One workspace vector W per stack: [x | p (fixed) | p (sized by the robot) | q | v | tau | rotors |
-# oracle].  Few array arguments matter: numba's dispatch costs ~0.1-0.25 us per array.
+# oracle].  Few array arguments matter: numba's dispatch costs per array (docs/performance.md).
 @kernel
 def workspace_offsets(W, b):
     """(joint gains, effort limits, allocation, q, v, tau, rotors, oracle) offsets of the

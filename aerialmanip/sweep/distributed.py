@@ -51,7 +51,7 @@ def parse_scheduler(address: str) -> tuple[str, int | str]:
         count, most = address.split(":", 1)[1], 2 * usable_cores()
         if not count.isdigit() or int(count) < 1:
             raise ConfigError(f"--scheduler {address}: write local:W with W a positive number of workers")
-        if int(count) > most:  # each worker is a process of its own (~100 MB): more only compete for the cores
+        if int(count) > most:  # each worker is a process of its own: more only compete for the cores
             raise ConfigError(f"--scheduler {address}: {int(count):,} worker processes on {most // 2} cores: "
                               f"give at most local:{most} (twice the cores)")
         return "local", int(count)

@@ -23,19 +23,20 @@ What is drawn (see docs/viz.md):
 The scene is drawn relative to the centre of the flight, so that MeshCat's camera,
 which orbits the origin, frames it; the grid is the ground plane z = 0.
 
-``import aerialmanip.viz`` is cheap: meshcat and ``pinocchio.visualize`` (~0.8 s) are
+``import aerialmanip.viz`` is cheap: meshcat and ``pinocchio.visualize`` (slow to import) are
 imported when a viewer is made.
 
 The package: :mod:`.scene` (what is drawn, results checked against robots),
 :mod:`.export` and :mod:`.page` (the HTML file), :mod:`.server` (MeshCat's server on
 127.0.0.1, with its Host/Origin checks), :mod:`.playback` (live replay, ``play``),
-:mod:`.demo` (a kinematic demo flight).  Every name is importable from here.
+:mod:`.demo` (a kinematic demo flight).  Every public name is importable from here; the
+modules' private helpers are imported from their module.
 """
 
 from __future__ import annotations
 
-from .demo import _lag, demo_result
-from .export import _SceneRecorder, flight_animation, flight_html, write_flight_html
+from .demo import demo_result
+from .export import flight_animation, flight_html, write_flight_html
 from .page import NAMESPACE_URIS, external_references, render_page, viewer_javascript, write_page
 from .playback import LiveViewer, play, play_main
 from .scene import (
@@ -48,18 +49,12 @@ from .scene import (
     FlightScene,
     ViewSettings,
     Wrenches,
-    _ArrowShape,
-    _Flight,
-    _finite_part,
-    _meshcat,
-    _rotations,
-    _status_text,
     check_result_fits,
     frame_samples,
     result_wrenches,
     robot_for_result,
 )
-from .server import DEFAULT_PORT, LOOPBACK, MeshcatServer, _bridge_class, _check_port, _port_is_free
+from .server import DEFAULT_PORT, LOOPBACK, MeshcatServer
 
 __all__ = [
     "ARROWS", "COLOURS", "DEFAULT_PORT", "FORCE_SCALE", "FRAME_RATE", "LOOPBACK", "MAX_ARROW_LENGTH",
