@@ -1,11 +1,16 @@
 """Every compiled kernel against the pure-Python float implementation it replaced.
 
-The oracles (tests/oracles/*_float.py) are the laws as written before issue 8; the
-package's facades now run the compiled kernels.  Random inputs, explicit tolerances:
-the kernels do the same arithmetic (only BLAS-summed products differ in the last bits).
+The oracles (tests/oracles/*_float.py) are the laws alone, on Python floats, as written
+before issue 8; parameters and gains are the package's.  The package's facades run the
+compiled kernels.  One table (``PAIRS``) holds each facade to its oracle: random inputs,
+explicit tolerances (the kernels do the same arithmetic; only BLAS-summed products differ
+in the last bits).
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable
 
 import numpy as np
 import pinocchio as pin
@@ -18,6 +23,7 @@ from .oracles import actuation_float, joint_float, observers_float, se3_float, t
 
 RTOL, ATOL = 1e-12, 1e-12
 CASES = 200
+ZERO3 = (0.0, 0.0, 0.0)
 
 
 @pytest.fixture(scope="module")
@@ -25,94 +31,181 @@ def rng():
     return np.random.default_rng(8)
 
 
-@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
-def test_force_observer_kernel_matches_the_float_observer(rng, integrator):
-    gains = observers.ForceObserverGains(K_ve=(4.0, 7.0, 10.0), K_F=(9.0, 16.0, 25.0))
-    ours = observers.ForceObserver(2.5, gains, integrator=integrator)
-    oracle = observers_float.ForceObserver(2.5, observers_float.ForceObserverGains(K_ve=(4.0, 7.0, 10.0), K_F=(9.0, 16.0, 25.0)),
-                                           integrator=integrator)
-    for _ in range(CASES):
-        v_W, f, R = rng.normal(size=3), 20.0 + rng.normal(), pin.exp3(rng.normal(size=3))
-        dt = 10.0 ** rng.uniform(-5, -2)
-        for a, b in zip(ours.update(v_W, f, R, dt), oracle.update(v_W, f, R, dt)):
-            np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+# -- each kernel (through its facade) and its oracle: one table of pairs ---------------------------
+J_B = np.diag([0.028, 0.053, 0.029])
 
 
-@pytest.mark.parametrize("integrator", ["implicit", "explicit"])
-def test_torque_observer_kernel_matches_the_float_observer(rng, integrator):
-    J = np.diag([0.028, 0.053, 0.029]) + 0.002 * np.ones((3, 3))
-    ours = observers.TorqueObserver(J, observers.TorqueObserverGains.table_4_1() if integrator == "explicit" else None,
-                                    integrator=integrator)
-    oracle = observers_float.TorqueObserver(
-        J, observers_float.TorqueObserverGains.table_4_1() if integrator == "explicit" else None, integrator=integrator)
-    for _ in range(CASES):
-        w_B, tau_B = rng.normal(size=3), 0.1 * rng.normal(size=3)
+@dataclass
+class Pair:
+    """``build(robot) -> (ours, oracle)``, two callables of the same ``draw(rng)`` arguments
+    returning the same named outputs; ``tolerance`` (rtol, atol), per output where named."""
+
+    build: Callable
+    draw: Callable
+    tolerance: dict = field(default_factory=lambda: {"": (RTOL, ATOL)})
+    check: Callable | None = None  # of every draw's outputs (ours): the regimes were exercised
+
+
+def _force_observer(integrator):
+    def build(robot):
+        ours = observers.ForceObserver(2.5, observers.ForceObserverGains(K_ve=(4.0, 7.0, 10.0), K_F=(9.0, 16.0, 25.0)),
+                                       integrator=integrator)
+        state = [ZERO3, ZERO3, ZERO3]
+
+        def oracle(v_W, f, R, dt):
+            state[:] = observers_float.force_step(ours.m_B, ours.gains, integrator == "implicit", state, v_W.tolist(), f,
+                                                  R.tolist(), dt)
+            return {"v_hat_W": state[0], "F_hat_W": state[1]}
+        return (lambda *args: dict(zip(("v_hat_W", "F_hat_W"), ours.update(*args)))), oracle
+
+    def draw(rng):
+        return rng.normal(size=3), 20.0 + rng.normal(), pin.exp3(rng.normal(size=3)), 10.0 ** rng.uniform(-5, -2)
+    return Pair(build, draw)
+
+
+def _torque_observer(integrator):
+    J = J_B + 0.002 * np.ones((3, 3))
+
+    def build(robot):
+        gains = observers.TorqueObserverGains.table_4_1() if integrator == "explicit" else None
+        ours = observers.TorqueObserver(J, gains, integrator=integrator)
+        state = [ZERO3, ZERO3, ZERO3]
+
+        def oracle(w_B, tau_B, dt):
+            state[:] = observers_float.torque_step(J.tolist(), np.linalg.inv(J).tolist(), ours.gains, integrator == "implicit",
+                                                   state, w_B.tolist(), tau_B.tolist(), dt)
+            return {"w_hat_B": state[0], "T_hat_B": state[1]}
+        return (lambda *args: dict(zip(("w_hat_B", "T_hat_B"), ours.update(*args)))), oracle
+
+    def draw(rng):
         dt = 1e-5 if integrator == "explicit" else 10.0 ** rng.uniform(-5, -2)
-        for a, b in zip(ours.update(w_B, tau_B, dt), oracle.update(w_B, tau_B, dt)):
-            np.testing.assert_allclose(a, b, rtol=RTOL, atol=ATOL)
+        return rng.normal(size=3), 0.1 * rng.normal(size=3), dt
+    return Pair(build, draw)
 
 
-@pytest.mark.parametrize("mode", ["norm", "projection"])
-def test_thrust_kernel_matches_the_float_controller(rng, mode):
-    ours = control.ThrustController(2.5, control.PositionGains(Kp=(50.0, 60.0, 100.0), Kv=(10.0, 12.0, 20.0)),
-                                    axes="xyz", thrust_mode=mode)
-    oracle = thesis_float.ThrustController(2.5, thesis_float.PositionGains(Kp=(50.0, 60.0, 100.0), Kv=(10.0, 12.0, 20.0)),
-                                           axes="xyz", thrust_mode=mode)
-    for _ in range(CASES):
-        args = (rng.normal(size=3), rng.normal(size=3), pin.exp3(0.5 * rng.normal(size=3)), rng.normal(size=3),
+def _thrust(mode):
+    def build(robot):
+        ours = control.ThrustController(2.5, control.PositionGains(Kp=(50.0, 60.0, 100.0), Kv=(10.0, 12.0, 20.0)),
+                                        axes="xyz", thrust_mode=mode)
+
+        def oracle(*args):
+            floats = [x.tolist() for x in args]
+            return dict(zip(("f", "F_des_W"), thesis_float.thrust(ours.m_B, ours.gains, [float(a) for a in ours.axes],
+                                                                  mode == "norm", *floats)))
+        return (lambda *args: dict(zip(("f", "F_des_W"), ours.update(*args)))), oracle
+
+    def draw(rng):
+        return (rng.normal(size=3), rng.normal(size=3), pin.exp3(0.5 * rng.normal(size=3)), rng.normal(size=3),
                 rng.normal(size=3), rng.normal(size=3), rng.normal(size=3))
-        (f1, F1), (f2, F2) = ours.update(*args), oracle.update(*args)
-        np.testing.assert_allclose(f1, f2, rtol=RTOL, atol=ATOL)
-        np.testing.assert_allclose(F1, F2, rtol=RTOL, atol=ATOL)
+    return Pair(build, draw)
 
 
-def test_rate_kernel_matches_the_float_controller(rng):
-    J = np.diag([0.028, 0.053, 0.029])
-    ours = control.AngularVelocityController(J, control.AngularVelocityGains(K1=(30.0, 40.0, 50.0)))
-    oracle = thesis_float.AngularVelocityController(J, thesis_float.AngularVelocityGains(K1=(30.0, 40.0, 50.0)))
-    for _ in range(CASES):
-        args = [rng.normal(size=3) for _ in range(5)]
-        np.testing.assert_allclose(ours.update(*args), oracle.update(*args), rtol=RTOL, atol=ATOL)
+def _rate(feedback):
+    def build(robot):
+        ours = control.AngularVelocityController(J_B, control.AngularVelocityGains(K1=(30.0, 40.0, 50.0)))
+
+        def oracle(*args):
+            floats = [None if x is None else x.tolist() for x in args]
+            return {"tau_B": thesis_float.rate_torque(J_B.tolist(), ours.gains, *floats)}
+        return (lambda *args: {"tau_B": ours.update(*args)}), oracle
+
+    def draw(rng):  # distinct rate and acceleration references (and estimates): a slot read late shows
+        return (*(rng.normal(size=3) for _ in range(4)), rng.normal(size=3) if feedback == "w_hat" else None)
+    return Pair(build, draw)
 
 
-def test_se3_kernel_matches_the_float_controller(rng):
-    J = np.diag([0.028, 0.053, 0.029])
-    ours, oracle = control.SE3Controller(2.5, J), se3_float.SE3Controller(2.5, J)
-    for _ in range(CASES):
-        p_ref = rng.normal(size=(5, 3))
-        args = (rng.normal(size=3), rng.normal(size=3), pin.exp3(rng.normal(size=3)), rng.normal(size=3), p_ref,
-                rng.normal(size=5), rng.normal(size=3), rng.normal(size=3))
-        (f1, M1), (f2, M2) = ours.update(*args), oracle.update(*args)
-        np.testing.assert_allclose(f1, f2, rtol=1e-11, atol=1e-11)
-        np.testing.assert_allclose(M1, M2, rtol=1e-11, atol=1e-11)
-        for name in ("R_d", "R_ref", "W_d", "dW_d", "e_R", "e_W", "w_ref_B", "F_des_W"):
-            np.testing.assert_allclose(getattr(ours, name), getattr(oracle, name), rtol=1e-11, atol=1e-11, err_msg=name)
-        assert ours.singular == oracle.singular
-        assert ours.attitude_error_deg == pytest.approx(oracle.attitude_error_deg, rel=1e-11, abs=1e-9)
+SE3_OUTPUTS = ("R_d", "R_ref", "W_d", "dW_d", "e_R", "e_W", "w_ref_B", "F_des_W", "singular", "attitude_error_deg")
 
 
-def test_joint_pd_kernel_matches_the_float_controller(robot, rng):
-    ours, oracle = control.JointPDController(robot), joint_float.JointPDController(robot)
-    for _ in range(CASES):
-        q = robot.random_configuration(rng)
-        dq, q_ref, dq_ref = rng.normal(size=2), rng.normal(size=2), rng.normal(size=2)
-        np.testing.assert_allclose(ours.update(q, dq, q_ref, dq_ref), oracle.update(q, dq, q_ref, dq_ref), rtol=RTOL, atol=ATOL)
-        np.testing.assert_allclose(ours.update(q, dq, q_ref), oracle.update(q, dq, q_ref), rtol=RTOL, atol=ATOL)
+def _se3():
+    def build(robot):
+        ours = control.SE3Controller(2.5, J_B)
+
+        def step(*args):
+            f, M_B = ours.update(*args)
+            return {"f": f, "M_B": M_B, **{name: getattr(ours, name) for name in SE3_OUTPUTS}}
+
+        def oracle(p_WB, v_W, R, w_B, p_ref, yaw_ref, F_hat_W, T_hat_B):
+            return se3_float.se3(ours.m_B, J_B.tolist(), ours.gains, p_WB.tolist(), v_W.tolist(), R.tolist(), w_B.tolist(),
+                                 p_ref.tolist(), yaw_ref[:3].tolist(), F_hat_W.tolist(), T_hat_B.tolist())
+        return step, oracle
+
+    def draw(rng):
+        return (rng.normal(size=3), rng.normal(size=3), pin.exp3(rng.normal(size=3)), rng.normal(size=3),
+                rng.normal(size=(5, 3)), rng.normal(size=5), rng.normal(size=3), rng.normal(size=3))
+    return Pair(build, draw, {"": (1e-11, 1e-11), "attitude_error_deg": (1e-11, 1e-9)})
 
 
-@pytest.mark.parametrize("strategy", ["prioritized", "clip"])
-def test_allocation_kernel_matches_the_float_allocator(robot, rng, strategy):
-    ours = actuation.RotorAllocator(robot.rotors, strategy=strategy)
-    oracle = actuation_float.RotorAllocator(robot.rotors, strategy=strategy)
-    saturated = 0
-    for _ in range(CASES):
-        thrust, torque = rng.uniform(5, 60), rng.normal(scale=0.3, size=3)
-        a, b = ours.allocate(thrust, torque), oracle.allocate(thrust, torque)
-        for x, y in zip(a[:3], b[:3]):
-            np.testing.assert_allclose(x, y, rtol=1e-12, atol=1e-11)
-        assert a[3] == b[3]
-        saturated += a[3]
-    assert 20 < saturated < CASES - 20  # both regimes were exercised
+def _joint_pd():
+    pairs = {}
+
+    def build(robot):
+        ours, data = control.JointPDController(robot), robot.model.createData()
+        pairs["robot"] = robot
+
+        def oracle(q, dq, q_ref, dq_ref):
+            return {"u": joint_float.joint_pd(robot.model, data, ours.Kp, ours.Kd, q, dq, q_ref, dq_ref)}
+        return (lambda *args: {"u": ours.update(*args)}), oracle
+
+    def draw(rng):
+        robot = pairs["robot"]
+        return (robot.random_configuration(rng), rng.normal(size=2), rng.normal(size=2),
+                rng.normal(size=2) if rng.uniform() < 0.5 else None)
+    return Pair(build, draw)
+
+
+def _allocation(strategy):
+    def build(robot):
+        ours = actuation.RotorAllocator(robot.rotors, strategy=strategy)
+        names = ("rotor_thrusts", "f_B", "tau_B", "saturated")
+        return (lambda *args: dict(zip(names, ours.allocate(*args)))), \
+            (lambda *args: dict(zip(names, actuation_float.allocate(ours, *args))))
+
+    def draw(rng):
+        return rng.uniform(5, 60), rng.normal(scale=0.3, size=3)
+
+    def check(outputs):
+        saturated = sum(out["saturated"] for out in outputs)
+        assert 20 < saturated < CASES - 20, saturated  # both regimes were exercised
+    return Pair(build, draw, {"": (1e-12, 1e-11)}, check)
+
+
+PAIRS = {
+    "force observer, implicit": _force_observer("implicit"),
+    "force observer, explicit": _force_observer("explicit"),
+    "torque observer, implicit": _torque_observer("implicit"),
+    "torque observer, explicit": _torque_observer("explicit"),
+    "thrust, norm": _thrust("norm"),
+    "thrust, projection": _thrust("projection"),
+    "rate, w_B fed back": _rate("w_B"),
+    "rate, w_hat fed back": _rate("w_hat"),
+    "se3": _se3(),
+    "joint pd": _joint_pd(),
+    "allocation, prioritized": _allocation("prioritized"),
+    "allocation, clip": _allocation("clip"),
+}
+
+
+@pytest.mark.parametrize("name", PAIRS)
+def test_every_kernel_equals_its_float_oracle(name, robot):
+    pair = PAIRS[name]
+    rng = np.random.default_rng(8)
+    ours, oracle = pair.build(robot)
+    seen = []
+    for case in range(CASES):
+        args = pair.draw(rng)
+        a, b = ours(*args), oracle(*args)
+        assert a.keys() == b.keys()
+        for output in a:
+            if isinstance(a[output], (bool, np.bool_)):
+                assert a[output] == b[output], f"{name}: {output} at case {case}"
+                continue
+            rtol, atol = pair.tolerance.get(output, pair.tolerance[""])
+            np.testing.assert_allclose(np.asarray(a[output], dtype=float), np.asarray(b[output], dtype=float),
+                                       rtol=rtol, atol=atol, err_msg=f"{name}: {output} at case {case}")
+        seen.append(a)
+    if pair.check is not None:
+        pair.check(seen)
 
 
 # -- the kernels' own rotation maps, against Pinocchio's -------------------------------------------

@@ -1,5 +1,4 @@
-"""The control laws as they were written before they were compiled (pure Python floats).
-
-Kept as oracles: tests/test_kernels.py holds every compiled kernel (and its facade)
-to these implementations.  Not part of the package; never imported by it.
+"""The control laws on Python floats, as written before they were compiled: the oracles that
+tests/test_kernels.py holds every compiled kernel to.  Only the laws: parameters, gains and
+their checks are the package's.  Not part of the package; never imported by it.
 """
