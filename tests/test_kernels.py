@@ -208,6 +208,68 @@ def test_every_kernel_equals_its_float_oracle(name, robot):
         pair.check(seen)
 
 
+# -- the fused tick: the float laws composed as the stack's contract says --------------------------
+@pytest.mark.parametrize("axes", [(False, False, True), (True, True, True)], ids=["z", "xyz"])
+def test_the_fused_thesis_tick_is_the_float_laws_composed(robot, axes):
+    """The observers advance over the interval that ended with the ACHIEVED thrust along the
+    body z of the attitude at the interval's START and the achieved torque; the thrust law
+    (m_B: the body's own mass) and the rate law (w_ref and dw_ref from their own slots, the
+    observer's w_hat fed back) then act on the new estimates; the allocation clips.  Held to
+    the oracles, composed here, over random states and references with distinct rate and
+    acceleration references, saturated and not."""
+    from aerialmanip.stack import StackConfig, VehicleState, make_stack
+    from aerialmanip.stack.contract import ReferenceSample
+    from aerialmanip.stack.stacks import make_actuator
+
+    config = StackConfig(position_axes=axes)
+    stack, allocator = make_stack(config, robot), make_actuator(config, robot)
+    gains, dt, n = stack.gains, 1e-3, robot.n_arm
+    m_B, J = robot.base_mass, robot.base_inertia_B
+    J_rows, J_inv = J.tolist(), np.linalg.inv(J).tolist()
+    rng = np.random.default_rng(21)
+
+    def state():
+        q = robot.configuration(p_WB=rng.normal(scale=0.05, size=3) + (0, 0, 1.5), R_WB=pin.exp3(0.1 * rng.normal(size=3)),
+                                q_arm=rng.normal(scale=0.3, size=n))
+        return q, rng.normal(scale=0.05, size=robot.nv)
+
+    q, v = state()
+    R = robot.R_WB(q)
+    stack.reset(0.0, VehicleState(q, v))
+    force = (tuple(R @ v[:3]), ZERO3, tuple(R @ v[:3]))
+    torque = (tuple(v[3:6]), ZERO3, tuple(v[3:6]))
+    implicit = gains.observer_integrator == "implicit"
+    applied_R, applied_f, applied_tau = R, 0.0, ZERO3
+    saturated = 0
+    for k in range(1, 101):
+        q, v = state()
+        R = robot.R_WB(q)
+        p_ref = rng.normal(scale=0.05, size=(5, 3))
+        p_ref[0, 2] += 1.5 + (20.0 if k % 3 == 0 else 0.0)  # every third reference far above: the rotors clip
+        reference = ReferenceSample(p_W=p_ref, yaw=np.zeros(5), w_B=rng.normal(scale=0.05, size=3), dw_B=rng.normal(scale=0.2, size=3),
+                                    q_arm=np.zeros(n), dq_arm=np.zeros(n), ddq_arm=np.zeros(n))
+        out = stack.step(k * dt, VehicleState(q, v), reference)
+        v_W = (R @ v[:3]).tolist()
+        force = observers_float.force_step(m_B, gains.force_observer, implicit, force, v_W, applied_f, applied_R.tolist(), dt)
+        torque = observers_float.torque_step(J_rows, J_inv, gains.torque_observer, implicit, torque, v[3:6].tolist(),
+                                             applied_tau, dt)
+        f, _ = thesis_float.thrust(m_B, gains.position, [float(a) for a in axes], True, q[:3].tolist(), v_W, R.tolist(),
+                                   *(p_ref[i].tolist() for i in range(3)), force[1])
+        tau_B = thesis_float.rate_torque(J_rows, gains.angular_velocity, v[3:6].tolist(), reference.w_B.tolist(),
+                                         reference.dw_B.tolist(), torque[1], torque[0])
+        rotors, f_B, tau_achieved, clipped = actuation_float.allocate(allocator, f, tau_B)
+        context = f"tick {k}"
+        for name, ours, oracle in (("v_hat_W", out.v_hat_W, force[0]), ("F_hat_W", out.F_hat_W, force[1]),
+                                   ("w_hat_B", out.w_hat_B, torque[0]), ("T_hat_B", out.T_hat_B, torque[1]),
+                                   ("rotor_thrusts", out.rotor_thrusts, rotors), ("tau[:3]", out.tau[:3], f_B),
+                                   ("torque_B", out.torque_B, tau_achieved), ("thrust", out.thrust, f_B[2])):
+            np.testing.assert_allclose(ours, oracle, rtol=1e-9, atol=1e-9, err_msg=f"{context}: {name}")
+        assert out.rotor_saturated == clipped, context
+        saturated += clipped
+        applied_R, applied_f, applied_tau = R, f_B[2], tuple(tau_achieved)
+    assert 20 < saturated < 80, saturated  # both regimes: achieved != requested in some ticks
+
+
 # -- the kernels' own rotation maps, against Pinocchio's -------------------------------------------
 def test_rotation_kernels_agree_with_pinocchio(rng):
     for _ in range(CASES):

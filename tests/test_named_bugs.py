@@ -113,6 +113,26 @@ def test_payload_torque_step_is_m_g_x_ee():
     # body's own settling still accelerates the arm a little in the window (measured 1.8 %)
 
 
+@pytest.mark.parametrize("frame", [None, "link_1", "arm_mount"])
+def test_a_payload_adds_its_mass_at_its_frame(robot, frame):
+    """attach_payload against the centre of mass by hand: the mass lands where its frame is
+    (the end effector by default), not at the frame's parent joint nor at another frame.
+    Mutants: frame.placement ignored (the ee is 10 cm from its joint), the frame ignored."""
+    from aerialmanip.sim.run import attach_payload
+
+    q = robot.configuration(p_WB=[0.3, -0.2, 1.5], R_WB=pin.exp3(np.array([0.2, 0.1, -0.3])), q_arm=[0.4, -0.6])
+    model = pin.Model(robot.model)
+    mass_before = pin.computeTotalMass(model)
+    com_before = pin.centerOfMass(model, model.createData(), q).copy()
+    attach_payload(model, robot, Payload(time=0.0, mass=0.2, frame=frame))
+    data = robot.model.createData()
+    pin.framesForwardKinematics(robot.model, data, q)
+    p_frame_W = data.oMf[robot.model.getFrameId(frame or robot.ee_frame_name)].translation
+    assert pin.computeTotalMass(model) == pytest.approx(mass_before + 0.2, rel=1e-12)
+    expected = (mass_before * com_before + 0.2 * p_frame_W) / (mass_before + 0.2)
+    np.testing.assert_allclose(pin.centerOfMass(model, model.createData(), q), expected, rtol=0, atol=1e-12)
+
+
 # -- dynamics --------------------------------------------------------------------------------------
 
 

@@ -209,3 +209,46 @@ def test_sensing_imports_only_the_layers_below_it():
                 assert names <= allowed, f"{path.name} imports {names - allowed}"
             if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 assert not node.module.startswith("aerialmanip"), f"{path.name}: absolute import {node.module}"
+
+
+def test_the_sensing_layer_hands_each_fix_to_the_filter_at_the_instant_it_was_measured():
+    """Cruising at 2 m/s past a mocap whose fixes arrive 50 ms late: the estimate tracks the
+    vehicle's present position (mm), not where the fixes put it 10 cm ago.  Mutant: the
+    filter given the fix's arrival time (the log's fix_t would still be right)."""
+    import dataclasses
+
+    from aerialmanip.sensing.sensing import Sensing
+
+    config = preset("mocap", seed=11, fix=dataclasses.replace(mocap_fix(), latency=0.05))
+    sensing = Sensing(config, n_arm=2, tick=1e-3)
+    speed, errors = 2.0, []
+    for k in range(2001):
+        t = k * 1e-3
+        q = np.array([speed * t, 0.0, 1.5, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])  # level, along world x
+        v = np.array([speed, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        q_read, _ = sensing.measure(t, q, v, np.zeros(8))
+        if t >= 1.0:
+            errors.append(q_read[:3] - q[:3])
+    errors = np.array(errors)
+    assert sensing.channels()["fix_arrival_t"][0] == pytest.approx(0.05, abs=1e-9)
+    assert np.abs(errors.mean(axis=0)).max() < 2e-3  # no lag: speed x latency would be 0.1 m
+    assert np.sqrt(np.mean(errors ** 2)) < 3e-3
+
+
+def test_the_filter_hears_of_a_fix_only_when_it_arrives():
+    """The vehicle, at rest, is displaced by 0.3 m at t = 0.5 s (the IMU feels nothing): the
+    estimate must not move before the first fix measured after it arrives, 0.2 s later.
+    Mutant: fixes handed over when measured (the latency logged, not flown)."""
+    import dataclasses
+
+    from aerialmanip.sensing.sensing import Sensing
+
+    config = preset("mocap", seed=5, fix=dataclasses.replace(mocap_fix(), latency=0.2))
+    sensing = Sensing(config, n_arm=2, tick=1e-3)
+    x_read = {}
+    for k in range(1001):
+        t = k * 1e-3
+        q = np.array([0.3 if t >= 0.5 - 1e-9 else 0.0, 0.0, 1.5, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
+        x_read[k] = sensing.measure(t, q, np.zeros(8), np.zeros(8))[0][0]
+    assert max(abs(x_read[k]) for k in range(500, 699)) < 0.01  # the displacement is still in flight
+    assert x_read[730] > 0.1  # and then it is heard (the filter, surprised, overshoots a little later)

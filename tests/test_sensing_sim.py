@@ -181,3 +181,21 @@ def test_the_gyro_noise_sweep_runs_as_a_sweep_and_the_torque_observer_degrades()
     assert [row["status"] for row in rows] == ["completed", "completed"]
     assert rows[1]["sensing.imu.gyro.noise_density"] == 200 * rows[0]["sensing.imu.gyro.noise_density"]
     assert rows[1]["torque_observer_rmse_rad_s2"] > 2.0 * rows[0]["torque_observer_rmse_rad_s2"]
+
+
+def test_a_fix_latency_changes_what_the_stack_reads(robot):
+    """Two flights alike but for the mocap's latency (10 ms and 80 ms): the stack reads
+    other estimates, a larger error behind the climbing vehicle with the later fixes.
+    Mutant: the fixes handed to the filter when measured (the latency only logged)."""
+    def flight(latency):
+        fix = dataclasses.replace(preset("mocap").fix, latency=latency)
+        scenario = scenarios.get("thesis-4.1").replace(duration=1.5, sensing=preset("mocap", seed=7, fix=fix))
+        channels = Simulator(scenario, robot=robot).run().channels
+        return np.linalg.norm(channels["est_error"][:, 0:3], axis=1), channels["fix_arrival_t"] - channels["fix_t"]
+
+    early, early_delay = flight(0.01)
+    late, late_delay = flight(0.08)
+    np.testing.assert_allclose(early_delay, 0.01, atol=1e-9)
+    np.testing.assert_allclose(late_delay, 0.08, atol=1e-9)
+    settled = slice(300, None)  # after 0.3 s
+    assert np.sqrt(np.mean(late[settled] ** 2)) > 1.5 * np.sqrt(np.mean(early[settled] ** 2))

@@ -13,7 +13,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from aerialmanip import observers, scenarios
+from aerialmanip import frames, observers, scenarios
 from aerialmanip.stack import VehicleState, make_stack
 from aerialmanip.sim.references import ScenarioReferences
 
@@ -89,3 +89,40 @@ def test_the_explicit_observer_step_is_its_rates_times_dt(rng, kind):
         w_next, T_next = observer.update(rng.normal(size=3), tau, dt)
         np.testing.assert_allclose(w_next, w_hat + dt * dw_hat, rtol=1e-12, atol=1e-12)
         np.testing.assert_allclose(T_next, T_hat + dt * dT_hat, rtol=1e-12, atol=1e-12)
+
+
+def _at_rest(robot, reference_changes):
+    """A thesis stack's first tick (dt = 0: the observers hold their zero estimates) at
+    rest, level, on its position reference, with the reference's other fields changed."""
+    from aerialmanip.stack import StackConfig
+    from aerialmanip.stack.contract import ReferenceSample
+
+    n = robot.n_arm
+    stack = make_stack(StackConfig(), robot)
+    q, v = robot.configuration(p_WB=[0.0, 0.0, 1.5]), np.zeros(robot.nv)
+    p_W = np.zeros((5, 3))
+    p_W[0] = (0.0, 0.0, 1.5)
+    fields = dict(p_W=p_W, yaw=np.zeros(5), w_B=np.zeros(3), dw_B=np.zeros(3), q_arm=np.zeros(n), dq_arm=np.zeros(n),
+                  ddq_arm=np.zeros(n))
+    stack.reset(0.0, VehicleState(q, v))
+    out = stack.step(0.0, VehicleState(q, v), ReferenceSample(**{**fields, **reference_changes}))
+    assert not out.rotor_saturated
+    return stack, out
+
+
+def test_at_rest_on_its_reference_the_thrust_law_asks_the_bodys_own_weight(robot):
+    """Eq 3.5's m is the body's own mass: the arm's weight is the force observer's to find
+    (docs/observers.md).  The total mass would ask (m_B + m_arm) g."""
+    _, out = _at_rest(robot, {})
+    assert out.thrust == pytest.approx(robot.base_mass * frames.GRAVITY, rel=1e-12)
+    assert abs(out.thrust - robot.total_mass * frames.GRAVITY) > 0.1  # the mutant is far off
+
+
+def test_the_rate_law_reads_the_rate_and_acceleration_references_from_their_own_slots(robot):
+    """At rest with zero estimates eq 3.6 is tau_B = J_B (K1 w_ref + dw_ref): distinct rate
+    and acceleration references, per axis, tell every slot apart."""
+    w_ref, dw_ref = np.array([0.01, -0.02, 0.03]), np.array([0.5, 0.7, -0.9])
+    stack, out = _at_rest(robot, {"w_B": w_ref, "dw_B": dw_ref})
+    K1 = np.array(stack.gains.angular_velocity.K1)
+    np.testing.assert_allclose(out.torque_B, robot.base_inertia_B @ (K1 * w_ref + dw_ref), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(out.w_ref_B, w_ref, rtol=0, atol=0)
