@@ -65,6 +65,9 @@ def test_the_observers_are_fed_the_achieved_not_the_requested_wrench(robot, rng)
 
     wrench = rotor_wrench_matrix(robot.rotors) @ first.rotor_thrusts
     np.testing.assert_allclose(first.tau[:6], wrench, rtol=1e-12, atol=1e-12)
+    # ... and what the observers were fed above (thrust, torque_B) is that wrench, the plant's
+    assert first.thrust == pytest.approx(first.tau[2], rel=1e-12)
+    np.testing.assert_allclose(first.torque_B, first.tau[3:6], rtol=1e-12, atol=1e-12)
 
 
 @pytest.mark.parametrize("kind", ["force", "torque"])
