@@ -186,3 +186,49 @@ def test_a_chunk_is_one_advance_to_and_flies_as_step_by_step(robot):
     assert len(calls) == 25 and chunked.sim.step_index == stepped.sim.step_index == 25 * steps
     np.testing.assert_array_equal(chunked.sim.q, stepped.sim.q)
     np.testing.assert_array_equal(chunked.sim.v, stepped.sim.v)
+
+
+def test_the_state_says_why_the_vehicle_holds_or_failed_safe(core):
+    assert core.snapshot()["mode_reason"] == "the session starts in hold"
+    run(core, 0.2, "ws:1", Setpoint(velocity_W=(0.3, 0.0, 0.0)))
+    assert core.snapshot()["mode"] == "flying" and core.snapshot()["mode_reason"] == ""
+    run(core, 0.7)  # no more input: stale after 0.5 s
+    state = core.snapshot()
+    assert state["mode"] == "failsafe" and state["mode_reason"] == "no input for 0.5 s"
+    run(core, 0.1, "ws:1", Setpoint())
+    core.handle("ws:1", Control("release", reason="websocket closed"))
+    assert core.snapshot()["mode_reason"] == "the operator ws:1 left (websocket closed)"
+    core.handle("ws:2", Control("hold"))
+    assert core.snapshot()["mode"] == "hold" and core.snapshot()["mode_reason"] == "hold asked by ws:2"
+
+
+def test_the_pacer_says_it_cannot_keep_up_after_a_slowdown():
+    import time
+
+    from aerialmanip.live.session import MAX_BEHIND, Pacer
+
+    pacer = Pacer(sim_start=0.0)
+    pacer.wait(0.004)
+    assert pacer.stats()["keeping_up"]
+    time.sleep(MAX_BEHIND + 0.05)  # the process was not run for longer than the session may fall behind
+    pacer.wait(0.008)
+    stats = pacer.stats()
+    assert stats["slowdowns"] == 1 and stats["keeping_up"] is False
+
+
+def test_the_start_reports_its_steps_then_runs_at_the_priority_it_got(tmp_path):
+    from aerialmanip.live.session import START_STEPS
+
+    steps = []
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    session.start(progress=steps.append)
+    try:
+        assert [event["step"] for event in steps] == list(range(len(START_STEPS)))
+        assert [event["stage"] for event in steps] == list(START_STEPS)
+        assert all(event["steps"] == len(START_STEPS) for event in steps)
+        elapsed = [event["elapsed"] for event in steps[1:]]
+        assert elapsed == sorted(elapsed) and elapsed[0] >= 0.0
+        assert session.priority.startswith(("real-time priority (SCHED_FIFO", "normal priority ("))
+    finally:
+        saved = session.stop()
+    assert saved["priority"] == session.priority

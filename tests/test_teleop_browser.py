@@ -9,6 +9,7 @@ reason, or fail when ``AERIALMANIP_REQUIRE_BROWSER=1`` (CI sets it).
 
 from __future__ import annotations
 
+import json
 import logging
 import os
 import shutil
@@ -301,5 +302,220 @@ def test_a_browser_without_webxr_is_told_so(browser, console):
     page.wait_for_function("window.aerialmanipConsole.vrUnavailable !== undefined", timeout=WAIT_MS)
     assert page.locator("#enter-vr").text_content() == "VR unavailable: no WebXR in this browser"
     assert page.locator("#enter-vr").is_disabled()
+    page.close()
+    assert errors == []
+
+
+# -- the view, the VR panel, haptics and the start's progress (issue 19, section 3) ---------------
+
+VIEW_OFFSET = """(() => {   // horizontal distance, m, from the view's centre (the orbit's target) to the drawn vehicle
+    const c = window.aerialmanipConsole, v = new MeshCat.THREE.Vector3(), target = c.viewer.controls.target;
+    c.viewer.scene.updateMatrixWorld(true);
+    c.viewer.scene_tree.find(["meshcat", "body_axes"]).object.getWorldPosition(v);
+    return Math.hypot(v.x - target.x, v.z - target.z); })()"""
+
+
+def test_the_view_follows_the_vehicle_smoothly(browser, console):
+    page, errors = open_console(browser, console)
+    start = state(page)
+    page.keyboard.down("w")
+    offsets = []
+    deadline = time.monotonic() + WAIT_MS / 1000  # a hang guard: the flight is judged in session time
+    while state(page)["p_WB"][0] < start["p_WB"][0] + 3.0 and time.monotonic() < deadline:
+        offsets.append(page.evaluate(VIEW_OFFSET))
+        page.wait_for_timeout(50)
+    page.keyboard.up("w")
+    assert state(page)["p_WB"][0] >= start["p_WB"][0] + 3.0
+    # at 1 m/s the eased view trails by about its time constant (0.25 s) and a scene frame; the old
+    # view re-centred only 2.5 m away, so over 3 m the vehicle drifted 2.5 m from the centre
+    assert len(offsets) > 10 and max(offsets) < 0.8
+    page.close()
+    assert errors == []
+
+
+FIRST_PERSON = """(view) => {
+    const c = window.aerialmanipConsole, THREE = MeshCat.THREE, select = document.getElementById("view");
+    select.value = view; select.dispatchEvent(new Event("change"));
+    c.viewer.render();
+    const camera = new THREE.Vector3(), body = new THREE.Vector3(), s = c.state;
+    c.viewer.camera.getWorldPosition(camera);
+    c.viewer.scene_tree.find(["meshcat", "body_axes"]).object.getWorldPosition(body);
+    const tip = c.viewer.scene_tree.find(["meshcat"]).object.localToWorld(new THREE.Vector3(...s.p_ee_W));
+    return {to_body: camera.distanceTo(body), to_tip: camera.distanceTo(tip), view: c.view}; }"""
+
+
+def test_a_first_person_view_from_the_body_or_the_tool_tip(browser, console):
+    page, errors = open_console(browser, console)
+    orbit = page.evaluate("window.aerialmanipConsole.viewer.camera.position.toArray()")
+    tip = page.evaluate(FIRST_PERSON, "tip")
+    assert tip["view"] == "tip" and tip["to_tip"] < 0.02  # at the tip (the state is at most a frame newer)
+    body = page.evaluate(FIRST_PERSON, "body")
+    assert body["to_body"] == pytest.approx(0.354, abs=0.02)  # 0.35 m ahead of the body's centre, 5 cm up
+    page.evaluate(FIRST_PERSON, "follow")
+    assert page.evaluate("window.aerialmanipConsole.viewer.camera.position.toArray()") == pytest.approx(orbit, abs=0.05)
+    page.close()
+    assert errors == []
+
+
+PANEL_IN_VIEW = """(() => {   // the VR panel: in the scene, shown, and where the headset's left eye sees it
+    const c = window.aerialmanipConsole, panel = c.xr.panel, THREE = MeshCat.THREE;
+    let node = panel.mesh, inScene = false;
+    while (node) { if (node === c.viewer.scene) inScene = true; node = node.parent; }
+    const eye = c.viewer.renderer.xr.getCamera().cameras[0], p = new THREE.Vector3();
+    panel.mesh.getWorldPosition(p);
+    const ndc = p.clone().project(eye);
+    return {inScene: inScene, visible: panel.mesh.visible, ndc: [ndc.x, ndc.y, ndc.z], lines: panel.lines, draws: panel.draws}; })()"""
+
+
+def _panel_line(page, name: str) -> str:
+    return dict(page.evaluate("window.aerialmanipConsole.xr.panel.lines"))[name]
+
+
+def _enter_vr(browser, console):
+    if not IWER.is_file():
+        pytest.fail(f"{IWER} is missing (the tests' copy of npm iwer@2.5.0)")
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    page.add_init_script(path=str(IWER))
+    page.add_init_script(EMULATED_HEADSET)
+    page.goto(console.url)
+    page.wait_for_function("window.aerialmanipConsole && window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
+    page.keyboard.press("t")
+    page.wait_for_function("window.aerialmanipConsole.state.operator === window.aerialmanipConsole.client", timeout=WAIT_MS)
+    page.wait_for_function("!document.getElementById('enter-vr').disabled", timeout=WAIT_MS)
+    page.locator("#enter-vr").click()
+    page.wait_for_function("window.aerialmanipConsole.xrFrame && window.aerialmanipConsole.xrFrame.sources.some("
+                           "s => s.handedness === 'right' && s.position)", timeout=WAIT_MS)
+    return page, errors
+
+
+def _take_over_and_leave(console, page) -> None:
+    """Another client takes control and leaves: the vehicle fails safe (as when the operator's link drops)."""
+    from websockets.sync.client import connect
+
+    with connect(f"ws://127.0.0.1:{console.port}/ws", open_timeout=30) as ws:
+        me = json.loads(ws.recv(timeout=30))["client"]
+        ws.send('{"type": "takeover"}')
+        deadline = time.monotonic() + 30  # hang guards; the waits are for the session's states
+        while console.latest["operator"] != me and time.monotonic() < deadline:
+            time.sleep(0.02)
+        # the page hears that it no longer flies, and stops sending (else its next zeros take control back)
+        page.wait_for_function(f"window.aerialmanipConsole.operator === '{me}'", timeout=WAIT_MS)
+        _session_time_passes(console, 0.1)
+        ws.send('{"type": "release"}')
+        while console.latest["mode"] != "failsafe" and time.monotonic() < deadline:
+            time.sleep(0.02)
+
+
+SPY_ON_XR_HAPTICS = """(() => {
+    window.__pulses = [];
+    const session = window.aerialmanipConsole.xr.session;
+    for (const source of session.inputSources) {
+        const actuator = source.gamepad.hapticActuators[0];
+        const pulse = actuator.pulse.bind(actuator);
+        actuator.pulse = (value, duration) => { window.__pulses.push([source.handedness, value, duration]); return pulse(value, duration); };
+    }
+    return session.inputSources.length; })()"""
+
+
+def test_the_vr_panel_follows_the_view_shows_the_mode_and_the_controllers_pulse_on_failsafe(browser, console):
+    page, errors = _enter_vr(browser, console)
+    panel = page.evaluate(PANEL_IN_VIEW)
+    assert panel["inScene"] and panel["visible"]
+    assert all(abs(x) < 1.0 for x in panel["ndc"][:2]) and -1.0 < panel["ndc"][2] < 1.0  # inside the eye's view
+    names = [name for name, _ in panel["lines"]]
+    assert names == ["mode", "who flies", "altitude", "speed", "held object", "contact force", "real-time factor"]
+    lines = dict(panel["lines"])
+    assert lines["who flies"].startswith("you fly") and lines["altitude"].endswith(" m")
+    assert lines["held object"] == "-" and lines["contact force"] == "-"  # this session has no world to hold or touch
+    # the panel changes with the mode: flying on the thumbstick, hold on Space (and why)
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, -0.5)")
+    page.wait_for_function("window.aerialmanipConsole.xr.panel.lines[0][1] === 'flying'", timeout=WAIT_MS)
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, 0)")
+    page.keyboard.press(" ")
+    page.wait_for_function("window.aerialmanipConsole.xr.panel.lines[0][1].startsWith('hold: hold asked by')",
+                           timeout=WAIT_MS)
+    # the turn the session cannot keep up (its process not run for 0.3 s): the panel and the HUD say so
+    import signal
+
+    os.kill(console.session._process.pid, signal.SIGSTOP)
+    time.sleep(0.3)
+    os.kill(console.session._process.pid, signal.SIGCONT)
+    page.wait_for_function("window.aerialmanipConsole.xr.panel.lines[6][1].endsWith('CANNOT KEEP UP')", timeout=WAIT_MS)
+    assert page.locator("#behind").is_visible() and "cannot keep up" in page.locator("#behind").text_content()
+    # a failsafe pulses both controllers' haptics
+    assert page.evaluate(SPY_ON_XR_HAPTICS) == 2
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, -0.5)")  # flying again
+    page.wait_for_function("window.aerialmanipConsole.state.mode === 'flying'", timeout=WAIT_MS)
+    page.evaluate("window.__xr.controllers.right.updateAxes('thumbstick', 0, 0)")
+    assert page.evaluate("window.__pulses") == []
+    _take_over_and_leave(console, page)
+    page.wait_for_function("window.__pulses.length >= 2", timeout=WAIT_MS)
+    assert sorted(page.evaluate("window.__pulses")) == [["left", 1.0, 250], ["right", 1.0, 250]]
+    assert _panel_line(page, "mode").startswith("failsafe: the operator ws:")
+    page.evaluate("window.aerialmanipConsole.xr.session.end()")
+    page.close()
+    assert errors == []
+
+
+RUMBLE_GAMEPAD = FAKE_GAMEPAD + """
+window.__rumbles = [];
+window.__pad.vibrationActuator = {type: "dual-rumble", playEffect: (kind, effect) => {
+    window.__rumbles.push([kind, effect.duration, effect.strongMagnitude, effect.weakMagnitude]); return Promise.resolve("complete"); }};
+"""
+
+
+def test_a_gamepad_rumbles_on_failsafe(browser, console):
+    page, errors = open_console(browser, console, RUMBLE_GAMEPAD)
+    page.evaluate("window.__pad.axes[3] = -0.5")  # fly, so that the failsafe is a change
+    page.wait_for_function("window.aerialmanipConsole.state.mode === 'flying'", timeout=WAIT_MS)
+    page.evaluate("window.__pad.axes[3] = 0.0")
+    _take_over_and_leave(console, page)
+    page.wait_for_function("window.__rumbles.length >= 1", timeout=WAIT_MS)
+    assert page.evaluate("window.__rumbles") == [["dual-rumble", 250, 1.0, 1.0]]
+    page.close()
+    assert errors == []
+
+
+def test_the_page_shows_the_start_s_progress_until_the_session_flies(browser, tmp_path):
+    import threading
+
+    import aerialmanip
+    from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.session import START_STEPS, LiveSession
+
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    server = ConsoleServer(session, aerialmanip.load(), port=0)
+    server.start()
+    page = browser.new_page(viewport={"width": 1000, "height": 700})
+    errors = []
+    page.on("pageerror", lambda error: errors.append(str(error)))
+    # every step the page is told, in order (the page's own handler draws them)
+    page.add_init_script("""window.__steps = []; const Original = window.WebSocket;
+        window.WebSocket = function (url) { const ws = new Original(url); ws.addEventListener("message", (event) => {
+            if (typeof event.data === "string" && event.data.includes('"starting"')) window.__steps.push(JSON.parse(event.data)); });
+            return ws; }; window.WebSocket.prototype = Original.prototype; window.WebSocket.OPEN = Original.OPEN;""")
+    try:
+        page.goto(server.url)  # served before the session starts
+        page.wait_for_function("document.getElementById('mode').textContent === 'connecting' || "
+                               "document.getElementById('mode').textContent === 'disconnected' || true", timeout=WAIT_MS)
+        starter = threading.Thread(target=session.start, kwargs={"progress": server.progress})
+        starter.start()
+        page.wait_for_function("window.__steps.length >= 2", timeout=WAIT_MS)
+        assert page.locator("#starting").is_visible()
+        assert page.locator("#mode").text_content() == "starting"
+        assert "starting..." in page.locator("#starting").text_content()
+        page.wait_for_function("window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
+        starter.join(60)
+        steps = page.evaluate("window.__steps")
+        assert [step["stage"] for step in steps] == list(START_STEPS)[-len(steps):]
+        assert page.evaluate("document.getElementById('starting-progress').value") == pytest.approx(
+            steps[-1]["step"] / steps[-1]["steps"])
+        assert not page.locator("#starting").is_visible()
+        assert page.locator("#mode").text_content() == "hold"
+    finally:
+        session.stop()
+        server.stop()
     page.close()
     assert errors == []

@@ -96,6 +96,13 @@ def _terminate_as_interrupt(number, frame):
     raise _Signalled(signal.Signals(number).name)
 
 
+def _tell_progress(front_ends, event: dict) -> None:
+    """Pass a step of the session's start to the front ends that show it (the console)."""
+    for front_end in front_ends:
+        if hasattr(front_end, "progress"):
+            front_end.progress(event)
+
+
 def _pacing_line(saved: dict) -> str:
     if "rtf" not in saved:  # the paced loop itself failed: the recording is all there is
         return ""
@@ -151,16 +158,17 @@ def run_teleop(args) -> int:
     started = []
     stopped_by = ""
     try:
-        for front_end in front_ends:  # ready before the vehicle flies
+        for front_end in front_ends:  # ready before the vehicle flies: the page shows the start's progress
             front_end.start()
             started.append(front_end)
-        session.start()
         for front_end in front_ends:
             for line in front_end.description.splitlines():
                 print(f"aerialmanip teleop: {line}", flush=True)
-        print("aerialmanip teleop: flying; Ctrl-C to stop and save", flush=True)
+        print("aerialmanip teleop: the session is starting (the console shows its progress)", flush=True)
         if args.open and not args.headless:
             webbrowser.open(front_ends[0].url)
+        session.start(progress=lambda event: _tell_progress(front_ends, event))
+        print(f"aerialmanip teleop: flying, at {session.priority}; Ctrl-C to stop and save", flush=True)
         while session.alive:
             time.sleep(0.2)
     except KeyboardInterrupt as interrupt:

@@ -20,8 +20,9 @@ TRAIL_POINTS = 600  # flown-path samples kept (10 s at the 60 Hz state rate)
 PATH_PERIOD = 0.5  # s between redraws of the flown path and the reference path
 TARGET_COLOUR = 0x43A047  # the operator's position reference
 EE_TARGET_COLOUR = 0xFF6F00  # the end-effector target
-FRAME_HALF_SIZE = 1.5  # m: the view shows this much around the vehicle ...
-REFRAME_DISTANCE = 2.5  # m: ... and follows it once it is this far from the view's centre
+FRAME_HALF_SIZE = 1.5  # m: the first view shows this much around the vehicle (the page then follows it)
+GROUND_HALF_SIZE = 4.0  # m: the ground grid drawn around the vehicle ...
+GROUND_RECENTRE = 1.0  # m: ... and drawn again around it once it is this far from the grid's centre
 
 
 def pack_batch(commands: list[bytes]) -> bytes:
@@ -99,6 +100,8 @@ class ConsoleScene:
         self.vis = meshcat.Visualizer(window=self.feed)
         self.scene = FlightScene(self.vis, robot)
         self._frame_around((0.0, 0.0, 1.5))
+        self._ground_centre = np.zeros(2)
+        self._draw_ground((0.0, 0.0))
         self.scene.display(robot.neutral())
         for name, colour, radius in (("position_target", TARGET_COLOUR, 0.035), ("ee_target", EE_TARGET_COLOUR, 0.025)):
             self.vis["operator"][name].set_object(mg.Sphere(radius), mg.MeshLambertMaterial(color=colour, opacity=0.75, transparent=True))
@@ -112,9 +115,18 @@ class ConsoleScene:
         self.feed.flush()
 
     def _frame_around(self, p_W) -> None:
-        """Centre the view (camera and ground grid) on the vehicle's position p_W (m)."""
+        """The first view (camera distance, the scene's offset) around the vehicle's position p_W (m).
+
+        Only once: the page eases the scene's offset onto the vehicle from then on (console.js,
+        "the view"), so the view follows smoothly instead of jumping.
+        """
         x, y = float(p_W[0]), float(p_W[1])
         self.scene.frame(np.array([[x - FRAME_HALF_SIZE, y - FRAME_HALF_SIZE, 0.0], [x + FRAME_HALF_SIZE, y + FRAME_HALF_SIZE, 2.0]]))
+
+    def _draw_ground(self, p_W) -> None:
+        """The ground grid around the horizontal position p_W[:2] (m)."""
+        self._ground_centre = np.array(p_W[:2], dtype=float)
+        self.scene.draw_ground(np.array([self._ground_centre[0], self._ground_centre[1], 0.0]), GROUND_HALF_SIZE)
 
     def wrench(self, state: dict) -> dict[str, np.ndarray]:
         """The arrows' world vectors (N, N m), as playback draws them (viz.result_wrenches)."""
@@ -137,8 +149,8 @@ class ConsoleScene:
             self.vis["operator"]["ee_target"].set_property("visible", self._ee_visible)
         if target is not None:
             self.vis["operator"]["ee_target"].set_transform(_translation(target))
-        if np.max(np.abs(np.array(state["p_WB"][:2]) - self.scene.center[:2])) > REFRAME_DISTANCE:
-            self._frame_around(state["p_WB"])
+        if np.max(np.abs(np.array(state["p_WB"][:2]) - self._ground_centre)) > GROUND_RECENTRE:
+            self._draw_ground(np.round(np.array(state["p_WB"][:2])))  # whole metres: the grid's lines stay put
         self.trail.append(state["p_WB"])
         self.reference.append(state["p_ref_W"])
         if state["t"] >= self._next_paths:

@@ -300,6 +300,7 @@ class ConsoleServer:
         self._next_scene = 0.0
         self.scene = None
         self.ended: dict | None = None
+        self.starting: dict | None = None  # the session's start, step by step, until its first state
 
     # -- life ------------------------------------------------------------------------------
     @property
@@ -474,6 +475,8 @@ class ConsoleServer:
             await websocket.send(json.dumps({"type": "hello", "protocol": PROTOCOL, "client": client_id,
                                              "operator": self.operator, "messages": sorted(MESSAGES),
                                              "limits": self.limits}))
+            if self.starting is not None and self.latest is None:
+                await websocket.send(json.dumps(self.starting))
             async for text in websocket:
                 if not bucket.take():
                     if time.monotonic() - warned_rate > 1.0:
@@ -521,6 +524,17 @@ class ConsoleServer:
             raise MessageError("the session's input queue is full; message dropped")
 
     # -- state -----------------------------------------------------------------------------
+    def progress(self, event: dict) -> None:
+        """A step of the session's start (:meth:`LiveSession.start`'s ``progress``), told to
+        every client as ``{"type": "starting", "step", "steps", "stage", "elapsed"}``."""
+        self.starting = {"type": "starting", **{key: event[key] for key in ("step", "steps", "stage", "elapsed")}}
+        loop = self._loop
+        if loop is not None and not loop.is_closed():
+            try:
+                loop.call_soon_threadsafe(self._on_state, self.starting)
+            except RuntimeError:  # the loop closed meanwhile
+                pass
+
     def _read_states(self) -> None:
         """Forward the session's snapshots to the loop (a blocking queue read, off the loop)."""
         while not self._stopping.is_set():

@@ -205,6 +205,7 @@ class OperatorReferences:
         self._dq_arm = np.zeros(self.n_arm)
         self.mode = "hold"
         self.mode_since = 0.0  # s: when the mode last changed
+        self.mode_reason = "the session starts in hold"  # why it holds or failed safe ("" while flying)
         self.source = ""
         self.last_input_t = -math.inf
         self._timeout = limits.stale_timeout
@@ -251,7 +252,7 @@ class OperatorReferences:
         self._take(setpoint)
         if self.mode != "flying":
             self.mode_since = float(t)
-        self.mode, self.source = "flying", setpoint.source
+        self.mode, self.source, self.mode_reason = "flying", setpoint.source, ""
         self.last_input_t = float(t)
         self._timeout = setpoint.timeout if setpoint.timeout is not None else self.limits.stale_timeout
 
@@ -292,9 +293,10 @@ class OperatorReferences:
             target_W = tip_W + offset * (self.limits.max_ee_distance / distance)
         return target_W
 
-    def hold(self, t: float, failsafe: bool = False) -> None:
+    def hold(self, t: float, failsafe: bool = False, reason: str = "") -> None:
         """Stop: commands to zero, targets dropped; the position reference brakes at the
-        acceleration limit from where the vehicle is, the arm holds where it is."""
+        acceleration limit from where the vehicle is, the arm holds where it is.
+        ``reason`` (one line) is kept in ``mode_reason`` for the displays."""
         self._advance(t)
         self._clear_command()
         if self.measure is not None:
@@ -305,6 +307,7 @@ class OperatorReferences:
         mode = "failsafe" if failsafe else "hold"
         if mode != self.mode:
             self.mode_since = float(t)
+            self.mode_reason = reason
         self.mode = mode
 
     def stale(self, t: float) -> bool:
@@ -315,7 +318,7 @@ class OperatorReferences:
     def sample(self, t: float) -> ReferenceSample:
         """The references at time t (s), advanced from the last call (t never goes back)."""
         if self.stale(t):
-            self.hold(t, failsafe=True)
+            self.hold(t, failsafe=True, reason=f"no input for {self._timeout:g} s")
         self._advance(t)
         p_W = np.zeros((5, 3))
         p_W[0], p_W[1], p_W[2] = self._p, self._v, self._a

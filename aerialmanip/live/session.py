@@ -54,6 +54,10 @@ SPIN = 2e-4  # s spent spinning before each deadline (sleep wakes up ~0.1 ms lat
 MAX_BEHIND = 0.1  # s behind the wall clock before the session slows down (re-anchors) instead of catching up
 RTF_WINDOW = 2.0  # s of wall time the real-time factor is measured over
 REPORT_EVERY = 10.0  # s of wall time between two terminal reports that the session cannot keep up
+KEEPING_UP_RTF = 0.98  # below this real-time factor (over RTF_WINDOW) the displays say the session cannot keep up
+REALTIME_PRIORITY = 10  # SCHED_FIFO priority the session's process asks for (1..99; audio servers use 20-90)
+START_STEPS = ("starting the session's process", "loading the robot", "building the simulator",
+               "the first chunk (loading compiled kernels)")
 
 
 def hover_scenario(controller: str = "se3", compensation: str = "observer", gains: str = "default", robot: str | None = None) -> Scenario:
@@ -169,13 +173,13 @@ class SessionCore:
             if self.operator != client_id:
                 return None
             self.operator = None
-            self.references.hold(t, failsafe=True)
+            self.references.hold(t, failsafe=True, reason=f"the operator {client_id} left" + (f" ({message.reason})" if message.reason else ""))
         elif kind == "hold":
-            self.references.hold(t)
+            self.references.hold(t, reason=f"hold asked by {client_id}")
         elif kind == "failsafe":
             if self.operator != client_id:
                 return f"{self.operator} has control"
-            self.references.hold(t, failsafe=True)
+            self.references.hold(t, failsafe=True, reason=message.reason or f"the operator {client_id}'s input ended")
         elif kind == "stop":
             self.stop_requested = message.reason or f"stopped by {client_id}"
         self._log_command(t, client_id, kind, "", {"reason": message.reason} if message.reason else {})
@@ -193,10 +197,12 @@ class SessionCore:
         p_ee_W m; F_hat_W, F_true_W m/s^2 (W); T_hat_B, T_true_B rad/s^2 (B);
         rotor_thrusts N; rotor_saturated; p_ref_W m, yaw_ref rad, q_arm_ref rad (the
         operator's references); ee_target_W m or None; mode ("flying", "hold",
-        "failsafe") and mode_since s; source and input_t s (of the last input, None
+        "failsafe"), mode_since s and mode_reason (why it holds or failed safe, "" while
+        flying); source and input_t s (of the last input, None
         before any); operator (client id or None);
         status ("running", or why the simulation ended); and from ``pacing``: rtf,
-        lateness_p50_ms, lateness_p99_ms, overruns.
+        lateness_p50_ms, lateness_p99_ms, overruns, slowdowns, keeping_up (False when the
+        session runs slower than the wall clock, :meth:`Pacer.keeping_up`).
         """
         sim, robot, references = self.sim, self.robot, self.references
         q, v = sim.q, sim.v
@@ -215,10 +221,11 @@ class SessionCore:
             "T_true_B": _plain(T_true_B), "rotor_thrusts": _plain(output.rotor_thrusts),
             "rotor_saturated": bool(output.rotor_saturated), "p_ref_W": _plain(references.p_W), "yaw_ref": references.yaw,
             "q_arm_ref": _plain(references.q_arm), "ee_target_W": None if target is None else _plain(target),
-            "mode": references.mode, "mode_since": references.mode_since, "source": references.source,
+            "mode": references.mode, "mode_since": references.mode_since, "mode_reason": references.mode_reason,
+            "source": references.source,
             "input_t": references.last_input_t if math.isfinite(references.last_input_t) else None, "operator": self.operator,
             "status": sim.status.value if sim.status else "running",
-            "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0,
+            "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0, "slowdowns": 0, "keeping_up": True,
         }
         if pacing:
             snapshot.update(pacing)
@@ -268,6 +275,7 @@ class Pacer:
     lateness: list = field(default_factory=list)
     _window: deque = field(default_factory=lambda: deque(maxlen=4096))
     _sim_t: float = 0.0
+    _last_slowdown: float = -math.inf
 
     def __post_init__(self):
         self.first_wall = self.wall_start  # wall_start moves when the session slows down; this does not
@@ -280,6 +288,7 @@ class Pacer:
             self.overruns += 1
             if now - deadline > MAX_BEHIND:
                 self.slowdowns += 1
+                self._last_slowdown = now
                 self.behind += now - deadline
                 self.wall_start += now - deadline
                 deadline = now
@@ -308,12 +317,18 @@ class Pacer:
                 break
         return (sim_now - sim_t) / (now - wall) if now > wall else 1.0
 
+    def keeping_up(self) -> bool:
+        """False when the session runs slower than the wall clock: a real-time factor under
+        KEEPING_UP_RTF over the last RTF_WINDOW s, or a slowdown within it."""
+        now = self._window[-1][0] if self._window else time.perf_counter()
+        return self.rtf() >= KEEPING_UP_RTF and now - self._last_slowdown > RTF_WINDOW
+
     def stats(self, recent: int = 1000) -> dict:
-        """rtf, lateness p50/p99 (ms) over the last ``recent`` chunks, overruns, slowdowns."""
+        """rtf, lateness p50/p99 (ms) over the last ``recent`` chunks, overruns, slowdowns, keeping_up."""
         window = np.array(self.lateness[-recent:]) if self.lateness else np.zeros(1)
-        return {"rtf": self.rtf(), "lateness_p50_ms": float(np.percentile(window, 50) * 1e3),
-                "lateness_p99_ms": float(np.percentile(window, 99) * 1e3), "overruns": self.overruns,
-                "slowdowns": self.slowdowns}
+        p50, p99 = np.percentile(window, (50, 99)) * 1e3
+        return {"rtf": self.rtf(), "lateness_p50_ms": float(p50), "lateness_p99_ms": float(p99), "overruns": self.overruns,
+                "slowdowns": self.slowdowns, "keeping_up": self.keeping_up()}
 
     def totals(self) -> dict:
         """The whole run's pacing: chunks, real-time factor, lateness p50/p99/max (ms), overruns."""
@@ -337,6 +352,7 @@ class SessionOptions:
     state_rate: float = STATE_RATE
     quiet: bool = False
     mcap: bool = False
+    realtime: bool = True
 
 
 def _drain(inputs, core: SessionCore, limit: int = 200) -> None:
@@ -366,6 +382,7 @@ def run_paced(core: SessionCore, inputs, outputs, stop_event, chunk: float = CHU
     Inputs are drained before each chunk; a snapshot goes to every output at
     ``state_rate``.  Stops on ``stop_event``, a Control "stop", the simulation ending
     (divergence) or ``parent_alive()`` turning False.  Returns the pacing totals.
+    The clock starts after the first chunk (:func:`warm_up`).
     """
     pacer = Pacer(sim_start=core.t)
     state_period = 1.0 / state_rate
@@ -419,9 +436,41 @@ class LagReport:
                     "the session slows down rather than racing to catch up")
 
 
+def warm_up(core: SessionCore, outputs, chunk: float = CHUNK) -> None:
+    """One chunk and one snapshot before the clock starts: the first chunk loads the compiled
+    kernels (~40 ms) and the first snapshot starts each output's feeder thread, costs that
+    would otherwise make the paced run's first chunks late."""
+    core.advance(chunk)
+    _broadcast(outputs, core.snapshot())
+
+
+def realtime_priority(priority: int = REALTIME_PRIORITY) -> str:
+    """Ask for real-time scheduling (SCHED_FIFO at ``priority``) for this thread and those it starts.
+
+    The session sleeps most of each chunk, so it takes little from other work, but a busy
+    process beside it at normal priority delays its wake-ups and preempts its chunks by
+    several ms (docs/teleop.md, "Pacing under load").  Allowed for root, CAP_SYS_NICE or an
+    RLIMIT_RTPRIO of at least ``priority``; otherwise the session runs at normal priority.
+    Returns what it got, one line.
+    """
+    if not hasattr(os, "sched_setscheduler"):
+        return "normal priority (this system has no SCHED_FIFO)"
+    try:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as error:
+        return (f"normal priority (real-time scheduling not permitted: {error.strerror}; "
+                "allow it with an rtprio limit, e.g. in /etc/security/limits.conf)")
+    return f"real-time priority (SCHED_FIFO {priority})"
+
+
 def _session_process(options: SessionOptions, inputs, outputs, events, stop_event) -> None:
     """The session's process: build, announce, run paced, save, announce."""
     stop_reason = []
+    started = time.perf_counter()
+
+    def progress(step: int) -> None:
+        events.put({"type": "progress", "step": step, "steps": len(START_STEPS), "stage": START_STEPS[step],
+                    "elapsed": time.perf_counter() - started})
 
     def on_signal(number, frame):
         stop_reason.append(signal.Signals(number).name)
@@ -432,7 +481,14 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     for channel in outputs:
         channel.cancel_join_thread()  # exiting never waits for a reader that went away
     try:
-        core = SessionCore(options.scenario, limits=options.limits)
+        from ..robot import load
+
+        progress(1)
+        robot = load(options.scenario.robot)
+        progress(2)
+        core = SessionCore(options.scenario, robot=robot, limits=options.limits)
+        progress(3)
+        warm_up(core, outputs, options.chunk)
     except Exception as error:  # reported to the parent as one line
         message = str(error) if isinstance(error, AerialManipError) else f"{error.__class__.__name__}: {error}"
         events.put({"type": "error", "message": message})
@@ -440,7 +496,8 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     parent = multiprocessing.parent_process()
     gc.collect()
     gc.freeze()  # the model, robot and stack are long-lived: later collections need not walk them
-    events.put({"type": "ready", "t": core.t})
+    priority = realtime_priority() if options.realtime else "normal priority (asked for)"
+    events.put({"type": "ready", "t": core.t, "priority": priority, "elapsed": time.perf_counter() - started})
 
     def report(line):
         if not options.quiet:
@@ -450,6 +507,7 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     try:
         totals = run_paced(core, inputs, outputs, stop_event, options.chunk, options.state_rate,
                            parent_alive=(parent.is_alive if parent is not None else None), report=report)
+        totals["priority"] = priority
     finally:
         _drain(inputs, core)  # a "stop" sent with the stop event says why
         reason = (core.stop_requested or (stop_reason[0] if stop_reason else "")
@@ -473,6 +531,9 @@ class LiveSession:
     record : where the recording goes (default ``results/teleop-TIMESTAMP``).  limits :
     :class:`CommandLimits`.  chunk : s per paced chunk.  state_rate : Hz of snapshots.
     mcap : also write the recording as ``flight.mcap`` (ROS 2 messages, docs/export.md).
+    realtime : ask for real-time scheduling (:func:`realtime_priority`; where the system
+    does not allow it, the session runs at normal priority).  After :meth:`start`,
+    ``priority`` says which it got.
 
     >>> with LiveSession(record="out") as session:        # doctest: +SKIP
     ...     states = session.subscribe()   # before start()
@@ -482,7 +543,8 @@ class LiveSession:
     """
 
     def __init__(self, scenario: Scenario | None = None, record=None, limits: CommandLimits = CommandLimits(),
-                 chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, mcap: bool = False, **overrides):
+                 chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, mcap: bool = False,
+                 realtime: bool = True, **overrides):
         if not (math.isfinite(chunk) and 0.0 < chunk <= 0.05):
             raise ConfigError(f"chunk must be in (0, 0.05] s, got {chunk!r}")
         if not (math.isfinite(state_rate) and 1.0 <= state_rate <= 1000.0):
@@ -493,7 +555,7 @@ class LiveSession:
             from ..export.mcap_file import require_mcap
 
             require_mcap()  # before the flight, not when it is saved
-        self.options = SessionOptions(self.scenario, str(self.record), limits, chunk, state_rate, quiet, mcap)
+        self.options = SessionOptions(self.scenario, str(self.record), limits, chunk, state_rate, quiet, mcap, bool(realtime))
         self._context = multiprocessing.get_context("spawn")
         self.inputs = self._context.Queue(maxsize=1024)
         self._outputs: list = []
@@ -501,6 +563,7 @@ class LiveSession:
         self._stop = self._context.Event()
         self._process = None
         self.saved: dict | None = None
+        self.priority: str | None = None
 
     def subscribe(self, maxsize: int = 256):
         """A new queue of state snapshots (call before :meth:`start`)."""
@@ -510,21 +573,34 @@ class LiveSession:
         self._outputs.append(channel)
         return channel
 
-    def start(self, timeout: float = 120.0) -> "LiveSession":
-        """Start the session's process and wait until it flies (or report why not, one line)."""
+    def start(self, timeout: float = 120.0, progress=None) -> "LiveSession":
+        """Start the session's process and wait until it flies (or report why not, one line).
+
+        progress : called with each step of the start, ``{"type": "progress", "step",
+        "steps", "stage", "elapsed"}`` (steps of :data:`START_STEPS`; elapsed s since the
+        process started), so that front ends can show it while the session builds.
+        """
+        started = time.perf_counter()
+        if progress is not None:
+            progress({"type": "progress", "step": 0, "steps": len(START_STEPS), "stage": START_STEPS[0], "elapsed": 0.0})
         self._process = self._context.Process(
             target=_session_process, args=(self.options, self.inputs, self._outputs, self._events, self._stop),
             name="aerialmanip-session", daemon=False)
         self._process.start()
-        try:
-            event = self._events.get(timeout=timeout)
-        except queue.Empty:
-            self.kill()
-            raise AerialManipError(f"the session did not start within {timeout:g} s") from None
-        if event["type"] == "error":
-            self._process.join(5.0)
-            raise AerialManipError(f"the session could not start: {event['message']}")
-        return self
+        while True:
+            try:
+                event = self._events.get(timeout=max(0.0, started + timeout - time.perf_counter()))
+            except queue.Empty:
+                self.kill()
+                raise AerialManipError(f"the session did not start within {timeout:g} s") from None
+            if event["type"] == "error":
+                self._process.join(5.0)
+                raise AerialManipError(f"the session could not start: {event['message']}")
+            if event["type"] == "ready":
+                self.priority = event.get("priority")
+                return self
+            if progress is not None:
+                progress(event)
 
     @property
     def alive(self) -> bool:

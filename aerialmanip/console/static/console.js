@@ -10,6 +10,8 @@
   var SLOW = 0.3;                   // Shift
   var DEADZONE = 0.12;              // sticks
   var XR_CLUTCH_SCALE = 1.0;        // m of tip target per m of hand motion while the grip is held
+  var FOLLOW_TAU = 0.25;            // s: the view follows the vehicle with this time constant (exponential)
+  var HAPTIC = { failsafe: { intensity: 1.0, ms: 250 } };   // pulses on the controllers and gamepads
 
   var consoleState = {
     client: null, operator: null, state: null, latencyMs: null, keys: {}, lastSent: null,
@@ -47,7 +49,14 @@
     socket.onmessage = function (event) {
       var message = JSON.parse(event.data);
       if (message.type === "hello") { consoleState.client = message.client; consoleState.operator = message.operator; consoleState.ended = null; }
-      else if (message.type === "state") { consoleState.state = message; consoleState.operator = message.operator; showState(message); }
+      else if (message.type === "starting") { showStarting(message); }
+      else if (message.type === "state") {
+        var before = consoleState.state;
+        consoleState.state = message; consoleState.operator = message.operator; consoleState.starting = null;
+        $("starting").hidden = true;
+        showState(message);
+        if (before && before.mode !== "failsafe" && message.mode === "failsafe") pulseHaptics("failsafe");
+      }
       else if (message.type === "pong") { consoleState.latencyMs = performance.now() - message.id; }
       else if (message.type === "error") { showMessage(message.message); }
       else if (message.type === "stopped") { consoleState.ended = message; showEnded(); }
@@ -91,11 +100,23 @@
     clearTimeout(messageTimer);
     $("message").textContent = "session ended: " + ended.reason + "; recorded in " + ended.record;
   }
+  // While the session builds (8-19 s on a cold, loaded machine), the page says so, step by step.
+  function showStarting(message) {
+    consoleState.starting = message;
+    $("starting").hidden = false;
+    $("starting-stage").textContent = message.stage + " (" + (message.step + 1) + "/" + message.steps + ", "
+      + message.elapsed.toFixed(1) + " s)";
+    $("starting-progress").value = message.step / message.steps;
+    showMode("starting");
+  }
   function showMode(mode) { var badge = $("mode"); badge.textContent = mode; badge.className = "badge " + mode; }
   function showState(s) {
     showMode(s.mode);
-    var mine = s.operator && s.operator === consoleState.client;
-    $("control").textContent = mine ? "you fly (" + s.operator + ")" : s.operator ? s.operator + " flies: T to take over" : "nobody flies";
+    $("control").textContent = whoFlies(s);
+    $("mode-reason").textContent = s.mode_reason || "";
+    var behind = $("behind");
+    behind.hidden = s.keeping_up !== false;
+    behind.textContent = s.keeping_up === false ? behindText(s) : "";
     $("hud-t").textContent = s.t.toFixed(2) + " s";
     $("hud-p").textContent = vec(s.p_WB, 3) + " m";
     $("hud-v").textContent = vec(s.v_W, 2) + " m/s";
@@ -109,8 +130,166 @@
     rotors.className = s.rotor_saturated ? "saturated" : "";
     $("hud-source").textContent = s.source || "-";
     $("hud-latency").textContent = consoleState.latencyMs === null ? "-" : consoleState.latencyMs.toFixed(1) + " ms round trip";
-    $("hud-rtf").textContent = s.rtf.toFixed(3) + " (lateness p50 " + s.lateness_p50_ms.toFixed(2) + " ms, p99 "
+    if (consoleState.xr.panel) drawVrPanel(consoleState.xr.panel, s);
+    $("hud-rtf").textContent = s.rtf.toFixed(3) + (s.keeping_up === false ? " CANNOT KEEP UP" : "") + " (lateness p50 " + s.lateness_p50_ms.toFixed(2) + " ms, p99 "
       + s.lateness_p99_ms.toFixed(2) + " ms, overruns " + s.overruns + ")";
+  }
+
+  function whoFlies(s) {
+    var mine = s.operator && s.operator === consoleState.client;
+    return mine ? "you fly (" + s.operator + ")" : s.operator ? s.operator + " flies: T to take over" : "nobody flies";
+  }
+  function behindText(s) {
+    return "cannot keep up: running at " + s.rtf.toFixed(2) + "x real time";
+  }
+
+  // -- haptics ---------------------------------------------------------------------------------
+  // A pulse on every controller (WebXR gamepads: hapticActuators[0].pulse) and every gamepad
+  // (vibrationActuator.playEffect("dual-rumble"), or its pulse where that is what the browser has).
+  function pulseActuators(pad, effect) {
+    if (!pad) return false;
+    var actuators = pad.hapticActuators;
+    if (actuators && actuators.length && actuators[0] && typeof actuators[0].pulse === "function") {
+      actuators[0].pulse(effect.intensity, effect.ms);
+      return true;
+    }
+    var rumble = pad.vibrationActuator;
+    if (rumble && typeof rumble.playEffect === "function") {
+      rumble.playEffect("dual-rumble", { startDelay: 0, duration: effect.ms, weakMagnitude: effect.intensity, strongMagnitude: effect.intensity });
+      return true;
+    }
+    if (rumble && typeof rumble.pulse === "function") { rumble.pulse(effect.intensity, effect.ms); return true; }
+    return false;
+  }
+  function pulseHaptics(kind) {
+    var effect = HAPTIC[kind], pulsed = 0, session = consoleState.xr.session;
+    try {
+      if (session) {
+        for (var i = 0; i < session.inputSources.length; i++) if (pulseActuators(session.inputSources[i].gamepad, effect)) pulsed++;
+      }
+      var pads = navigator.getGamepads ? navigator.getGamepads() || [] : [];
+      for (var n = 0; n < pads.length; n++) if (pads[n] && pads[n].connected && pulseActuators(pads[n], effect)) pulsed++;
+    } catch (error) { showMessage("haptics: " + error); }
+    consoleState.haptics = { kind: kind, pulsed: pulsed, t: consoleState.state ? consoleState.state.t : null };
+  }
+
+  // -- the view ----------------------------------------------------------------------------------
+  // "follow": MeshCat's orbit view, its centre eased onto the vehicle (the scene's root is moved, so
+  // the user's orbit is kept); "body" and "tip": first person, from the body's front or the tool tip.
+  var viewSelect = $("view");
+  consoleState.view = viewSelect.value;
+  var orbitPose = null;
+  viewSelect.addEventListener("change", function () {
+    var camera = viewer.camera;
+    if (consoleState.view === "follow") orbitPose = { position: camera.position.clone(), quaternion: camera.quaternion.clone() };
+    consoleState.view = viewSelect.value;
+    if (consoleState.view === "follow" && orbitPose) { camera.position.copy(orbitPose.position); camera.quaternion.copy(orbitPose.quaternion); }
+    viewSelect.blur();   // the keys fly again
+    viewer.set_dirty();
+  });
+  function sceneRoot() {
+    var node = viewer.scene_tree.find(["meshcat"]);
+    return node && node.object;
+  }
+  function bodyNode() {
+    var node = viewer.scene_tree.find(["meshcat", "body_axes"]);
+    return node && node.object;
+  }
+  var orbitUpdate = viewer.controls.update;
+  viewer.controls.update = function () {
+    if (consoleState.view !== "follow" && !consoleState.xr.session && placeFirstPerson()) return false;
+    return orbitUpdate.apply(viewer.controls, arguments);
+  };
+  // The first-person camera's pose in three's world: from the body's front (the body's attitude, looking
+  // along x_B) or from the tool tip (looking along the heading, 30 deg down).
+  function placeFirstPerson() {
+    var THREE = MeshCat.THREE, s = consoleState.state, root = sceneRoot(), body = bodyNode(), camera = viewer.camera;
+    if (!s || !root || !body || !camera.parent) return false;
+    viewer.scene.updateMatrixWorld(true);
+    var world = new THREE.Matrix4();
+    if (consoleState.view === "body") {
+      // camera axes in B: x_C = -y_B, y_C = z_B, z_C = -x_B; 0.35 m ahead of the body's centre, 5 cm up
+      var inBody = new THREE.Matrix4().makeBasis(new THREE.Vector3(0, -1, 0), new THREE.Vector3(0, 0, 1), new THREE.Vector3(-1, 0, 0));
+      inBody.setPosition(0.35, 0, 0.05);
+      var bodyPose = new THREE.Matrix4(), p = new THREE.Vector3(), q = new THREE.Quaternion(), scale = new THREE.Vector3();
+      body.matrixWorld.decompose(p, q, scale);
+      bodyPose.compose(p, q, new THREE.Vector3(1, 1, 1));
+      world.multiplyMatrices(bodyPose, inBody);
+    } else {
+      if (!s.p_ee_W) return false;
+      var yaw = rpy(s.quat_WB)[2], down = 30 * Math.PI / 180;
+      var f = new THREE.Vector3(Math.cos(yaw) * Math.cos(down), Math.sin(yaw) * Math.cos(down), -Math.sin(down));
+      var l = new THREE.Vector3(-Math.sin(yaw), Math.cos(yaw), 0);
+      var inW = new THREE.Matrix4().makeBasis(l.clone().negate(), f.clone().cross(l), f.clone().negate());
+      inW.setPosition(s.p_ee_W[0], s.p_ee_W[1], s.p_ee_W[2]);
+      world.multiplyMatrices(root.matrixWorld, inW);
+    }
+    var local = new THREE.Matrix4().copy(camera.parent.matrixWorld).invert().multiply(world);
+    local.decompose(camera.position, camera.quaternion, camera.scale);
+    camera.updateMatrixWorld(true);
+    return true;
+  }
+  var lastFrame = null;
+  function followVehicle(now) {
+    requestAnimationFrame(followVehicle);
+    var dt = lastFrame === null ? 0 : Math.min(0.5, (now - lastFrame) / 1000);
+    lastFrame = now;
+    var s = consoleState.state, root = sceneRoot();
+    if (!s || !root || consoleState.xr.session) return;
+    // MeshCat's root holds the scene's offset in W (the server's initial framing): ease its x, y onto -p_WB.
+    var k = 1 - Math.exp(-dt / FOLLOW_TAU);
+    root.position.x += (-s.p_WB[0] - root.position.x) * k;
+    root.position.y += (-s.p_WB[1] - root.position.y) * k;
+    viewer.set_dirty();
+  }
+  requestAnimationFrame(followVehicle);
+
+  // -- the status panel in VR --------------------------------------------------------------------
+  // A panel 0.8 m ahead of the eyes and 0.14 m below, a child of the camera: three's XR manager puts
+  // the camera (and its children) where the headset is, so it follows the view.
+  var PANEL = { width: 0.46, height: 0.29, pixels: [640, 400], ahead: 0.8, below: 0.14 };
+  function makeVrPanel() {
+    var THREE = MeshCat.THREE, canvas = document.createElement("canvas");
+    canvas.width = PANEL.pixels[0]; canvas.height = PANEL.pixels[1];
+    var texture = new THREE.CanvasTexture(canvas);
+    var mesh = new THREE.Mesh(new THREE.PlaneGeometry(PANEL.width, PANEL.height),
+      new THREE.MeshBasicMaterial({ map: texture, transparent: true, depthTest: false, depthWrite: false }));
+    mesh.renderOrder = 1000;   // drawn over the scene
+    mesh.position.set(0, -PANEL.below, -PANEL.ahead);
+    mesh.name = "aerialmanip-vr-panel";
+    viewer.camera.add(mesh);
+    return { mesh: mesh, canvas: canvas, texture: texture, lines: [], draws: 0 };
+  }
+  function panelLines(s) {
+    function fixed(x, digits) { return typeof x === "number" && isFinite(x) ? x.toFixed(digits) : "-"; }
+    var speed = s.v_W ? Math.hypot(s.v_W[0], s.v_W[1], s.v_W[2]) : null;
+    return [
+      ["mode", s.mode + (s.mode_reason ? ": " + s.mode_reason : "")],
+      ["who flies", whoFlies(s)],
+      ["altitude", fixed(s.p_WB[2], 2) + " m"],
+      ["speed", fixed(speed, 2) + " m/s"],
+      ["held object", s.held_object ? String(s.held_object) : "-"],
+      ["contact force", typeof s.contact_force_N === "number" ? fixed(s.contact_force_N, 1) + " N" : "-"],
+      ["real-time factor", fixed(s.rtf, 2) + (s.keeping_up === false ? "  CANNOT KEEP UP" : "")]
+    ];
+  }
+  var MODE_COLOURS = { flying: "#2e7d32", hold: "#1565c0", failsafe: "#c62828" };
+  function drawVrPanel(panel, s) {
+    var lines = panelLines(s), text = JSON.stringify(lines);
+    if (text === panel.text) return;
+    panel.text = text; panel.lines = lines; panel.draws++;
+    var g = panel.canvas.getContext("2d"), w = panel.canvas.width, h = panel.canvas.height, row = h / (lines.length + 0.6);
+    g.clearRect(0, 0, w, h);
+    g.fillStyle = "rgba(20, 20, 20, 0.78)"; g.fillRect(0, 0, w, h);
+    g.fillStyle = MODE_COLOURS[s.mode] || "#777"; g.fillRect(0, 0, 14, h);
+    g.font = "bold " + Math.round(row * 0.55) + "px sans-serif"; g.textBaseline = "middle";
+    lines.forEach(function (line, n) {
+      var y = row * (n + 0.8);
+      g.fillStyle = "#bbbbbb"; g.fillText(line[0], 30, y);
+      g.fillStyle = n === 0 ? (MODE_COLOURS[s.mode] ? "#ffffff" : "#dddddd") : (n === 6 && s.keeping_up === false ? "#ffab40" : "#ffffff");
+      g.fillText(line[1], 250, y, w - 265);
+    });
+    panel.texture.needsUpdate = true;
   }
 
   // -- keyboard -------------------------------------------------------------------------------
@@ -324,6 +503,8 @@
       hands[side] = ball;
     });
     xr.hands = hands;
+    xr.panel = makeVrPanel();
+    if (consoleState.state) drawVrPanel(xr.panel, consoleState.state);
     renderer.xr.enabled = true;
     renderer.xr.setReferenceSpaceType("local-floor");
     renderer.xr.setSession(session);
@@ -356,6 +537,8 @@
       send({ type: "failsafe", reason: "XR session ended" });
       renderer.setAnimationLoop(null);
       Object.keys(xr.hands).forEach(function (side) { viewer.scene.remove(xr.hands[side]); });
+      viewer.camera.remove(xr.panel.mesh);
+      xr.panel.texture.dispose(); xr.panel = null;
       viewer.scene.position.copy(xr.scenePosition);
       xr.session = null; xrFrame = null; xr.gripping = false; xr.gripOrigin = null; xr.target = null;
       vrButton.textContent = "Enter VR";
