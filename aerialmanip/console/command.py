@@ -50,6 +50,9 @@ def add_teleop_parser(commands) -> argparse.ArgumentParser:
     teleop.add_argument("--record", metavar="DIR", help="where to save the session (default results/teleop-TIMESTAMP)")
     teleop.add_argument("--plots", action="store_true", help="also write the figures of 'simulate' (fig_*.png) when the session ends")
     teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
+    teleop.add_argument("--normal-priority", action="store_true",
+                        help="do not ask for real-time scheduling for the session's process (by default it asks for "
+                        "SCHED_FIFO where the system allows it, so that other work does not delay its chunks)")
     teleop.add_argument("--headless", action="store_true", help="no console server (fly through --mavlink)")
     from ..cli_input import add_mavlink_arguments
     add_mavlink_arguments(teleop)
@@ -150,7 +153,8 @@ def run_teleop(args) -> int:
     from ..cli_input import naming_the_input
 
     with naming_the_input(args.scenario):  # errors found once the robot is loaded name the scenario file
-        session = LiveSession(scenario, record=record, mcap=getattr(args, "mcap", False), **overrides)
+        session = LiveSession(scenario, record=record, mcap=getattr(args, "mcap", False),
+                              realtime=not getattr(args, "normal_priority", False), **overrides)
     robot = load(session.scenario.robot)
     front_ends = _front_ends(args, session, robot)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)

@@ -463,6 +463,26 @@ def realtime_priority(priority: int = REALTIME_PRIORITY) -> str:
     return f"real-time priority (SCHED_FIFO {priority})"
 
 
+def normal_priority() -> None:
+    """Back to normal scheduling (after the paced run: saving needs no real-time priority, and
+    at real-time priority this thread would not let the feeder threads run before it exits)."""
+    if hasattr(os, "sched_setscheduler") and os.sched_getscheduler(0) != os.SCHED_OTHER:
+        os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+
+
+def _flush(outputs, timeout: float) -> None:
+    """Wait (at most ``timeout`` s) until every output's feeder thread has written what was put.
+
+    The outputs' joins are cancelled (a reader that went away must not hang the exit), so the
+    process would otherwise exit with "stopped" still in a feeder's buffer.
+    multiprocessing.Queue has no public way to ask; its buffer is ``_buffer``.
+    """
+    deadline = time.monotonic() + timeout
+    for channel in outputs:
+        while getattr(channel, "_buffer", None) and time.monotonic() < deadline:
+            time.sleep(0.01)
+
+
 def _session_process(options: SessionOptions, inputs, outputs, events, stop_event) -> None:
     """The session's process: build, announce, run paced, save, announce."""
     stop_reason = []
@@ -509,6 +529,7 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
                            parent_alive=(parent.is_alive if parent is not None else None), report=report)
         totals["priority"] = priority
     finally:
+        normal_priority()
         _drain(inputs, core)  # a "stop" sent with the stop event says why
         reason = (core.stop_requested or (stop_reason[0] if stop_reason else "")
                   or (core.sim.message if core.sim.done else "stopped"))
@@ -521,6 +542,7 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
         status = core.sim.status.value if core.sim.status else "completed"
         # Front ends first: the parent stops them once it hears "saved", and they pass "stopped" on before they close.
         _broadcast(outputs, {"type": "stopped", "record": str(path), "reason": reason}, wait=1.0)
+        _flush(outputs, timeout=2.0)
         events.put({"type": "saved", "record": str(path), "t": core.t, "reason": reason, "status": status, **totals})
 
 
