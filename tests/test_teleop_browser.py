@@ -58,7 +58,9 @@ def console(tmp_path_factory):
     # about where input moves the vehicle, so stale input fails safe only after 5 s here (the
     # timeout itself is tested on session time in test_live_commands.py).
     limits = CommandLimits(stale_timeout=5.0)
-    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", limits=limits, quiet=True)
+    # Normal priority, as before the session asked for real-time scheduling: then session time
+    # slows down with the browser on a loaded machine, and these tests judge on session time.
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", limits=limits, quiet=True, realtime=False)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     session.start()
@@ -128,7 +130,8 @@ window.__xr.installRuntime({forceInstall: true});
 """
 
 
-def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip(browser, console):
+def _enter_vr(browser, console):
+    """A page with iwer's emulated headset, the operator, in VR with the controllers tracked."""
     if not IWER.is_file():
         pytest.fail(f"{IWER} is missing (the tests' copy of npm iwer@2.5.0)")
     page = browser.new_page(viewport={"width": 1000, "height": 700})
@@ -147,6 +150,11 @@ def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip
     page.wait_for_function("window.aerialmanipConsole.xrFrame && window.aerialmanipConsole.xrFrame.sources.some("
                            "s => s.handedness === 'right' && s.position)", timeout=WAIT_MS)
     assert button.text_content() == "Exit VR"
+    return page, errors
+
+
+def test_webxr_enter_vr_grip_and_move_the_hand_moves_the_tip_target_then_the_tip(browser, console):
+    page, errors = _enter_vr(browser, console)
     # the user stands on the virtual ground, 1.5 m from the vehicle and facing it (XR -z), a ball on each controller
     vehicle_xr = page.evaluate("""(() => {
         const c = window.aerialmanipConsole, v = new MeshCat.THREE.Vector3();
@@ -215,7 +223,7 @@ def test_the_page_says_the_session_ended_when_it_stops(browser, tmp_path):
     from aerialmanip.console.server import ConsoleServer
     from aerialmanip.live.session import LiveSession
 
-    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    session = LiveSession(record=tmp_path / "rec", quiet=True, realtime=False)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     try:
@@ -240,7 +248,7 @@ def lan_consoles(tmp_path_factory):
     from aerialmanip.console.server import ConsoleServer
     from aerialmanip.live.session import LiveSession
 
-    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "lan", quiet=True)
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "lan", quiet=True, realtime=False)
     robot = aerialmanip.load()
     secure = ConsoleServer(session, robot, host="0.0.0.0", port=0, https=True, tls_dir=tmp_path_factory.mktemp("tls"),
                            log=lambda line: None)
@@ -315,7 +323,7 @@ VIEW_OFFSET = """(() => {   // horizontal distance, m, from the view's centre (t
     return Math.hypot(v.x - target.x, v.z - target.z); })()"""
 
 
-def test_the_view_follows_the_vehicle_smoothly(browser, console):
+def test_the_view_follows_the_vehicle_smoothly_and_offers_first_person_views(browser, console):
     page, errors = open_console(browser, console)
     start = state(page)
     page.keyboard.down("w")
@@ -329,6 +337,7 @@ def test_the_view_follows_the_vehicle_smoothly(browser, console):
     # at 1 m/s the eased view trails by about its time constant (0.25 s) and a scene frame; the old
     # view re-centred only 2.5 m away, so over 3 m the vehicle drifted 2.5 m from the centre
     assert len(offsets) > 10 and max(offsets) < 0.8
+    _first_person_views(page)
     page.close()
     assert errors == []
 
@@ -344,8 +353,8 @@ FIRST_PERSON = """(view) => {
     return {to_body: camera.distanceTo(body), to_tip: camera.distanceTo(tip), view: c.view}; }"""
 
 
-def test_a_first_person_view_from_the_body_or_the_tool_tip(browser, console):
-    page, errors = open_console(browser, console)
+def _first_person_views(page) -> None:
+    """From the body or the tool tip, and back to the orbit where it was."""
     orbit = page.evaluate("window.aerialmanipConsole.viewer.camera.position.toArray()")
     tip = page.evaluate(FIRST_PERSON, "tip")
     assert tip["view"] == "tip" and tip["to_tip"] < 0.02  # at the tip (the state is at most a frame newer)
@@ -353,8 +362,6 @@ def test_a_first_person_view_from_the_body_or_the_tool_tip(browser, console):
     assert body["to_body"] == pytest.approx(0.354, abs=0.02)  # 0.35 m ahead of the body's centre, 5 cm up
     page.evaluate(FIRST_PERSON, "follow")
     assert page.evaluate("window.aerialmanipConsole.viewer.camera.position.toArray()") == pytest.approx(orbit, abs=0.05)
-    page.close()
-    assert errors == []
 
 
 PANEL_IN_VIEW = """(() => {   // the VR panel: in the scene, shown, and where the headset's left eye sees it
@@ -369,25 +376,6 @@ PANEL_IN_VIEW = """(() => {   // the VR panel: in the scene, shown, and where th
 
 def _panel_line(page, name: str) -> str:
     return dict(page.evaluate("window.aerialmanipConsole.xr.panel.lines"))[name]
-
-
-def _enter_vr(browser, console):
-    if not IWER.is_file():
-        pytest.fail(f"{IWER} is missing (the tests' copy of npm iwer@2.5.0)")
-    page = browser.new_page(viewport={"width": 1000, "height": 700})
-    errors = []
-    page.on("pageerror", lambda error: errors.append(str(error)))
-    page.add_init_script(path=str(IWER))
-    page.add_init_script(EMULATED_HEADSET)
-    page.goto(console.url)
-    page.wait_for_function("window.aerialmanipConsole && window.aerialmanipConsole.state !== null", timeout=WAIT_MS)
-    page.keyboard.press("t")
-    page.wait_for_function("window.aerialmanipConsole.state.operator === window.aerialmanipConsole.client", timeout=WAIT_MS)
-    page.wait_for_function("!document.getElementById('enter-vr').disabled", timeout=WAIT_MS)
-    page.locator("#enter-vr").click()
-    page.wait_for_function("window.aerialmanipConsole.xrFrame && window.aerialmanipConsole.xrFrame.sources.some("
-                           "s => s.handedness === 'right' && s.position)", timeout=WAIT_MS)
-    return page, errors
 
 
 def _take_over_and_leave(console, page) -> None:
@@ -485,7 +473,7 @@ def test_the_page_shows_the_start_s_progress_until_the_session_flies(browser, tm
     from aerialmanip.console.server import ConsoleServer
     from aerialmanip.live.session import START_STEPS, LiveSession
 
-    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    session = LiveSession(record=tmp_path / "rec", quiet=True, realtime=False)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     page = browser.new_page(viewport={"width": 1000, "height": 700})
