@@ -68,7 +68,7 @@ def baseline(duration: float, chunk: float) -> dict:
     return totals
 
 
-def session_run(duration: float, realtime: bool = True) -> dict:
+def session_run(duration: float, realtime: bool) -> dict:
     from aerialmanip.live.commands import Setpoint
     from aerialmanip.live.session import CHUNK, LiveSession
 

@@ -220,7 +220,8 @@ def test_the_start_reports_its_steps_then_runs_at_the_priority_it_got(tmp_path):
     from aerialmanip.live.session import START_STEPS
 
     steps = []
-    session = LiveSession(record=tmp_path / "rec", quiet=True)
+    session = LiveSession(record=tmp_path / "rec", quiet=True, realtime=True)
+    states = session.subscribe()
     session.start(progress=steps.append)
     try:
         assert [event["step"] for event in steps] == list(range(len(START_STEPS)))
@@ -228,7 +229,13 @@ def test_the_start_reports_its_steps_then_runs_at_the_priority_it_got(tmp_path):
         assert all(event["steps"] == len(START_STEPS) for event in steps)
         elapsed = [event["elapsed"] for event in steps[1:]]
         assert elapsed == sorted(elapsed) and elapsed[0] >= 0.0
-        assert session.priority.startswith(("real-time priority (SCHED_FIFO", "normal priority ("))
+        assert session.priority.startswith(("real-time priority (SCHED_FIFO", "normal priority (real-time scheduling not permitted"))
+        assert states.get(timeout=30)["type"] == "state"
     finally:
         saved = session.stop()
     assert saved["priority"] == session.priority
+    # at real-time priority too, the subscribers hear that the session stopped before its process exits
+    kinds = []
+    while not kinds or kinds[-1] != "stopped":
+        kinds.append(states.get(timeout=10)["type"])
+    assert kinds[-1] == "stopped"

@@ -58,9 +58,7 @@ def console(tmp_path_factory):
     # about where input moves the vehicle, so stale input fails safe only after 5 s here (the
     # timeout itself is tested on session time in test_live_commands.py).
     limits = CommandLimits(stale_timeout=5.0)
-    # Normal priority, as before the session asked for real-time scheduling: then session time
-    # slows down with the browser on a loaded machine, and these tests judge on session time.
-    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", limits=limits, quiet=True, realtime=False)
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", limits=limits, quiet=True)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     session.start()
@@ -223,7 +221,7 @@ def test_the_page_says_the_session_ended_when_it_stops(browser, tmp_path):
     from aerialmanip.console.server import ConsoleServer
     from aerialmanip.live.session import LiveSession
 
-    session = LiveSession(record=tmp_path / "rec", quiet=True, realtime=False)
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     try:
@@ -248,7 +246,7 @@ def lan_consoles(tmp_path_factory):
     from aerialmanip.console.server import ConsoleServer
     from aerialmanip.live.session import LiveSession
 
-    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "lan", quiet=True, realtime=False)
+    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "lan", quiet=True)
     robot = aerialmanip.load()
     secure = ConsoleServer(session, robot, host="0.0.0.0", port=0, https=True, tls_dir=tmp_path_factory.mktemp("tls"),
                            log=lambda line: None)
@@ -473,7 +471,7 @@ def test_the_page_shows_the_start_s_progress_until_the_session_flies(browser, tm
     from aerialmanip.console.server import ConsoleServer
     from aerialmanip.live.session import START_STEPS, LiveSession
 
-    session = LiveSession(record=tmp_path / "rec", quiet=True, realtime=False)
+    session = LiveSession(record=tmp_path / "rec", quiet=True)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     page = browser.new_page(viewport={"width": 1000, "height": 700})

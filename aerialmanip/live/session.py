@@ -352,7 +352,7 @@ class SessionOptions:
     state_rate: float = STATE_RATE
     quiet: bool = False
     mcap: bool = False
-    realtime: bool = True
+    realtime: bool = False
 
 
 def _drain(inputs, core: SessionCore, limit: int = 200) -> None:
@@ -516,7 +516,7 @@ def _session_process(options: SessionOptions, inputs, outputs, events, stop_even
     parent = multiprocessing.parent_process()
     gc.collect()
     gc.freeze()  # the model, robot and stack are long-lived: later collections need not walk them
-    priority = realtime_priority() if options.realtime else "normal priority (asked for)"
+    priority = realtime_priority() if options.realtime else "normal priority (real-time scheduling not asked for)"
     events.put({"type": "ready", "t": core.t, "priority": priority, "elapsed": time.perf_counter() - started})
 
     def report(line):
@@ -554,7 +554,9 @@ class LiveSession:
     :class:`CommandLimits`.  chunk : s per paced chunk.  state_rate : Hz of snapshots.
     mcap : also write the recording as ``flight.mcap`` (ROS 2 messages, docs/export.md).
     realtime : ask for real-time scheduling (:func:`realtime_priority`; where the system
-    does not allow it, the session runs at normal priority).  After :meth:`start`,
+    does not allow it, the session runs at normal priority).  ``aerialmanip teleop`` asks;
+    the default does not, so that a program's or a test's session slows down with the
+    machine as its other processes do.  After :meth:`start`,
     ``priority`` says which it got.
 
     >>> with LiveSession(record="out") as session:        # doctest: +SKIP
@@ -566,7 +568,7 @@ class LiveSession:
 
     def __init__(self, scenario: Scenario | None = None, record=None, limits: CommandLimits = CommandLimits(),
                  chunk: float = CHUNK, state_rate: float = STATE_RATE, quiet: bool = False, mcap: bool = False,
-                 realtime: bool = True, **overrides):
+                 realtime: bool = False, **overrides):
         if not (math.isfinite(chunk) and 0.0 < chunk <= 0.05):
             raise ConfigError(f"chunk must be in (0, 0.05] s, got {chunk!r}")
         if not (math.isfinite(state_rate) and 1.0 <= state_rate <= 1000.0):
