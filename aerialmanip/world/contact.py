@@ -62,8 +62,19 @@ class Contacts:
         self.names = names
         self._patches, self._impulses, self._dt = patches, impulses, dt
         self.solver, self.iterations, self.converged = solver, iterations, converged
-        self.pairs = np.array([k for patch in patches for k in [patch[0]] * len(patch[3])], dtype=int)
-        self.gaps = np.array([patch[2] for patch in patches for _ in patch[3]], dtype=float)
+
+    @cached_property
+    def pairs(self) -> np.ndarray:
+        return np.array([k for patch in self._patches for k in [patch[0]] * len(patch[3])], dtype=int)
+
+    @cached_property
+    def gaps(self) -> np.ndarray:
+        return np.array([patch[2] for patch in self._patches for _ in patch[3]], dtype=float)
+
+    @property
+    def count(self) -> int:
+        """How many contact points."""
+        return sum(len(patch[3]) for patch in self._patches)
 
     @cached_property
     def _frames(self) -> np.ndarray:
@@ -151,26 +162,38 @@ class ContactSolver:
         objects = geometry.geometryObjects
         self._pairs = [(pair.first, pair.second) for pair in geometry.collisionPairs]
         self.names = tuple((objects[a].name, objects[b].name) for a, b in self._pairs)
-        self._joints = [(objects[a].parentJoint, objects[b].parentJoint) for a, b in self._pairs]
+        self.refresh()
         self.admm = _solver("admm", params)
         self.pgs = _solver("pgs", params)
-        self._signature = None
         self._impulses = np.zeros(0)
         self.rebuilds = 0
         self.fallbacks = 0       # steps where ADMM did not converge and PGS was asked
         self.unconverged = 0     # steps where neither converged (their impulses are used)
+
+    def refresh(self) -> None:
+        """Read the pairs' joints and active flags anew (after a shape moved to another joint,
+        as a grasp does); the next solve rebuilds its constraints."""
+        objects = self.geometry.geometryObjects
+        self._joints = [(objects[a].parentJoint, objects[b].parentJoint) for a, b in self._pairs]
+        self._active = list(self.geometry_data.activeCollisionPairs)
+        self._signature = None
 
     def detect(self, data: pin.Data, q: np.ndarray) -> None:
         """Forward kinematics, the geometry's placements and the narrow phase at q."""
         pin.computeCollisions(self.model, data, self.geometry, self.geometry_data, q, False)
         pin.computeContactPatches(self.geometry, self.geometry_data)
 
+    def touching(self) -> bool:
+        """True when the last :meth:`detect` found an active pair within the margin (else no
+        solve is needed: the step is free)."""
+        return any(active and result.numContactPatches() for active, result in zip(self._active, self._patch_results))
+
     def _patches(self):
         """The active pairs' patches: (pair index, R_WC (3, 3) the contact frame (z: the normal
         from shape 1 to shape 2), gap m, points on shape 1 (size, 3), on shape 2 (size, 3))."""
         patches = []
         for k, result in enumerate(self._patch_results):
-            if not result.numContactPatches():
+            if not self._active[k] or not result.numContactPatches():
                 continue
             patch = result.getContactPatch(0)
             size = range(patch.size())
@@ -386,7 +409,8 @@ class ContactWorld:
         model, data, q, v = self.model, self.data, self.q, self.v
         tau = self._zero if tau is None else tau
         self.solver.detect(data, q)
-        pin.crba(model, data, q, pin.Convention.WORLD)    # data.J and oMi for the constraints
+        if self.solver.touching():
+            pin.crba(model, data, q, pin.Convention.WORLD)    # data.J and oMi for the constraints
         v_free = v + dt * pin.aba(model, data, q, v, tau)
         J, lam, contacts = self.solver.solve(data, v_free, dt)
         v_next = v_free if J is None else v + dt * pin.aba(model, data, q, v, tau + J.T @ (lam / dt))

@@ -268,8 +268,8 @@
       ["who flies", whoFlies(s)],
       ["altitude", fixed(s.p_WB[2], 2) + " m"],
       ["speed", fixed(speed, 2) + " m/s"],
-      ["held object", s.held_object ? String(s.held_object) : "-"],
-      ["contact force", typeof s.contact_force_N === "number" ? fixed(s.contact_force_N, 1) + " N" : "-"],
+      ["held object", s.held ? String(s.held) : "-"],   // held, contact_force_W: null outside a world
+      ["contact force", s.contact_force_W ? fixed(Math.hypot.apply(null, s.contact_force_W), 1) + " N" : "-"],
       ["real-time factor", fixed(s.rtf, 2) + (s.keeping_up === false ? "  CANNOT KEEP UP" : "")]
     ];
   }
