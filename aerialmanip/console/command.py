@@ -50,6 +50,9 @@ def add_teleop_parser(commands) -> argparse.ArgumentParser:
     teleop.add_argument("--record", metavar="DIR", help="where to save the session (default results/teleop-TIMESTAMP)")
     teleop.add_argument("--plots", action="store_true", help="also write the figures of 'simulate' (fig_*.png) when the session ends")
     teleop.add_argument("--open", action="store_true", help="open the console in the default browser")
+    teleop.add_argument("--normal-priority", action="store_true",
+                        help="do not ask for real-time scheduling for the session's process (by default it asks for "
+                        "SCHED_FIFO where the system allows it, so that other work does not delay its chunks)")
     teleop.add_argument("--headless", action="store_true", help="no console server (fly through --mavlink)")
     from ..cli_input import add_mavlink_arguments
     add_mavlink_arguments(teleop)
@@ -94,6 +97,13 @@ class _Signalled(KeyboardInterrupt):
 
 def _terminate_as_interrupt(number, frame):
     raise _Signalled(signal.Signals(number).name)
+
+
+def _tell_progress(front_ends, event: dict) -> None:
+    """Pass a step of the session's start to the front ends that show it (the console)."""
+    for front_end in front_ends:
+        if hasattr(front_end, "progress"):
+            front_end.progress(event)
 
 
 def _pacing_line(saved: dict) -> str:
@@ -143,7 +153,8 @@ def run_teleop(args) -> int:
     from ..cli_input import naming_the_input
 
     with naming_the_input(args.scenario):  # errors found once the robot is loaded name the scenario file
-        session = LiveSession(scenario, record=record, mcap=getattr(args, "mcap", False), **overrides)
+        session = LiveSession(scenario, record=record, mcap=getattr(args, "mcap", False),
+                              realtime=not getattr(args, "normal_priority", False), **overrides)
     robot = load(session.scenario.robot)
     front_ends = _front_ends(args, session, robot)
     signal.signal(signal.SIGTERM, _terminate_as_interrupt)
@@ -151,16 +162,17 @@ def run_teleop(args) -> int:
     started = []
     stopped_by = ""
     try:
-        for front_end in front_ends:  # ready before the vehicle flies
+        for front_end in front_ends:  # ready before the vehicle flies: the page shows the start's progress
             front_end.start()
             started.append(front_end)
-        session.start()
         for front_end in front_ends:
             for line in front_end.description.splitlines():
                 print(f"aerialmanip teleop: {line}", flush=True)
-        print("aerialmanip teleop: flying; Ctrl-C to stop and save", flush=True)
+        print("aerialmanip teleop: the session is starting (the console shows its progress)", flush=True)
         if args.open and not args.headless:
             webbrowser.open(front_ends[0].url)
+        session.start(progress=lambda event: _tell_progress(front_ends, event))
+        print(f"aerialmanip teleop: flying, at {session.priority}; Ctrl-C to stop and save", flush=True)
         while session.alive:
             time.sleep(0.2)
     except KeyboardInterrupt as interrupt:
