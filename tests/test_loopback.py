@@ -159,10 +159,7 @@ SERVERS = {
     "mavlink tcpin": lambda tmp_path: mavlink_links([f"tcpin:127.0.0.1:{_free_port(socket.SOCK_STREAM)}"], tmp_path),
     "dask local cluster": lambda tmp_path: dask_cluster(),
 }
-UDPOUT_BINDS_ANY = pytest.mark.xfail(strict=True, reason=(
-    "a udpout link's socket is bound by its first send to 0.0.0.0: the LAN can send the vehicle MAVLink "
-    "(fix: bind 127.0.0.1 before the first send for a loopback peer, live/mavlink_link.py Link.__init__)"))
-CASES = [pytest.param(name, marks=UDPOUT_BINDS_ANY if name in ("mavlink udpout", "mavlink px4") else ()) for name in SERVERS]
+CASES = list(SERVERS)  # a udpout link to a loopback peer binds 127.0.0.1 before its first send (it bound 0.0.0.0)
 
 
 @pytest.mark.parametrize("name", CASES)

@@ -114,6 +114,10 @@ class Link:
                                                    dialect="common", autoreconnect=True)
         except OSError as exc:  # a busy port, an unknown host
             raise ConfigError(f"--mavlink {url}: {exc.strerror or exc}") from None
+        scheme, _, peer = url.partition(":")
+        if scheme == "udpout" and peer.rpartition(":")[0] in ("127.0.0.1", "localhost"):
+            # the first send would bind the socket to 0.0.0.0: the LAN could send the vehicle MAVLink
+            self.conn.port.bind(("127.0.0.1", 0))
         if key is not None:
             self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
         self.lock = threading.Lock()
