@@ -80,10 +80,10 @@ def let_sim_pass(link, seconds: float) -> dict:
 
 
 class SessionClock:
-    """Triples of (unix time, monotonic time, session time), sampled in a thread, to map the wall clocks onto the session's."""
+    """Pairs of (unix time, session time), sampled in a thread, to map a client's wall clock onto the session's."""
 
     def __init__(self, link):
-        self.samples: list[tuple[float, float, float]] = []
+        self.samples: list[tuple[float, float]] = []
         self._running = True
         self._thread = threading.Thread(target=self._sample, args=(link,), daemon=True)
         self._thread.start()
@@ -92,7 +92,7 @@ class SessionClock:
         while self._running:
             state = link.state()
             if state is not None:
-                self.samples.append((time.time(), time.monotonic(), state["t"]))
+                self.samples.append((time.time(), state["t"]))
             time.sleep(0.02)
 
     def stop(self):
@@ -101,13 +101,9 @@ class SessionClock:
 
     def at(self, wall: float) -> float:
         """The session's time at unix time ``wall``."""
-        walls, _, sims = np.array(self.samples).T
+        walls, sims = np.array(self.samples).T
         return float(np.interp(wall, walls, sims))
 
-    def at_monotonic(self, wall: float) -> float:
-        """The session's time at monotonic time ``wall`` (the machine's clock)."""
-        _, walls, sims = np.array(self.samples).T
-        return float(np.interp(wall, walls, sims))
 
 
 @pytest.fixture
@@ -146,9 +142,9 @@ def test_mavsdk_takeoff_offboard_north_then_hold_when_the_client_leaves(mavsdk_v
     # more of the session's time (the machine's 50 Hz tick and the state's age)
     failsafe = [e for e in machine.events if e.reason.startswith("failsafe: offboard")]
     assert len(failsafe) == 1
-    assert failsafe[0].wall - machine._last_offboard >= machine.params["COM_OF_LOSS_T"]
-    simulated = clock.at_monotonic(failsafe[0].wall) - clock.at_monotonic(machine._last_offboard)
-    assert simulated <= machine.params["COM_OF_LOSS_T"] + 0.2, simulated
+    # (the machine's clock is the session's time, as PX4 SITL's lockstep)
+    simulated = failsafe[0].t - machine._last_offboard
+    assert machine.params["COM_OF_LOSS_T"] <= simulated <= machine.params["COM_OF_LOSS_T"] + 0.2, simulated
     # ...and the session holds: its reference frozen, the vehicle at rest 2 s (simulated) later.
     wait_sim(front.link, lambda: front.link.state()["mode"] == "failsafe", 1.0, "the session's failsafe hold")
     state = let_sim_pass(front.link, 2.0)
@@ -425,7 +421,7 @@ def _random_message(rng: np.random.Generator, classes):
 
 
 def machine_log(endpoint) -> list:
-    return [(round(e.wall, 2), e.mode, e.reason) for e in endpoint.machine.events[-5:]]
+    return [(round(e.t, 2), e.mode, e.reason) for e in endpoint.machine.events[-5:]]
 
 
 def test_fuzz_random_bytes_and_random_messages_then_a_takeoff_still_flies(gcs_vehicle):
@@ -502,8 +498,8 @@ def test_land_then_auto_disarm_after_com_disarm_land(gcs_vehicle):
         wait_sim(plain.link, lambda: not machine.armed, 0.5 + 1.0, "auto-disarm after COM_DISARM_LAND")
         disarmed = machine.events[-1]
         assert "COM_DISARM_LAND" in disarmed.reason
-        # the timer is the machine's (wall clock): never early; late by the 50 Hz tick, more on a loaded machine
-        assert 0.5 <= disarmed.wall - landed.wall < 0.5 + 0.5
+        # the timer runs on the session's time (lockstep): never early, late by the 50 Hz tick and the state's age
+        assert 0.5 <= disarmed.t - landed.t < 0.5 + 0.1
         assert gcs.latest("EXTENDED_SYS_STATE").landed_state == px4.ON_GROUND
         heartbeat = gcs.latest("HEARTBEAT")
         assert not heartbeat.base_mode & mavlink2.MAV_MODE_FLAG_SAFETY_ARMED

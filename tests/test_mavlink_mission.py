@@ -139,9 +139,9 @@ def test_qgc_plan_upload_with_a_lost_request_then_download_item_for_item(vehicle
     current = gcs.conn.recv_match(type="MISSION_CURRENT", blocking=True, timeout=5.0)
     assert current is not None, "no MISSION_CURRENT within 5 s (1 Hz stream)"
     assert (current.seq, current.total, current.mission_state) == (0, 5, mavlink2.MISSION_STATE_NOT_STARTED)
-    # A plan with an item we cannot fly (DO_GRIPPER: no grasp yet) is refused, the stored one kept
-    gripper = [plan_items(mission.MISSION)[1], (2, mavlink2.MAV_CMD_DO_GRIPPER, 1, 0, 0, 0, 0, 0, 0.0)]
-    result, requests = upload_plan(gcs, mission.MISSION, gripper)
+    # A plan with an item we cannot fly (NAV_LOITER_TURNS: fixed-wing circles) is refused, the stored one kept
+    turns = [plan_items(mission.MISSION)[1], (2, mavlink2.MAV_CMD_NAV_LOITER_TURNS, 1, 0, 0, 0, 0, 0, 0.0)]
+    result, requests = upload_plan(gcs, mission.MISSION, turns)
     assert result == mavlink2.MAV_MISSION_UNSUPPORTED and [seq for seq, _ in requests] == [0, 1]
     assert len(download_plan(gcs, mission.MISSION)) == 5
     # cleared (all types) for the flights that follow; MISSION_CLEAR_ALL is acknowledged

@@ -79,7 +79,8 @@ def test_an_out_of_sequence_item_is_dropped_and_the_expected_one_requested_again
 
 
 @pytest.mark.parametrize("bad, result", [
-    (Item(1, mission.FRAME_MISSION, 211, param1=1.0, param2=1.0), mission.UNSUPPORTED),  # DO_GRIPPER: not wired yet
+    (Item(1, mission.FRAME_MISSION, mission.DO_GRIPPER, param1=1.0, param2=2.0), mission.INVALID_PARAM[2]),  # no such action
+    (Item(1, REL, 18), mission.UNSUPPORTED),  # NAV_LOITER_TURNS
     (Item(1, REL, 17), mission.UNSUPPORTED),  # NAV_LOITER_UNLIM
     (Item(1, 1, mission.NAV_WAYPOINT), mission.UNSUPPORTED_FRAME),  # MAV_FRAME_LOCAL_NED
     (Item(1, REL, mission.DO_CHANGE_SPEED, param1=1.0, param2=2.0), mission.UNSUPPORTED_FRAME),  # a DO item in a global frame

@@ -424,7 +424,7 @@ class OperatorReferences:
         self._q_arm = q_next
 
 
-CONTROL_KINDS = ("takeover", "release", "hold", "failsafe", "stop")
+CONTROL_KINDS = ("takeover", "release", "hold", "failsafe", "stop", "grip", "ungrip")
 
 
 @dataclass(frozen=True)
@@ -434,7 +434,9 @@ class Control:
     kind: "takeover" (this client becomes the operator), "release" (this client left:
     if it was the operator, failsafe), "hold" (stop and hold, any client may ask),
     "failsafe" (the operator's link ended, e.g. its XR session), "stop" (end the
-    session and save).  reason: free text for the recording.
+    session and save), "grip" / "ungrip" (close / open the gripper: the operator only;
+    in a world scenario it holds the graspable object in reach, docs/world.md).
+    reason: free text for the recording.
     """
 
     kind: str

@@ -54,7 +54,8 @@ class SessionPort(Protocol):
     ``submit(fields)``: a setpoint, as a dict of :class:`~aerialmanip.live.commands.Setpoint`
     fields (ENU, SI); the port adds ``source="mavlink"``.  ``hold()``: the failsafe hold.
     ``state()``: the latest state broadcast (dict, commands-spec) or None before the first.
-    ``takeover()``: make this client the session's operator.
+    ``takeover()``: make this client the session's operator.  ``gripper(grab)``: close
+    (True) or open the gripper.
     """
 
     def submit(self, fields: dict) -> None: ...
@@ -65,6 +66,8 @@ class SessionPort(Protocol):
 
     def takeover(self) -> None: ...
 
+    def gripper(self, grab: bool) -> None: ...
+
 
 class MavlinkEndpoint:
     """The vehicle side of MAVLink for one live session (module doc).
@@ -73,16 +76,17 @@ class MavlinkEndpoint:
     q_arm_lower, q_arm_upper (n_arm,) rad: the joint ranges actuators 1..n_arm map onto (the
     session commands the joints only this far: pass its range, :class:`MavlinkFrontEnd` does).
     origin : geodetic origin of W.  key : MAVLink 2 signing key (32 bytes) or None.
-    params : overrides of :data:`aerialmanip.live.px4.PARAMS` by name.  ground_z : the ground, m (W).
+    params : overrides of :data:`aerialmanip.live.px4.PARAMS` by name.  ground_z : the ground, m (W)
+    (in a world: the base's height standing on it).  world : the session flies a world (contact).
     """
 
     def __init__(self, port: SessionPort, urls: list[str], q_arm_lower, q_arm_upper, origin: GeodeticOrigin = GeodeticOrigin(),
-                 key: bytes | None = None, params: dict | None = None, ground_z: float = 0.0):
+                 key: bytes | None = None, params: dict | None = None, ground_z: float = 0.0, world: bool = False):
         self.port = port
         self.origin = origin
         self.key = key
         self.machine = px4.Px4Machine(px4.Parameters(params), np.asarray(q_arm_lower, float), np.asarray(q_arm_upper, float),
-                                      ground_z=ground_z, origin=origin)
+                                      ground_z=ground_z, world=world, origin=origin)
         self.missions = mission.MissionProtocol(self.machine.plans)
         """The mission protocol's state (uploads in progress) over the machine's plans."""
         self.links = [Link(url, key) for url in expand_urls(urls)]
@@ -158,7 +162,7 @@ class MavlinkEndpoint:
             try:
                 with self._lock:
                     self._refresh_state(now)
-                    self.machine.update(now, self._view if self._state_is_fresh(now) else None)
+                    self.machine.update(self.clock(), self._view if self._state_is_fresh(now) else None)
                     self._flush_commands()
                     self._announce_events()
                     self.receiver.send_mission(self.missions.poll(now))
@@ -218,10 +222,17 @@ class MavlinkEndpoint:
                 self.port.hold()
             elif kind == "takeover":
                 self.port.takeover()
+            elif kind in ("grip", "ungrip"):
+                self.port.gripper(kind == "grip")
             else:
                 self.port.submit(fields)
 
     # -- what the receiver uses -------------------------------------------------------------------
+    def clock(self) -> float:
+        """The vehicle's clock, s: the session's simulated time (its latest state's), as PX4
+        SITL's in lockstep; every timer of the machine runs on it (0 before the first state)."""
+        return self._view.t if self._view is not None else 0.0
+
     @property
     def view(self) -> px4.VehicleView | None:
         """The latest vehicle state (fresh or not), None before the first."""
@@ -305,6 +316,10 @@ class SessionLink:
         from .commands import Control
         self.session.send(px4.CLIENT_ID, Control("takeover", reason="MAVLink command"))
 
+    def gripper(self, grab: bool) -> None:
+        from .commands import Control
+        self.session.send(px4.CLIENT_ID, Control("grip" if grab else "ungrip", reason="MAVLink DO_GRIPPER"))
+
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=1.0)
@@ -315,8 +330,8 @@ class MavlinkFrontEnd:
 
     urls : pymavlink connection strings (default ``px4``).  key : signing key or None.
     origin : the geodetic origin of W (default PX4 SITL's).  params : parameter overrides.
-    The ground the vehicle lands on is the session geofence's floor (the simulator has no
-    ground contact).
+    The ground the vehicle lands on: in a world scenario, the world's ground (the vehicle
+    stands on its feet there); else the session geofence's floor (no ground contact).
     """
 
     def __init__(self, session, *, robot=None, urls: list[str] | None = None, key: bytes | None = None,
@@ -326,11 +341,17 @@ class MavlinkFrontEnd:
         require_libraries()
         urls = expand_urls(urls or ["px4"])
         robot = robot if robot is not None else load(session.scenario.robot)
-        ground_z = float(session.options.limits.geofence_min_W[2])
+        world = session.scenario.world
+        if world is not None and world.ground is not None:
+            from ..scenarios.world import STANDING_HEIGHT
+            ground_z = world.ground.height + STANDING_HEIGHT  # the base's height standing on its feet
+        else:
+            ground_z = float(session.options.limits.geofence_min_W[2])
         self.link = SessionLink(session)
         # actuator -1 / +1: the extremes the session commands, JOINT_LIMIT_MARGIN inside the limits
         self.endpoint = MavlinkEndpoint(self.link, urls, robot.q_arm_lower + JOINT_LIMIT_MARGIN, robot.q_arm_upper - JOINT_LIMIT_MARGIN,
-                                        origin=origin or GeodeticOrigin(), key=key, params=params, ground_z=ground_z)
+                                        origin=origin or GeodeticOrigin(), key=key, params=params, ground_z=ground_z,
+                                        world=world is not None)
 
     @property
     def description(self) -> str:

@@ -107,7 +107,7 @@ class Receiver:
 
     def _command(self, link: Link, msg, command: int, params: list[float], result: int | None = None) -> None:
         """Run a command (or answer ``result`` without running it) and send its COMMAND_ACK."""
-        now = time.monotonic()
+        now = self.endpoint.clock()
         self._replies = []
         if not command_for_us(command, msg):
             result = px4.FAILED  # PX4: a command for another system or component is answered, not run
@@ -125,13 +125,13 @@ class Receiver:
         self._replies = []
 
     def _on_set_mode(self, link: Link, msg) -> None:
-        self.endpoint.machine.set_mode(time.monotonic(), _px4_mode(msg.custom_mode))
+        self.endpoint.machine.set_mode(self.endpoint.clock(), _px4_mode(msg.custom_mode))
 
     def _on_position_target(self, link: Link, msg) -> None:
         fields = self._setpoint_fields(msg)
         if fields is None:
             return
-        self.endpoint.machine.offboard_setpoint(time.monotonic(), fields)
+        self.endpoint.machine.offboard_setpoint(self.endpoint.clock(), fields)
 
     def _setpoint_fields(self, msg) -> dict | None:
         """SET_POSITION_TARGET_LOCAL_NED -> setpoint fields (ENU); None (counted) if unusable."""
@@ -176,7 +176,7 @@ class Receiver:
         up = 2.0 * throttle - 1.0
         dead = 0.05
         sticks = [0.0 if abs(a) < dead else a for a in (forward, right, up, yaw_right)]
-        self.endpoint.machine.manual_control(time.monotonic(), *sticks)
+        self.endpoint.machine.manual_control(self.endpoint.clock(), *sticks)
 
     def _on_param_request_list(self, link: Link, msg) -> None:
         names = self.endpoint.machine.params.names()
@@ -255,7 +255,7 @@ class Receiver:
         self.send_mission(self.endpoint.missions.on_clear_all(self._partner(link, msg), _mission_type(msg)))
 
     def _on_mission_set_current(self, link: Link, msg) -> None:
-        if not self.endpoint.machine.set_mission_current(time.monotonic(), msg.seq):
+        if not self.endpoint.machine.set_mission_current(self.endpoint.clock(), msg.seq):
             self.endpoint.broadcast_text(3, f"MISSION: no item {msg.seq} to set current")  # MAV_SEVERITY_ERROR, as the protocol says
 
     def _on_timesync(self, link: Link, msg) -> None:
@@ -364,6 +364,12 @@ class Receiver:
         yaw = frames.yaw_enu_from_ned(p[3]) if math.isfinite(p[3]) else None
         return self.endpoint.machine.go_to(now, goal, yaw)
 
+    def _cmd_gripper(self, link, now, p) -> int:
+        """MAV_CMD_DO_GRIPPER: param1 the gripper (any: there is one), param2 GRIPPER_ACTIONS (0 release, 1 grab)."""
+        if p[1] not in (mission.GRIPPER_RELEASE, mission.GRIPPER_GRAB):
+            return px4.DENIED
+        return self.endpoint.machine.gripper(now, p[1] == mission.GRIPPER_GRAB)
+
     def _cmd_mission_start(self, link, now, p) -> int:
         """MAV_CMD_MISSION_START: param1 the first item (NaN: the current one); param2 (last item) is not used, as in PX4."""
         first = int(p[0]) if math.isfinite(p[0]) and p[0] >= 0 else None
@@ -388,6 +394,7 @@ class Receiver:
         176: _cmd_set_mode,  # MAV_CMD_DO_SET_MODE
         187: _cmd_set_actuator,  # MAV_CMD_DO_SET_ACTUATOR
         192: _cmd_reposition,  # MAV_CMD_DO_REPOSITION
+        211: _cmd_gripper,  # MAV_CMD_DO_GRIPPER
         224: _cmd_set_mission_current,  # MAV_CMD_DO_SET_MISSION_CURRENT
         300: _cmd_mission_start,  # MAV_CMD_MISSION_START
         410: _cmd_get_home,  # MAV_CMD_GET_HOME_POSITION

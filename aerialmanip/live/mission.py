@@ -42,7 +42,9 @@ IN_MISSION_MODE, SUSPENDED = 1, 2
 
 # MAV_CMD of the items flown here
 NAV_WAYPOINT, NAV_LOITER_TIME, NAV_RETURN_TO_LAUNCH, NAV_LAND, NAV_TAKEOFF = 16, 19, 20, 21, 22
-DO_JUMP, DO_CHANGE_SPEED, DO_SET_ACTUATOR = 177, 178, 187
+DO_JUMP, DO_CHANGE_SPEED, DO_SET_ACTUATOR, DO_GRIPPER = 177, 178, 187, 211
+GRIPPER_RELEASE, GRIPPER_GRAB = 0, 1
+"""GRIPPER_ACTIONS: DO_GRIPPER's param2."""
 FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION = 5001, 5002, 5003, 5004
 RALLY_POINT = 5100
 # MAV_FRAME: the global frames carry lat/lon (1e-7 deg) and an altitude; MISSION: no place
@@ -52,14 +54,13 @@ AMSL_FRAMES = (0, 5)
 FRAME_MISSION = 2
 
 NAV_ITEMS = (NAV_WAYPOINT, NAV_LOITER_TIME, NAV_LAND, NAV_TAKEOFF)
-DO_ITEMS = (DO_JUMP, DO_CHANGE_SPEED, DO_SET_ACTUATOR)
+DO_ITEMS = (DO_JUMP, DO_CHANGE_SPEED, DO_SET_ACTUATOR, DO_GRIPPER)
 ITEMS_OF = {
     MISSION: NAV_ITEMS + (NAV_RETURN_TO_LAUNCH,) + DO_ITEMS,
     FENCE: (FENCE_POLYGON_INCLUSION, FENCE_POLYGON_EXCLUSION, FENCE_CIRCLE_INCLUSION, FENCE_CIRCLE_EXCLUSION),
     RALLY: (RALLY_POINT,),
 }
-"""The items each plan may hold; anything else is MAV_MISSION_UNSUPPORTED at upload
-(DO_GRIPPER too: nothing here grips yet)."""
+"""The items each plan may hold; anything else is MAV_MISSION_UNSUPPORTED at upload."""
 
 MAX_ITEMS = 500
 """Items per plan (more: MAV_MISSION_NO_SPACE)."""
@@ -149,6 +150,8 @@ def _check_params(item: Item) -> int:
                 return INVALID_PARAM[number]
         if p(7) != 0.0:
             return INVALID_PARAM[7]  # actuator set: only 0 exists
+    if c == DO_GRIPPER and p(2) not in (GRIPPER_RELEASE, GRIPPER_GRAB):
+        return INVALID_PARAM[2]  # GRIPPER_ACTIONS
     if c == DO_JUMP and not (p(1) >= 0 and p(1) == int(p(1)) and p(2) >= -1 and p(2) == int(p(2))):
         return INVALID_PARAM[1] if not (p(1) >= 0 and p(1) == int(p(1))) else INVALID_PARAM[2]
     return ACCEPTED
@@ -354,13 +357,15 @@ class Ramp:
 @dataclass
 class Step:
     """What a mission step asks of the vehicle: fly to ``target_W`` (3,) m facing ``yaw``
-    (ENU, rad); ``actuators``: a DO_SET_ACTUATOR's values (or None); ``reached``: item
+    (ENU, rad); ``actuators``: a DO_SET_ACTUATOR's values (or None); ``grab``: a
+    DO_GRIPPER's action (True grab, False release, None: none); ``reached``: item
     seqs completed in this step; ``takeoff``/``landing``: the vehicle leaves / descends
     to the ground; ``rtl``: return now (the mission ends)."""
 
     target_W: np.ndarray | None = None
     yaw: float | None = None
     actuators: list | None = None
+    grab: bool | None = None
     reached: list = field(default_factory=list)
     takeoff: bool = False
     landing: bool = False
@@ -432,7 +437,7 @@ class MissionRun:
             if item.command in (DO_JUMP,):
                 self._jump(item)
                 continue
-            if item.command in (DO_CHANGE_SPEED, DO_SET_ACTUATOR, NAV_RETURN_TO_LAUNCH):
+            if item.command in (DO_CHANGE_SPEED, DO_SET_ACTUATOR, DO_GRIPPER, NAV_RETURN_TO_LAUNCH):
                 self._do(item, out)
                 self._complete(out)
                 if out.rtl:
@@ -475,6 +480,8 @@ class MissionRun:
                 self.cruise = None  # back to MPC_XY_CRUISE
         elif item.command == DO_SET_ACTUATOR:
             out.actuators = [item.param(i) for i in range(1, 7)]
+        elif item.command == DO_GRIPPER:
+            out.grab = item.param2 == GRIPPER_GRAB
         elif item.command == NAV_RETURN_TO_LAUNCH:
             out.rtl = True
 

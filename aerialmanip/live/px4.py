@@ -26,9 +26,12 @@ Deviations from PX4, on purpose (docs/mavlink.md):
   position and arm (Hold), the live console's failsafe, instead of PX4's Return; the
   machine sends nothing then, until an explicit command (DO_SET_MODE Hold, a
   DO_SET_ACTUATOR) makes the Hold its own again;
-- the simulator has no ground contact: "the ground" is the plane z = ``ground_z`` (ENU);
-  landing tracks a target on it and a disarmed vehicle is held there by the controller,
-  it does not rest on anything;
+- without a world the simulator has no ground contact: "the ground" is the plane
+  z = ``ground_z`` (ENU); landing tracks a target on it and a disarmed vehicle is held there
+  by the controller, it does not rest on anything.  In a world scenario (``world``) the
+  vehicle stands on its feet: ``ground_z`` is the base's standing height, landing is
+  the contact's fact (``VehicleView.landed``), and the ground targets sit LAND_PRESS below;
+  a disarmed vehicle's rotors still hold it there (nothing here cuts them);
 - disarming in the air is denied, forced or not (nothing here cuts the rotors);
 - the session starts hovering: if the vehicle is above the ground at start it is
   reported armed, in the air, in Hold;
@@ -39,6 +42,7 @@ Deviations from PX4, on purpose (docs/mavlink.md):
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -151,6 +155,9 @@ class VehicleView:
     q_arm (n_arm,) rad, F_hat_W (3,) m/s^2, T_hat_B (3,) rad/s^2 (the arm-reaction
     estimates), mode: the session's reference mode ("flying" | "hold" | "failsafe"),
     p_ref_W (3,) m: the session's position reference (None if not broadcast).
+    landed: standing on the ground or a static object, a fact of the world's contact
+    (None: the session has no world).  held: the object the gripper holds (None: none).
+    rotor_thrusts (n_rotors,) N (None if not broadcast).
     """
 
     t: float
@@ -165,6 +172,9 @@ class VehicleView:
     rotor_saturated: bool = False
     operator: str | None = None
     p_ref_W: np.ndarray | None = None
+    landed: bool | None = None
+    held: str | None = None
+    rotor_thrusts: np.ndarray | None = None
 
     @classmethod
     def from_state(cls, state: dict) -> "VehicleView":
@@ -176,6 +186,8 @@ class VehicleView:
             mode=str(state.get("mode", "flying")), rotor_saturated=bool(state.get("rotor_saturated", False)),
             operator=state.get("operator"),
             p_ref_W=None if state.get("p_ref_W") is None else np.asarray(state["p_ref_W"], float),
+            landed=bool(state.get("landed")) if state.get("world") else None, held=state.get("held"),
+            rotor_thrusts=None if state.get("rotor_thrusts") is None else np.asarray(state["rotor_thrusts"], float),
         )
 
     @property
@@ -191,12 +203,13 @@ class VehicleView:
 
 @dataclass
 class Event:
-    """A transition the machine made: wall time (s), mode name, why, and the session's time (s) then."""
+    """A transition the machine made: the machine's clock then (the session's time, s), mode
+    name, why, and the wall clock then (monotonic s, for diagnosis only)."""
 
-    wall: float
+    t: float
     mode: str
     reason: str
-    t: float = math.nan
+    wall: float = field(default_factory=time.monotonic)
 
 
 LAND_DETECT_HEIGHT = 0.15
@@ -204,6 +217,9 @@ LAND_DETECT_HEIGHT = 0.15
 LAND_DETECT_SPEED = 0.2
 LAND_DETECT_TIME = 0.5
 """...for this long, s."""
+LAND_PRESS = 0.03
+"""m: in a world, the ground targets (landing, holding landed) sit this far below the base's
+standing height, so that the feet, not the thrust, carry the vehicle (as the world scenarios land)."""
 TARGET_REACHED = 0.1
 """A takeoff/RTL leg is done within this distance of its goal, m."""
 RESEND_PERIOD = 0.1
@@ -225,13 +241,16 @@ class Px4Machine:
     ``manual_control``, ``set_arm_target``; ``update(now, view)`` at the telemetry rate
     runs failsafes and the autonomous modes.  Each returns commands for the session
     (module doc) in ``self.outbox``; the caller drains it with :meth:`take_commands`.
-    ``now`` is wall time, s (monotonic): operator timeouts are wall-clock, as PX4's.
+    ``now`` is the vehicle's clock, s: the session's simulated time, as PX4 SITL's in
+    lockstep (the endpoint passes its latest state's time); every timer (COM_OF_LOSS_T,
+    COM_RC_LOSS_T, COM_DISARM_LAND, the ramps of the AUTO modes) runs on it.
     """
 
     params: Parameters
     q_arm_lower: np.ndarray
     q_arm_upper: np.ndarray
     ground_z: float = 0.0
+    world: bool = False
     armed: bool = False
     mode: tuple[int, int] = HOLD
     landed: bool = True
@@ -296,7 +315,7 @@ class Px4Machine:
         return 0.0 if self.view is None else float(self.view.p_W[2] - self.ground_z)
 
     def _event(self, now: float, reason: str) -> None:
-        self.events.append(Event(now, self.mode_name, reason, self.view.t if self.view is not None else math.nan))
+        self.events.append(Event(now, self.mode_name, reason))
 
     # -- commands (each returns a MAV_RESULT) ---------------------------------------------------
     def _take_control(self) -> None:
@@ -391,7 +410,7 @@ class Px4Machine:
         p = self.view.p_W
         self._enter(now, LAND, "land")
         self._hold_yaw = self.view.yaw
-        self._ramps = [Ramp(p.copy(), np.array([p[0], p[1], self.ground_z]), self.params["MPC_LAND_SPEED"], now)]
+        self._ramps = [Ramp(p.copy(), np.array([p[0], p[1], self.ground_target_z]), self.params["MPC_LAND_SPEED"], now)]
         self._fly_ramp(now)
         return ACCEPTED
 
@@ -407,7 +426,7 @@ class Px4Machine:
         safe = self.safe_point(p)
         up = np.array([p[0], p[1], max(p[2], self.home_W[2] + self.params["RTL_RETURN_ALT"])])
         over_home = np.array([safe[0], safe[1], up[2]])
-        down = np.array([safe[0], safe[1], self.ground_z])
+        down = np.array([safe[0], safe[1], self.ground_target_z])
         self._enter(now, RTL, "return")
         self._hold_yaw = self.view.yaw
         self._ramps = [
@@ -464,6 +483,23 @@ class Px4Machine:
         self._arm_target = target
         return target
 
+    def gripper(self, now: float, grab: bool) -> int:
+        """MAV_CMD_DO_GRIPPER: close (grab) or open the gripper; in a world it holds the
+        graspable object within reach of the tool tip (nothing to grip without a world: DENIED)."""
+        if self.view is None:
+            return TEMPORARILY_REJECTED
+        if self.view.landed is None:
+            return DENIED
+        self._take_control()
+        self.outbox.append(("grip" if grab else "ungrip", {}))
+        self._event(now, "gripper " + ("grab" if grab else "release"))
+        return ACCEPTED
+
+    @property
+    def ground_target_z(self) -> float:
+        """Where the ground targets are, m (W): the ground; in a world LAND_PRESS below standing."""
+        return self.ground_z - LAND_PRESS if self.world else self.ground_z
+
     @property
     def arm_target(self) -> np.ndarray | None:
         return None if self._arm_target is None else self._arm_target.copy()
@@ -474,7 +510,7 @@ class Px4Machine:
         version = self.plans.version[mission.MISSION]
         if self._run is None or self._run_version != version:
             was_flying = self._run is not None and self.mode == MISSION
-            self._run = mission.MissionRun(self.plans.items[mission.MISSION], self._place, self.params, self.ground_z)
+            self._run = mission.MissionRun(self.plans.items[mission.MISSION], self._place, self.params, self.ground_target_z)
             self._run_version = version
             if was_flying:
                 self._run.resume()  # a new mission in AUTO.MISSION: flown from its start
@@ -528,6 +564,9 @@ class Px4Machine:
             self.reached_log.append((view.t, seq, view.p_W.copy()))
         if step.actuators is not None:
             self._set_arm_actuators(step.actuators)
+        if step.grab is not None and self.world:
+            self.outbox.append(("grip" if step.grab else "ungrip", {}))
+            self._event(now, "mission gripper " + ("grab" if step.grab else "release"))
         if step.takeoff and self.landed:
             self.landed = False
             self._event(now, "mission takeoff")
@@ -633,10 +672,13 @@ class Px4Machine:
     def _start(self, now: float, view: VehicleView) -> None:
         """First state: home on the ground below; a vehicle in the air is armed, holding."""
         self._started = True
+        self.world = self.world or view.landed is not None
         self.home_W = np.array([view.p_W[0], view.p_W[1], self.ground_z])
-        self.landed = view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT
+        self.landed = view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT or bool(view.landed)
         self.armed = not self.landed
         self._event(now, "start " + ("landed" if self.landed else "in the air, armed"))
+        if self.landed and self.world:
+            self._enter_hold(now, "standing on the ground")  # the feet carry it (ground_target_z)
 
     # -- helpers ------------------------------------------------------------------------------------
     def _enter(self, now: float, mode: tuple[int, int], reason: str) -> None:
@@ -655,7 +697,7 @@ class Px4Machine:
         if self.view is not None:
             self._hold_W = self.view.p_W.copy() if at_W is None else np.array(at_W, float)
             if self.landed:
-                self._hold_W[2] = self.ground_z
+                self._hold_W[2] = self.ground_target_z
             self._hold_yaw = self.view.yaw
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
 
@@ -671,7 +713,7 @@ class Px4Machine:
             return
         self._hold_W = (self.view.p_W if self.view.p_ref_W is None else self.view.p_ref_W).copy()
         if self.landed:
-            self._hold_W[2] = self.ground_z
+            self._hold_W[2] = self.ground_target_z
         self._hold_yaw = self.view.yaw
         self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
 
@@ -716,7 +758,9 @@ class Px4Machine:
 
     def _detect_landing(self, now: float, view: VehicleView) -> None:
         descending_mode = self._descending()
-        low = (view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT and float(np.linalg.norm(view.v_W)) < LAND_DETECT_SPEED)
+        slow = float(np.linalg.norm(view.v_W)) < LAND_DETECT_SPEED
+        # in a world, landing is a fact of contact (the feet carry the vehicle); else the ground's height
+        low = slow and (bool(view.landed) if view.landed is not None else view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT)
         if self.landed or not descending_mode or not low:
             self._low_since = None
             return

@@ -32,7 +32,7 @@ import signal
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -85,6 +85,16 @@ def live_scenario(scenario: Scenario | None = None, **overrides) -> Scenario:
     if scenario is None:
         return hover_scenario(**changes)
     return scenario.replace(duration=LIVE_DURATION, **changes)
+
+
+def world_limits(scenario: Scenario, limits: CommandLimits) -> CommandLimits:
+    """In a world with a ground, the fence's floor no higher than the ground (the default
+    floor, 0.2 m, is above a vehicle standing on its feet: it could not land)."""
+    ground = None if scenario.world is None else scenario.world.ground
+    if ground is None or limits.geofence_min_W[2] <= ground.height:
+        return limits
+    low = limits.geofence_min_W
+    return replace(limits, geofence_min_W=(low[0], low[1], ground.height))
 
 
 def default_record_dir() -> Path:
@@ -178,6 +188,13 @@ class SessionCore:
             self.references.hold(t, failsafe=True)
         elif kind == "stop":
             self.stop_requested = message.reason or f"stopped by {client_id}"
+        elif kind in ("grip", "ungrip"):  # the gripper (MAVLink's DO_GRIPPER): the operator's alone
+            if self.operator not in (None, client_id):
+                self.refused += 1
+                return f"{self.operator} has control; send a takeover to take it"
+            held = self.sim.grip() if kind == "grip" else self.sim.release()
+            self._log_command(t, client_id, kind, "", {"object": held})
+            return None
         self._log_command(t, client_id, kind, "", {"reason": message.reason} if message.reason else {})
         return None
 
@@ -194,7 +211,9 @@ class SessionCore:
         rotor_thrusts N; rotor_saturated; p_ref_W m, yaw_ref rad, q_arm_ref rad (the
         operator's references); ee_target_W m or None; mode ("flying", "hold",
         "failsafe") and mode_since s; source and input_t s (of the last input, None
-        before any); operator (client id or None);
+        before any); operator (client id or None); world (the scenario has a world),
+        landed (standing on the ground or a static object: a fact of contact, False without
+        a world) and held (the name of the object the gripper holds, or None);
         status ("running", or why the simulation ended); and from ``pacing``: rtf,
         lateness_p50_ms, lateness_p99_ms, overruns.
         """
@@ -217,6 +236,7 @@ class SessionCore:
             "q_arm_ref": _plain(references.q_arm), "ee_target_W": None if target is None else _plain(target),
             "mode": references.mode, "mode_since": references.mode_since, "source": references.source,
             "input_t": references.last_input_t if math.isfinite(references.last_input_t) else None, "operator": self.operator,
+            "world": sim.world is not None, "landed": bool(sim.landed), "held": sim.held,
             "status": sim.status.value if sim.status else "running",
             "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0,
         }
@@ -488,6 +508,7 @@ class LiveSession:
         if not (math.isfinite(state_rate) and 1.0 <= state_rate <= 1000.0):
             raise ConfigError(f"state_rate must be in [1, 1000] Hz, got {state_rate!r}")
         self.scenario = live_scenario(scenario, **overrides)
+        limits = world_limits(self.scenario, limits)
         self.record = Path(record) if record is not None else default_record_dir()
         if mcap:
             from ..export.mcap_file import require_mcap
