@@ -217,7 +217,7 @@ LAND_DETECT_HEIGHT = 0.15
 LAND_DETECT_SPEED = 0.2
 LAND_DETECT_TIME = 0.5
 """...for this long, s."""
-LAND_PRESS = 0.03
+LAND_PRESS = 0.1
 """m: in a world, the ground targets (landing, holding landed) sit this far below the base's
 standing height, so that the feet, not the thrust, carry the vehicle (as the world scenarios land)."""
 TARGET_REACHED = 0.1
