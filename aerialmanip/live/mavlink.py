@@ -186,6 +186,8 @@ class MavlinkEndpoint:
             severity = 4 if event.reason.startswith("failsafe") or "took control" in event.reason else 6  # WARNING / INFO
             if event.reason.startswith("geofence"):
                 severity = 2  # MAV_SEVERITY_CRITICAL
+            elif event.reason.startswith("battery"):
+                severity = 4 if event.reason.startswith("battery low") else 2  # PX4: low warns, critical/emergency critical
             self.broadcast_text(severity, f"{event.mode}: {event.reason}")
         self._announced = len(events)
 

@@ -20,6 +20,7 @@ import pinocchio as pin
 
 from .. import frames
 from . import px4
+from .battery import CHARGE_CRITICAL
 from .mavlink_link import SYSTEM_ID
 
 TICK_HZ = 50.0
@@ -31,6 +32,8 @@ SENSORS = (1 | 2 | 4 | 8 | 32 | 0x400 | 0x800 | 0x1000 | 0x2000 | 0x4000 | 0x800
 """SYS_STATUS sensor bits: gyro, accel, mag, baro, GPS, rate/attitude/yaw/z/xy control,
 motor outputs, AHRS (the simulation's truth stands in for all of them)."""
 PREARM_CHECK = 0x10000000
+SENSOR_BATTERY = 0x2000000
+"""MAV_SYS_STATUS_SENSOR_BATTERY: healthy until the pack is critical."""
 
 
 class GeodeticCache:
@@ -115,16 +118,30 @@ def heartbeat(mav, s: Sample):
 
 
 def sys_status(mav, s: Sample):
-    present = SENSORS | PREARM_CHECK
+    present = SENSORS | PREARM_CHECK | SENSOR_BATTERY
     prearm_ok = s.view is not None and s.machine.prearm_ok()
-    health = SENSORS | (PREARM_CHECK if prearm_ok else 0)
+    battery = s.machine.battery
+    battery_ok = battery.charge_state < CHARGE_CRITICAL
+    health = SENSORS | (PREARM_CHECK if prearm_ok else 0) | (SENSOR_BATTERY if battery_ok else 0)
     errors = min(sum(s.dropped.values()), 65535)
-    return mav.sys_status_encode(present, present, health, 0, 65535, -1, -1, 0, errors, 0, 0, 0, 0)
+    return mav.sys_status_encode(present, present, health, 0, int(battery.voltage * 1000), _centi(battery.current),
+                                 round(100 * battery.remaining), 0, errors, 0, 0, 0, 0)
+
+
+def _centi(amperes: float) -> int:
+    return int(min(round(amperes * 100), 32767))
 
 
 def battery_status(mav, s: Sample):
-    # No battery is modelled: every field says "unknown" (MAVLink's invalid values).
-    return mav.battery_status_encode(0, 1, 0, INT16_MAX, [65535] * 10, -1, -1, -1, -1)
+    """BATTERY_STATUS of the simulated pack: each cell's voltage (mV; the model's cells are
+    alike), current cA, consumed mAh, remaining %, time left s, MAV_BATTERY_CHARGE_STATE."""
+    battery = s.machine.battery
+    cell_mv = min(int(battery.voltage / battery.cells * 1000), 65534)
+    cells = [cell_mv] * min(battery.cells, 10) + [65535] * max(0, 10 - battery.cells)
+    left = battery.seconds_left()
+    return mav.battery_status_encode(0, 1, 1, INT16_MAX, cells, _centi(battery.current), int(battery.consumed_mah), -1,
+                                     round(100 * battery.remaining), 0 if math.isinf(left) else int(min(left, 2**31 - 1)),
+                                     battery.charge_state)
 
 
 def attitude(mav, s: Sample):

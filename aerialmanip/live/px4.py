@@ -49,6 +49,7 @@ import numpy as np
 
 from .. import frames
 from . import mission
+from .battery import CHARGE_CRITICAL, CHARGE_LOW, CHARGE_NAMES, CHARGE_OK, Battery
 from .mavlink_link import GeodeticOrigin
 from .mission import Ramp
 
@@ -115,6 +116,16 @@ PARAMS = (
     Param("NAV_ACC_RAD", 0.3, 0.05, 10.0, doc="mission: horizontal acceptance radius of an item without its own, m"),
     Param("NAV_MC_ALT_RAD", 0.3, 0.05, 10.0, doc="mission: vertical acceptance radius, m"),
     Param("GF_ACTION", 2, 0, 5, is_int=True, doc="geofence breach: 0 none, 1 warning, 2 hold, 3 return, 4 terminate (lands), 5 land"),
+    Param("BAT1_N_CELLS", 3, 1, 50, is_int=True, doc="battery: cells in series"),
+    Param("BAT1_V_CHARGED", 4.05, 3.0, 5.0, doc="battery: full cell voltage, V"),
+    Param("BAT1_V_EMPTY", 3.6, 2.5, 4.0, doc="battery: empty cell voltage, V"),
+    Param("BAT1_CAPACITY", 5000.0, -1.0, 100000.0, doc="battery: capacity, mAh (-1: unknown, the pack does not drain)"),
+    Param("BAT1_R_INTERNAL", 0.005, -1.0, 0.2, doc="battery: internal resistance per cell, ohm (the voltage sag)"),
+    Param("BAT_LOW_THR", 0.15, 0.12, 0.5, doc="battery: low below this fraction (a warning)"),
+    Param("BAT_CRIT_THR", 0.07, 0.05, 0.25, doc="battery: critical below this fraction (COM_LOW_BAT_ACT)"),
+    Param("BAT_EMERGEN_THR", 0.05, 0.03, 0.1, doc="battery: emergency below this fraction (land, unless COM_LOW_BAT_ACT 0)"),
+    Param("COM_LOW_BAT_ACT", 0, 0, 3, is_int=True, doc="battery failsafe: 0 warning, 2 land, 3 return at critical, land at emergency"),
+    Param("SIM_BAT_MIN_PCT", 50.0, 0.0, 100.0, doc="simulated battery: the remaining charge never goes below this, %"),
     Param("MAV_SYS_ID", 1, 1, 1, is_int=True, doc="MAVLink system id: this vehicle is always 1 (read only)"),
     Param("MAV_TYPE", 2, 2, 2, is_int=True, doc="vehicle type: quadrotor (read only)"),
     Param("SYS_AUTOSTART", 10015, 10015, 10015, is_int=True, doc="airframe id, PX4 SITL's quadrotor (read only)"),
@@ -281,6 +292,9 @@ class Px4Machine:
         self._run_version = -1
         self._fence: tuple[int, mission.Fence] | None = None
         self._breached = False
+        self.battery = Battery(self.params)
+        """The simulated pack (:mod:`aerialmanip.live.battery`), drawn by the rotors' thrust."""
+        self._battery_acted = CHARGE_OK
         self.mission_reports: list[tuple[str, int]] = []
         """("reached", seq) and ("current", seq) for MISSION_ITEM_REACHED / MISSION_CURRENT, drained by the endpoint."""
         self.reached_log: list[tuple[float, int, np.ndarray]] = []
@@ -617,6 +631,28 @@ class Px4Machine:
         elif action in (GF_TERMINATE, GF_LAND):
             self.land(now)  # no flight termination here: a simulated manipulator lands instead
 
+    def _check_battery(self, now: float, view: VehicleView) -> None:
+        """The pack drawn since the last state; each worse charge state acts once (PX4's
+        battery failsafe): low warns; critical acts by COM_LOW_BAT_ACT (0 warning, 2 land,
+        3 return); emergency lands (unless 0)."""
+        self.battery.update(view.t, self.armed, view.rotor_thrusts)
+        state = self.battery.charge_state
+        if state <= self._battery_acted or not self.armed:
+            self._battery_acted = min(self._battery_acted, state) if self.armed else CHARGE_OK
+            return
+        self._battery_acted = state
+        action = int(self.params["COM_LOW_BAT_ACT"])
+        percent = round(100 * self.battery.remaining)
+        if state == CHARGE_LOW or action not in (2, 3) or self.landed:
+            self._event(now, f"battery {CHARGE_NAMES[state]}: {percent}% remaining")
+        elif state == CHARGE_CRITICAL and action == 3:
+            self._event(now, f"battery critical: {percent}%, return")
+            self.rtl(now)
+        else:
+            self._event(now, f"battery {CHARGE_NAMES[state]}: {percent}%, land")
+            if self.mode != LAND:
+                self.land(now)
+
     # -- operator streams -------------------------------------------------------------------------
     def offboard_setpoint(self, now: float, fields: dict) -> None:
         """A SET_POSITION_TARGET_LOCAL_NED already converted to setpoint fields (ENU)."""
@@ -666,6 +702,7 @@ class Px4Machine:
         elif self.mode == HOLD and self._hold_W is not None and now - self._last_resend >= RESEND_PERIOD:
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
         self._check_fence(now, view)
+        self._check_battery(now, view)
         self._detect_landing(now, view)
         self._auto_disarm(now)
 
