@@ -193,7 +193,10 @@ class MavlinkEndpoint:
 
     def broadcast_text(self, severity: int, text: str) -> None:
         """A STATUSTEXT (MAV_SEVERITY, at most 50 characters) on every link."""
-        message = self.links[0].conn.mav.statustext_encode(severity, text[:50].encode("ascii", "replace"))
+        self.broadcast(self.links[0].conn.mav.statustext_encode(severity, text[:50].encode("ascii", "replace")))
+
+    def broadcast(self, message) -> None:
+        """One message on every link."""
         for link in self.links:
             link.send(message)
 

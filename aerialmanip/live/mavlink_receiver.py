@@ -45,8 +45,9 @@ ALTITUDE_AMSL_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT)
 ALTITUDE_ABOVE_HOME_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                               MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
 """The terrain frames are "above the ground": the ground is flat at home's height here."""
-POSITIONAL_COMMANDS = (22, 192)
-"""MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_REPOSITION: their x, y, z are a place, read in the COMMAND_INT's frame."""
+POSITIONAL_COMMANDS = (22, 192, 17, 34, 179)
+"""MAV_CMD_NAV_TAKEOFF, DO_REPOSITION, NAV_LOITER_UNLIM, DO_ORBIT, DO_SET_HOME: their x, y, z are a
+place, read in the COMMAND_INT's frame."""
 BROADCAST_COMMANDS = (519, 520)
 """REQUEST_PROTOCOL_VERSION, REQUEST_AUTOPILOT_CAPABILITIES: PX4 takes them for system 0 too, any component."""
 MAV_COMP_ID_MISSIONPLANNER = 190
@@ -352,23 +353,83 @@ class Receiver:
 
     def _cmd_reposition(self, link, now, p) -> int:
         """MAV_CMD_DO_REPOSITION (QGC's "go to"): lat, lon (deg), alt AMSL; NaN keeps the current.
-        param4: the heading, NED yaw in rad as PX4 reads it (and MAVSDK sends it); NaN keeps it."""
-        view = self.endpoint.machine.view
-        if view is None or not self.endpoint.machine.armed or self.endpoint.machine.landed:
+        param1 the ground speed, m/s (-1 or NaN: DO_CHANGE_SPEED's or MPC_XY_CRUISE); param4 the
+        heading, NED yaw in rad as PX4 reads it (and MAVSDK sends it); NaN keeps it."""
+        machine = self.endpoint.machine
+        if machine.view is None or not machine.armed or machine.landed:
             return px4.DENIED
-        lat, lon, alt = self.endpoint.origin.geodetic(view.p_W)
-        goal = self.endpoint.origin.enu(p[4] if math.isfinite(p[4]) else lat, p[5] if math.isfinite(p[5]) else lon,
-                               p[6] if math.isfinite(p[6]) else alt)
-        if not _bounded(goal, LIMIT_POSITION_M) or (math.isfinite(p[3]) and not _bounded([p[3]], LIMIT_ANGLE_RAD)):
+        goal = self._place(p)
+        if goal is None or (math.isfinite(p[3]) and not _bounded([p[3]], LIMIT_ANGLE_RAD)):
             return px4.DENIED
         yaw = frames.yaw_enu_from_ned(p[3]) if math.isfinite(p[3]) else None
-        return self.endpoint.machine.go_to(now, goal, yaw)
+        speed = p[0] if math.isfinite(p[0]) and p[0] > 0.0 else None
+        return machine.go_to(now, goal, yaw, speed)
 
     def _cmd_gripper(self, link, now, p) -> int:
         """MAV_CMD_DO_GRIPPER: param1 the gripper (any: there is one), param2 GRIPPER_ACTIONS (0 release, 1 grab)."""
         if p[1] not in (mission.GRIPPER_RELEASE, mission.GRIPPER_GRAB):
             return px4.DENIED
         return self.endpoint.machine.gripper(now, p[1] == mission.GRIPPER_GRAB)
+
+    def _place(self, p) -> np.ndarray | None:
+        """The place of a command's params 5, 6, 7 (lat, lon deg, alt AMSL; NaN: the vehicle's), W (3,) m;
+        None if out of bounds or there is no state yet."""
+        view = self.endpoint.machine.view
+        if view is None:
+            return None
+        lat, lon, alt = self.endpoint.origin.geodetic(view.p_W)
+        goal = self.endpoint.origin.enu(p[4] if math.isfinite(p[4]) else lat, p[5] if math.isfinite(p[5]) else lon,
+                                        p[6] if math.isfinite(p[6]) else alt)
+        return goal if _bounded(goal, LIMIT_POSITION_M) else None
+
+    def _cmd_change_speed(self, link, now, p) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED: param1 speed type, param2 speed m/s (-1 keep, -2 default); param3 throttle: not used."""
+        return self.endpoint.machine.change_speed(now, p[0], p[1])
+
+    def _cmd_set_home(self, link, now, p) -> int:
+        """MAV_CMD_DO_SET_HOME: param1 1 where the vehicle is, else params 5-7; HOME_POSITION follows."""
+        if p[0] == 1.0:
+            home = None
+        elif not (math.isfinite(p[4]) and math.isfinite(p[5]) and math.isfinite(p[6])):
+            return px4.DENIED
+        else:
+            home = self._place(p)
+            if home is None:
+                return px4.DENIED
+        result = self.endpoint.machine.set_home(now, home)
+        if result == px4.ACCEPTED:
+            message = self.endpoint.telemetry("HOME_POSITION", now)
+            if message is not None:
+                self.endpoint.broadcast(message)  # PX4 sends the new home at once
+        return result
+
+    def _cmd_condition_yaw(self, link, now, p) -> int:
+        """MAV_CMD_CONDITION_YAW: param1 angle deg, param2 rate deg/s, param3 direction (-1, 0, 1), param4 1 relative."""
+        return self.endpoint.machine.condition_yaw(now, p[0], p[1], 0.0 if math.isnan(p[2]) else p[2], p[3] == 1.0)
+
+    def _cmd_orbit(self, link, now, p) -> int:
+        """MAV_CMD_DO_ORBIT: param1 radius m (+ clockwise), param2 speed m/s (NaN default), param3 yaw behaviour
+        (NaN: 0, face the centre), param4 orbits (not used: for ever, as PX4), params 5-7 the centre (NaN: here)."""
+        centre = self._place(p)
+        if centre is None or not math.isfinite(p[0]):
+            return px4.DENIED
+        behaviour = 0 if math.isnan(p[2]) else int(p[2]) if p[2] == int(p[2]) else -1
+        return self.endpoint.machine.orbit(now, centre, p[0], p[1], behaviour)
+
+    def _cmd_loiter_unlimited(self, link, now, p) -> int:
+        """MAV_CMD_NAV_LOITER_UNLIM: fly to params 5-7 (NaN: here) and hold; param4 the heading, NED deg (NaN: keep);
+        param3 (radius) is fixed-wing only."""
+        goal = self._place(p)
+        if goal is None or (math.isfinite(p[3]) and abs(p[3]) > 360.0):
+            return px4.DENIED
+        yaw = frames.yaw_enu_from_ned(math.radians(p[3])) if math.isfinite(p[3]) else None
+        return self.endpoint.machine.go_to(now, goal, yaw, reason="loiter")
+
+    def _cmd_pause_continue(self, link, now, p) -> int:
+        """MAV_CMD_DO_PAUSE_CONTINUE: param1 0 pause (hold), 1 continue."""
+        if p[0] not in (0.0, 1.0):
+            return px4.DENIED
+        return self.endpoint.machine.pause(now, p[0] == 0.0)
 
     def _cmd_mission_start(self, link, now, p) -> int:
         """MAV_CMD_MISSION_START: param1 the first item (NaN: the current one); param2 (last item) is not used, as in PX4."""
@@ -394,6 +455,12 @@ class Receiver:
         176: _cmd_set_mode,  # MAV_CMD_DO_SET_MODE
         187: _cmd_set_actuator,  # MAV_CMD_DO_SET_ACTUATOR
         192: _cmd_reposition,  # MAV_CMD_DO_REPOSITION
+        178: _cmd_change_speed,  # MAV_CMD_DO_CHANGE_SPEED
+        179: _cmd_set_home,  # MAV_CMD_DO_SET_HOME
+        115: _cmd_condition_yaw,  # MAV_CMD_CONDITION_YAW
+        34: _cmd_orbit,  # MAV_CMD_DO_ORBIT
+        17: _cmd_loiter_unlimited,  # MAV_CMD_NAV_LOITER_UNLIM
+        193: _cmd_pause_continue,  # MAV_CMD_DO_PAUSE_CONTINUE
         211: _cmd_gripper,  # MAV_CMD_DO_GRIPPER
         224: _cmd_set_mission_current,  # MAV_CMD_DO_SET_MISSION_CURRENT
         300: _cmd_mission_start,  # MAV_CMD_MISSION_START

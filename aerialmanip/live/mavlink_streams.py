@@ -105,7 +105,7 @@ def base_mode(machine: px4.Px4Machine) -> int:
     mode = 1  # MAV_MODE_FLAG_CUSTOM_MODE_ENABLED
     if machine.armed:
         mode |= 128  # SAFETY_ARMED
-    if machine.mode == px4.POSITION:
+    if machine.mode[0] == px4.MAIN_POSCTL:  # Position and Orbit
         mode |= 64 | 16 | 8  # MANUAL_INPUT | STABILIZE | GUIDED
     else:  # Offboard and the AUTO modes
         mode |= 4 | 8 | 16  # AUTO | GUIDED | STABILIZE
@@ -160,7 +160,8 @@ def local_position(mav, s: Sample):
 
 def global_position(mav, s: Sample):
     lat, lon, alt = s.geodetic
-    relative_mm = int((s.view.p_W[2] - s.machine.ground_z) * 1000)
+    home_z = s.machine.home_W[2] if s.machine.home_W is not None else s.machine.ground_z
+    relative_mm = int((s.view.p_W[2] - home_z) * 1000)  # above home, as PX4's relative_alt
     v_cm = np.clip(np.round(s.v_NED * 100), -32767, 32767).astype(int)
     return mav.global_position_int_encode(s.boot_ms, _e7(lat), _e7(lon), int(alt * 1000), relative_mm, *v_cm,
                                           int(s.heading_deg * 100) % 36000)

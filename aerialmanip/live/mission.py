@@ -333,6 +333,21 @@ def in_polygon(xy: np.ndarray, polygon: np.ndarray) -> bool:
 
 
 # -- flying a mission -------------------------------------------------------------------------------
+def leg_speed(start: np.ndarray, goal: np.ndarray, cruise: float, params) -> float:
+    """The speed along a straight leg start -> goal (ENU, m) that flies ``cruise`` m/s
+    horizontally (at most MPC_XY_VEL_MAX) with the vertical rate within MPC_Z_VEL_MAX_UP/DN."""
+    delta = goal - start
+    distance, horizontal, dz = float(np.linalg.norm(delta)), float(np.linalg.norm(delta[:2])), float(delta[2])
+    if distance < 1e-9:
+        return 1.0
+    cruise = min(cruise, params["MPC_XY_VEL_MAX"])
+    speed = cruise * distance / horizontal if horizontal > 1e-9 else math.inf
+    vertical_max = params["MPC_Z_VEL_MAX_UP"] if dz > 0 else params["MPC_Z_VEL_MAX_DN"]
+    if abs(dz) > 1e-9:
+        speed = min(speed, vertical_max * distance / abs(dz))
+    return speed
+
+
 @dataclass
 class Ramp:
     """A position target moving at a bounded speed from ``start`` to ``goal`` (ENU, m), from time t0 (s)."""
@@ -527,13 +542,4 @@ class MissionRun:
 
     def _leg_speed(self, start: np.ndarray, goal: np.ndarray) -> float:
         """Cruise horizontally (MPC_XY_CRUISE or DO_CHANGE_SPEED's), the vertical rate within MPC_Z_VEL_MAX_UP/DN."""
-        delta = goal - start
-        distance, horizontal, dz = float(np.linalg.norm(delta)), float(np.linalg.norm(delta[:2])), float(delta[2])
-        if distance < 1e-9:
-            return 1.0
-        cruise = self.cruise if self.cruise is not None else self.params["MPC_XY_CRUISE"]
-        speed = cruise * distance / horizontal if horizontal > 1e-9 else math.inf
-        vertical_max = self.params["MPC_Z_VEL_MAX_UP"] if dz > 0 else self.params["MPC_Z_VEL_MAX_DN"]
-        if abs(dz) > 1e-9:
-            speed = min(speed, vertical_max * distance / abs(dz))
-        return speed
+        return leg_speed(start, goal, self.cruise if self.cruise is not None else self.params["MPC_XY_CRUISE"], self.params)

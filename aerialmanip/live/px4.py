@@ -64,8 +64,18 @@ HOLD = (MAIN_AUTO, SUB_LOITER)
 LAND = (MAIN_AUTO, SUB_LAND)
 RTL = (MAIN_AUTO, SUB_RTL)
 MISSION = (MAIN_AUTO, SUB_MISSION)
+SUB_POSCTL_ORBIT = 1
+ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT)
+"""PX4's Orbit (MAV_CMD_DO_ORBIT), a sub mode of Position in its custom mode."""
 MODE_NAMES = {POSITION: "POSITION", OFFBOARD: "OFFBOARD", TAKEOFF: "TAKEOFF", HOLD: "HOLD", LAND: "LAND", RTL: "RTL",
-              MISSION: "MISSION"}
+              MISSION: "MISSION", ORBIT: "ORBIT"}
+
+# DO_ORBIT's param3 (ORBIT_YAW_BEHAVIOUR)
+ORBIT_FACE_CENTER, ORBIT_HOLD_HEADING, ORBIT_UNCONTROLLED, ORBIT_FACE_TANGENT, ORBIT_RC = 0, 1, 2, 3, 4
+ORBIT_RADIUS_MIN = 1.0
+"""m: PX4's smallest orbit radius."""
+ORBIT_SPEED_DEFAULT = 1.0
+"""m/s: the tangential speed of a DO_ORBIT without one (PX4's)."""
 
 # COMMAND_ACK results (MAV_RESULT)
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
@@ -109,6 +119,8 @@ PARAMS = (
     Param("MPC_LAND_SPEED", 0.7, 0.2, 2.0, doc="landing descent speed, m/s"),
     Param("MPC_XY_CRUISE", 1.0, 0.2, 5.0, doc="mission and RTL horizontal speed, m/s"),
     Param("RTL_RETURN_ALT", 3.0, 0.5, 20.0, doc="RTL climbs to at least this altitude above home, m"),
+    Param("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, doc="the horizontal speed limit of every mode, m/s (MAVSDK's set_maximum_speed)"),
+    Param("MC_ORBIT_RAD_MAX", 1000.0, 1.0, 10000.0, doc="DO_ORBIT: the largest radius, m"),
     Param("MPC_VEL_MANUAL", 2.0, 0.1, 10.0, doc="Position mode: horizontal speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_UP", 1.0, 0.1, 5.0, doc="Position mode: climb speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_DN", 1.0, 0.1, 5.0, doc="Position mode: descent speed at full stick, m/s"),
@@ -295,6 +307,14 @@ class Px4Machine:
         self.battery = Battery(self.params)
         """The simulated pack (:mod:`aerialmanip.live.battery`), drawn by the rotors' thrust."""
         self._battery_acted = CHARGE_OK
+        self._cruise: float | None = None
+        """DO_CHANGE_SPEED's horizontal speed, m/s (None: MPC_XY_CRUISE)."""
+        self._yaw_turn: tuple[float, float, float, float] | None = None
+        """CONDITION_YAW in progress: (start yaw, signed turn, rate, t0) (ENU, rad, rad/s, s)."""
+        self._orbit: tuple[np.ndarray, float, float, int, float, float] | None = None
+        """DO_ORBIT: (centre_W, radius m (> 0 clockwise), speed m/s, yaw behaviour, start angle rad, t0 s)."""
+        self._paused: tuple | None = None
+        """DO_PAUSE_CONTINUE: what a pause stopped (the mode, a go-to goal)."""
         self.mission_reports: list[tuple[str, int]] = []
         """("reached", seq) and ("current", seq) for MISSION_ITEM_REACHED / MISSION_CURRENT, drained by the endpoint."""
         self.reached_log: list[tuple[float, int, np.ndarray]] = []
@@ -445,7 +465,7 @@ class Px4Machine:
         self._hold_yaw = self.view.yaw
         self._ramps = [
             Ramp(p, up, self.params["MPC_TKO_SPEED"], now),
-            Ramp(up, over_home, self.params["MPC_XY_CRUISE"], math.inf),
+            Ramp(up, over_home, self.xy_speed(), math.inf),
             Ramp(over_home, down, self.params["MPC_LAND_SPEED"], math.inf),
         ]
         self._rtl_phase = "climb"
@@ -457,17 +477,152 @@ class Px4Machine:
         points = [self.home_W] + [self._place(item, p_W) for item in self.plans.items[mission.RALLY]]
         return min(points, key=lambda q: float(np.linalg.norm(q[:2] - p_W[:2]))).copy()
 
-    def go_to(self, now: float, goal_W: np.ndarray, yaw: float | None = None) -> int:
-        """Fly to goal_W (3,) m and hold there, turned to ``yaw`` (ENU, rad; None: as it
-        is) (QGC's "go to location", MAVSDK's goto_location)."""
+    def go_to(self, now: float, goal_W: np.ndarray, yaw: float | None = None, speed: float | None = None,
+              reason: str = "go to") -> int:
+        """Fly to goal_W (3,) m in a straight line and hold there, turned to ``yaw`` (ENU, rad;
+        None: as it is) (QGC's "go to location", MAVSDK's goto_location, NAV_LOITER_UNLIM):
+        horizontally at ``speed`` m/s (None: DO_CHANGE_SPEED's or MPC_XY_CRUISE), within
+        MPC_XY_VEL_MAX, vertically within MPC_Z_VEL_MAX_UP/DN."""
         if not self.armed or self.landed or self.view is None:
             return DENIED
         self._take_control()
-        self._enter(now, HOLD, "go to")
+        self._enter(now, HOLD, reason)
         self._hold_W = np.array([goal_W[0], goal_W[1], max(goal_W[2], self.ground_z + LAND_DETECT_HEIGHT)])
         self._hold_yaw = self.view.yaw if yaw is None else float(yaw)
-        self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+        start = self.view.p_W.copy()
+        self._ramps = [Ramp(start, self._hold_W.copy(), mission.leg_speed(start, self._hold_W, self.xy_speed(speed), self.params), now)]
+        self._fly_ramp(now)
         return ACCEPTED
+
+    # -- guided commands (PX4's navigator in Hold / Loiter, and Orbit) ------------------------------
+    def xy_speed(self, wanted: float | None = None) -> float:
+        """The horizontal speed of guided legs and RTL, m/s: ``wanted`` (> 0), else
+        DO_CHANGE_SPEED's, else MPC_XY_CRUISE; never above MPC_XY_VEL_MAX."""
+        speed = wanted if wanted is not None and wanted > 0.0 else (self._cruise or self.params["MPC_XY_CRUISE"])
+        return min(speed, self.params["MPC_XY_VEL_MAX"])
+
+    def change_speed(self, now: float, kind: float, speed: float) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED: kind 0 / 1 (air / ground speed) sets the horizontal speed of
+        go-to legs, RTL and the mission (-1: keep, -2: back to MPC_XY_CRUISE); 2 / 3 (climb /
+        descent) are accepted and not used (the vertical rates are MPC_Z_VEL_MAX_UP/DN)."""
+        if kind not in (0.0, 1.0, 2.0, 3.0) or not (speed > 0.0 or speed in (-1.0, -2.0)):
+            return DENIED
+        if kind in (0.0, 1.0) and speed != -1.0:
+            self._cruise = float(speed) if speed > 0.0 else None
+            self.mission_run().cruise = self._cruise
+            if self.mode == HOLD and self._ramps and self.view is not None:  # a go-to under way: on at the new speed
+                start = self._ramps[0].at(now)
+                self._ramps = [Ramp(start, self._hold_W.copy(), mission.leg_speed(start, self._hold_W, self.xy_speed(), self.params), now)]
+        self._event(now, f"speed {speed:g} m/s" if speed > 0 else "speed default")
+        return ACCEPTED
+
+    def set_home(self, now: float, home_W: np.ndarray | None) -> int:
+        """MAV_CMD_DO_SET_HOME: home at home_W (3,) m (None: where the vehicle is)."""
+        if self.view is None:
+            return TEMPORARILY_REJECTED
+        self.home_W = (self.view.p_W if home_W is None else np.asarray(home_W, float)).copy()
+        self._event(now, "home set")
+        return ACCEPTED
+
+    def condition_yaw(self, now: float, angle_deg: float, rate_deg_s: float, direction: float, relative: bool) -> int:
+        """MAV_CMD_CONDITION_YAW in Hold (and a go-to): turn to ``angle_deg`` (NED heading; with
+        ``relative`` by that much) at ``rate_deg_s`` (<= 0 or NaN: the session's yaw-rate limit),
+        ``direction`` -1 counter-clockwise, 1 clockwise, 0 the shorter way."""
+        if self.view is None or not self.armed or self.landed or self.mode != HOLD or self._hold_W is None:
+            return DENIED
+        if not math.isfinite(angle_deg) or direction not in (-1.0, 0.0, 1.0):
+            return DENIED
+        yaw_ned = frames.yaw_ned_from_enu(self._hold_yaw)
+        if relative:
+            turn_ned = math.radians(abs(angle_deg)) * (-1.0 if direction < 0 or (direction == 0 and angle_deg < 0) else 1.0)
+        else:
+            turn_ned = (math.radians(angle_deg) - yaw_ned + math.pi) % (2 * math.pi) - math.pi  # the shorter way
+            if direction > 0 and turn_ned < 0:
+                turn_ned += 2 * math.pi
+            elif direction < 0 and turn_ned > 0:
+                turn_ned -= 2 * math.pi
+        rate = math.radians(rate_deg_s) if math.isfinite(rate_deg_s) and rate_deg_s > 0 else math.inf
+        self._take_control()
+        self._yaw_turn = (self._hold_yaw, -turn_ned, rate, now)  # NED clockwise = ENU negative
+        self._event(now, f"yaw {math.degrees(turn_ned):+.0f} deg")
+        self._turn(now)
+        return ACCEPTED
+
+    def _turn(self, now: float) -> None:
+        start, turn, rate, t0 = self._yaw_turn
+        done = min(abs(turn), rate * (now - t0))
+        self._hold_yaw = start + math.copysign(done, turn)
+        if done >= abs(turn):
+            self._yaw_turn = None
+        self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+
+    def orbit(self, now: float, centre_W: np.ndarray, radius: float, speed: float, yaw_behaviour: int) -> int:
+        """MAV_CMD_DO_ORBIT: circle centre_W (3,) m (its altitude flown) at ``radius`` m
+        (positive clockwise seen from above, as MAVLink) and ``speed`` m/s (NaN: 1 m/s),
+        within MPC_XY_VEL_MAX; facing per ORBIT_YAW_BEHAVIOUR (0 the centre, 1 the first
+        heading, 2 uncontrolled: as it is, 3 the direction of flight, 4 as 2)."""
+        if self.view is None or not self.armed or self.landed:
+            return DENIED
+        if not (ORBIT_RADIUS_MIN <= abs(radius) <= self.params["MC_ORBIT_RAD_MAX"]) or yaw_behaviour not in range(5):
+            return DENIED
+        speed = ORBIT_SPEED_DEFAULT if not math.isfinite(speed) or speed <= 0 else speed
+        speed = min(speed, self.params["MPC_XY_VEL_MAX"])
+        self._take_control()
+        self._enter(now, ORBIT, "orbit")
+        offset = self.view.p_W[:2] - centre_W[:2]
+        angle = math.atan2(offset[1], offset[0]) if float(np.linalg.norm(offset)) > 1e-6 else 0.0
+        self._hold_yaw = self.view.yaw
+        self._orbit = (np.asarray(centre_W, float).copy(), float(radius), float(speed), int(yaw_behaviour), angle, now)
+        self._fly_orbit(now)
+        return ACCEPTED
+
+    def orbit_point(self, now: float) -> tuple[np.ndarray, float]:
+        """The orbit's target now, W (3,) m, and the yaw it asks for (ENU, rad)."""
+        centre, radius, speed, behaviour, angle0, t0 = self._orbit
+        r = abs(radius)
+        # clockwise seen from above (MAVLink's positive radius) is a decreasing ENU angle
+        angle = angle0 - math.copysign(speed / r * (now - t0), radius)
+        p = np.array([centre[0] + r * math.cos(angle), centre[1] + r * math.sin(angle), centre[2]])
+        if behaviour == ORBIT_FACE_CENTER:
+            yaw = angle + math.pi
+        elif behaviour == ORBIT_FACE_TANGENT:
+            yaw = angle - math.copysign(math.pi / 2, radius)
+        else:
+            yaw = self._hold_yaw
+        return p, yaw
+
+    def _fly_orbit(self, now: float) -> None:
+        if now - self._last_resend < RESEND_PERIOD:
+            return
+        p, yaw = self.orbit_point(now)
+        self._send_setpoint(now, {"position_W": p, "yaw": yaw})
+
+    def pause(self, now: float, pause: bool) -> int:
+        """MAV_CMD_DO_PAUSE_CONTINUE: 0 pause (hold where it is: a mission, a go-to, an orbit,
+        RTL); 1 continue what was paused (DENIED if nothing was)."""
+        if self.view is None or not self.armed or self.landed:
+            return DENIED
+        if pause:
+            if self.mode == HOLD and self._ramps:
+                self._paused = (HOLD, self._hold_W.copy(), self._hold_yaw)
+            elif self.mode in (MISSION, RTL, ORBIT):
+                self._paused = (self.mode, self._orbit)
+            elif self.mode != HOLD:
+                return DENIED  # Position and Offboard: the operator's own input, nothing to pause
+            self._take_control()
+            self._enter_hold(now, "pause")
+            return ACCEPTED
+        paused, self._paused = self._paused, None
+        if paused is None or self.mode != HOLD:
+            return DENIED
+        if paused[0] == MISSION:
+            return self.start_mission(now)
+        if paused[0] == RTL:
+            return self.rtl(now)
+        if paused[0] == ORBIT:
+            centre, radius, speed, behaviour, _, _ = paused[1]
+            return self.orbit(now, centre, radius, speed, behaviour)
+        return self.go_to(now, paused[1], paused[2], reason="continue")
 
     def set_arm_target(self, now: float, actuator: list[float]) -> int:
         """MAV_CMD_DO_SET_ACTUATOR: actuator i in -1..1 maps joint i linearly over its
@@ -669,8 +824,9 @@ class Px4Machine:
             return
         yaw = self.view.yaw
         c, s = math.cos(yaw), math.sin(yaw)
-        v_fwd = forward * self.params["MPC_VEL_MANUAL"]
-        v_left = -right * self.params["MPC_VEL_MANUAL"]
+        full_stick = min(self.params["MPC_VEL_MANUAL"], self.params["MPC_XY_VEL_MAX"])
+        v_fwd = forward * full_stick
+        v_left = -right * full_stick
         v_up = up * (self.params["MPC_Z_VEL_MAX_UP"] if up > 0 else self.params["MPC_Z_VEL_MAX_DN"])
         if self.landed:
             if v_up <= 0.0:
@@ -697,8 +853,12 @@ class Px4Machine:
             self._failsafe(now, "manual control lost (COM_RC_LOSS_T)")
         if self.mode == MISSION and self.has_control():
             self._fly_mission(now)
-        elif self.mode in (TAKEOFF, LAND, RTL):
+        elif self.mode in (TAKEOFF, LAND, RTL) or (self.mode == HOLD and self._ramps):
             self._fly_ramp(now)
+        elif self.mode == ORBIT:
+            self._fly_orbit(now)
+        elif self.mode == HOLD and self._yaw_turn is not None and self._hold_W is not None:
+            self._turn(now)
         elif self.mode == HOLD and self._hold_W is not None and now - self._last_resend >= RESEND_PERIOD:
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
         self._check_fence(now, view)
@@ -726,6 +886,9 @@ class Px4Machine:
         self._ramps = []
         self._rtl_phase = ""
         self._hold_W = None
+        self._yaw_turn = None
+        if mode != ORBIT:
+            self._orbit = None
         self._event(now, reason)
 
     def _enter_hold(self, now: float, reason: str, at_W: np.ndarray | None = None) -> None:
@@ -769,6 +932,12 @@ class Px4Machine:
             fields["position_W"][2] = max(fields["position_W"][2], self.ground_z)
             if self.landed and fields["position_W"][2] > self.ground_z + LAND_DETECT_HEIGHT:
                 self.landed = False
+        if "velocity_W" in fields:  # PX4 limits an offboard velocity to MPC_XY_VEL_MAX horizontally
+            v = np.array(fields["velocity_W"], float)
+            horizontal = float(np.linalg.norm(v[:2]))
+            if horizontal > self.params["MPC_XY_VEL_MAX"]:
+                v[:2] *= self.params["MPC_XY_VEL_MAX"] / horizontal
+            fields["velocity_W"] = v
         if self.landed and "velocity_W" in fields:
             if fields["velocity_W"][2] <= 0.0:
                 return
@@ -789,6 +958,8 @@ class Px4Machine:
             return
         if self.mode == TAKEOFF:
             self._enter_hold(now, "takeoff done", at_W=ramp.goal)
+        elif self.mode == HOLD:
+            self._ramps = []  # a go-to arrived: hold there (_hold_W is its goal)
         elif self.mode == RTL and len(self._ramps) > 1:
             self._ramps.pop(0)
             self._rtl_phase = "cruise" if len(self._ramps) == 2 else "land"
