@@ -119,3 +119,26 @@ def test_set_home_here_and_there():
     np.testing.assert_allclose(m.home_W, [0.0, 0.0, 1.5])
     assert m.set_home(0.0, np.array([1.0, 2.0, 0.2])) == px4.ACCEPTED
     np.testing.assert_allclose(m.home_W, [1.0, 2.0, 0.2])
+
+
+def test_offboard_velocity_xy_with_position_z_is_flown_as_px4_mixes_them():
+    """SET_POSITION_TARGET_LOCAL_NED with vx, vy and z (PX4 accepts the mix): the horizontal
+    velocity as given, the vertical one from PX4's position loop (MPC_Z_P) on z."""
+    from pymavlink.dialects.v20 import common as mavlink2
+
+    from aerialmanip.live import mavlink_receiver as receiver
+
+    mask = 1 | 2 | 32 | 448 | 1024 | 2048  # ignore x, y, vz, accelerations, yaw, yaw rate
+    msg = mavlink2.MAVLink_set_position_target_local_ned_message(0, 1, 1, 1, mask, 0.0, 0.0, -2.5, 0.5, -0.2, 0.0, 0, 0, 0, 0, 0)
+    m = machine()
+    fields = receiver.target_fields(msg, m.view, (False, False, True), (True, True, False))
+    assert fields["mixed"]
+    m.offboard_setpoint(0.0, fields)
+    assert m.set_mode(0.0, px4.OFFBOARD) == px4.ACCEPTED
+    sent = setpoints(m)[-1]
+    # NED (0.5 north, -0.2 east) = ENU (-0.2, 0.5); up to 2.5 m from 1.5 m: MPC_Z_P x 1 m, within MPC_Z_VEL_MAX_UP
+    expected_up = min(m.params["MPC_Z_P"] * 1.0, m.params["MPC_Z_VEL_MAX_UP"])
+    np.testing.assert_allclose(sent["velocity_W"], [-0.2, 0.5, expected_up], atol=1e-12)
+    assert "position_W" not in sent
+    m.update(0.1, view(p_W=(0.0, 0.0, 2.3), t=0.1))  # the loop runs at the tick on the vehicle's height
+    np.testing.assert_allclose(setpoints(m)[-1]["velocity_W"][2], m.params["MPC_Z_P"] * 0.2, atol=1e-12)

@@ -90,7 +90,7 @@ class MavlinkEndpoint:
         self.missions = mission.MissionProtocol(self.machine.plans)
         """The mission protocol's state (uploads in progress) over the machine's plans."""
         self.links = [Link(url, key) for url in expand_urls(urls)]
-        self.periods = {name: 1.0 / stream.default_hz for name, stream in STREAMS.items()}
+        self.periods = {name: stream.default_period for name, stream in STREAMS.items()}
         """Each stream's period, s (inf: off)."""
         self.dropped: Counter[str] = Counter()
         self.received: Counter[str] = Counter()
@@ -354,9 +354,13 @@ class MavlinkFrontEnd:
             ground_z = float(session.options.limits.geofence_min_W[2])
         self.link = SessionLink(session)
         # actuator -1 / +1: the extremes the session commands, JOINT_LIMIT_MARGIN inside the limits
+        from ..stack.stacks import plant_rotors
+        rotors = plant_rotors(session.scenario.rotor_layout, robot)
         self.endpoint = MavlinkEndpoint(self.link, urls, robot.q_arm_lower + JOINT_LIMIT_MARGIN, robot.q_arm_upper - JOINT_LIMIT_MARGIN,
                                         origin=origin or GeodeticOrigin(), key=key, params=params, ground_z=ground_z,
                                         world=world is not None)
+        if rotors:
+            self.endpoint.machine.rotor_max_thrust = np.array([r.max_thrust for r in rotors], float)
 
     @property
     def description(self) -> str:

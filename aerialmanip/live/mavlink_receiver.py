@@ -135,26 +135,61 @@ class Receiver:
         self.endpoint.machine.offboard_setpoint(self.endpoint.clock(), fields)
 
     def _setpoint_fields(self, msg) -> dict | None:
-        """SET_POSITION_TARGET_LOCAL_NED -> setpoint fields (ENU); None (counted) if unusable."""
+        """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT -> setpoint fields (ENU); None (counted) if unusable."""
         usable = self._usable_target(msg)
         if usable is None or self.endpoint.view is None:
             return None
         use_position, use_velocity = usable
+        if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            p_NED = self._global_target_ned(msg, use_position)
+            if p_NED is None:
+                return None
+            return target_fields(msg, self.endpoint.view, use_position, use_velocity, p_NED=p_NED)
         return target_fields(msg, self.endpoint.view, use_position, use_velocity)
 
-    def _usable_target(self, msg) -> tuple[bool, bool] | None:
-        """(position used, velocity used) of a target whose mask, frame and values make sense."""
-        mask = msg.type_mask
-        use_position, use_velocity = not mask & IGNORE_POSITION, not mask & IGNORE_VELOCITY
-        partial = (mask & IGNORE_POSITION) not in (0, IGNORE_POSITION) or (mask & IGNORE_VELOCITY) not in (0, IGNORE_VELOCITY)
-        if partial or mask & FORCE_SET or not (use_position or use_velocity or not mask & IGNORE_YAW_RATE):
-            self._absurd("type_mask")  # PX4 also rejects per-axis mixes it cannot fly
-            return None
-        if msg.coordinate_frame not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+    def _global_target_ned(self, msg, use_position) -> np.ndarray | None:
+        """SET_POSITION_TARGET_GLOBAL_INT's place as a local NED position (m); None (counted) if its
+        frame is not a global one or the place is absurd."""
+        if not any(use_position):
+            return np.zeros(3)
+        if msg.coordinate_frame not in ALTITUDE_AMSL_FRAMES + ALTITUDE_ABOVE_HOME_FRAMES:
             self._absurd("frame")
             return None
-        if (use_position and not _bounded([msg.x, msg.y, msg.z], LIMIT_POSITION_M)) or (
-                use_velocity and not _bounded([msg.vx, msg.vy, msg.vz], LIMIT_SPEED_M_S)):
+        if not (abs(msg.lat_int) <= 900_000_000 and abs(msg.lon_int) <= 1_800_000_000 and _bounded([msg.alt], LIMIT_POSITION_M)):
+            self._absurd("setpoint")
+            return None
+        alt = msg.alt
+        if msg.coordinate_frame in ALTITUDE_ABOVE_HOME_FRAMES:
+            home_amsl = self._home_amsl()
+            if home_amsl is None:
+                return None
+            alt += home_amsl
+        p_W = self.endpoint.origin.enu(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt)
+        if not _bounded(p_W, LIMIT_POSITION_M):
+            self._absurd("setpoint")
+            return None
+        return frames.ned_from_enu(p_W)
+
+    def _usable_target(self, msg) -> tuple[tuple, tuple] | None:
+        """(position used, velocity used), each per axis (x, y, z), of a target whose mask, frame and
+        values make sense, as PX4 takes them: x and y of a kind together, every axis with a position
+        or a velocity (accelerations and forces cannot be flown here), or a yaw rate alone."""
+        mask = msg.type_mask
+        use_position = tuple(not mask & bit for bit in (IGNORE_X, IGNORE_Y, IGNORE_Z))
+        use_velocity = tuple(not mask & bit for bit in (IGNORE_VX, IGNORE_VY, IGNORE_VZ))
+        paired = use_position[0] == use_position[1] and use_velocity[0] == use_velocity[1]
+        every_axis = all(p or v for p, v in zip(use_position, use_velocity))
+        turn_only = not any(use_position) and not any(use_velocity) and not mask & IGNORE_YAW_RATE
+        if not paired or mask & FORCE_SET or not (every_axis or turn_only):
+            self._absurd("type_mask")  # PX4's position controller refuses these too
+            return None
+        local = msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+        if local and msg.coordinate_frame not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED,
+                                                  MAV_FRAME_BODY_OFFSET_NED):
+            self._absurd("frame")
+            return None
+        if (local and any(use_position) and not _bounded([msg.x, msg.y, msg.z], LIMIT_POSITION_M)) or (
+                any(use_velocity) and not _bounded([msg.vx, msg.vy, msg.vz], LIMIT_SPEED_M_S)):
             self._absurd("setpoint")
             return None
         if (not mask & IGNORE_YAW and not _bounded([msg.yaw], LIMIT_ANGLE_RAD)) or (
@@ -268,6 +303,7 @@ class Receiver:
         "COMMAND_INT": _on_command_int,
         "SET_MODE": _on_set_mode,
         "SET_POSITION_TARGET_LOCAL_NED": _on_position_target,
+        "SET_POSITION_TARGET_GLOBAL_INT": _on_position_target,
         "MANUAL_CONTROL": _on_manual_control,
         "PARAM_REQUEST_LIST": _on_param_request_list,
         "PARAM_REQUEST_READ": _on_param_request_read,
@@ -319,12 +355,22 @@ class Receiver:
             return px4.UNSUPPORTED if name not in STREAMS else px4.DENIED
         interval_us = p[1]
         if interval_us == 0:
-            period = 1.0 / STREAMS[name].default_hz
+            period = STREAMS[name].default_period
         elif interval_us < 0:
             period = math.inf
         else:
             period = max(interval_us * 1e-6, 1.0 / TICK_HZ)
         self.endpoint.set_period(name, period)
+        return px4.ACCEPTED
+
+    def _cmd_get_message_interval(self, link, now, p) -> int:
+        """MAV_CMD_GET_MESSAGE_INTERVAL: MESSAGE_INTERVAL follows, in us (-1: not streamed; 0: no such stream)."""
+        if not math.isfinite(p[0]) or p[0] < 0:
+            return px4.DENIED
+        name = _message_name(p[0])
+        period = self.endpoint.periods.get(name)
+        interval = 0 if period is None else -1 if period == math.inf else int(round(period * 1e6))
+        self._replies.append(link.conn.mav.message_interval_encode(int(p[0]), interval))
         return px4.ACCEPTED
 
     def _cmd_request_message(self, link, now, p) -> int:
@@ -465,6 +511,7 @@ class Receiver:
         224: _cmd_set_mission_current,  # MAV_CMD_DO_SET_MISSION_CURRENT
         300: _cmd_mission_start,  # MAV_CMD_MISSION_START
         410: _cmd_get_home,  # MAV_CMD_GET_HOME_POSITION
+        510: _cmd_get_message_interval,  # MAV_CMD_GET_MESSAGE_INTERVAL
         511: _cmd_message_interval,  # MAV_CMD_SET_MESSAGE_INTERVAL
         512: _cmd_request_message,  # MAV_CMD_REQUEST_MESSAGE
         520: _cmd_autopilot_capabilities,  # MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
@@ -472,36 +519,45 @@ class Receiver:
 
 
 
-def target_fields(msg, view: px4.VehicleView, use_position: bool, use_velocity: bool) -> dict:
-    """A checked SET_POSITION_TARGET_LOCAL_NED as setpoint fields (ENU, SI).
+def target_fields(msg, view: px4.VehicleView, use_position, use_velocity, p_NED: np.ndarray | None = None) -> dict:
+    """A checked position target as setpoint fields (ENU, SI).  use_position, use_velocity: per
+    axis (x, y, z) or one bool for all three.  p_NED: the target's position already local
+    (SET_POSITION_TARGET_GLOBAL_INT's; None: the message's x, y, z in its frame).
 
     MAVLink's frames: LOCAL_NED absolute; LOCAL_OFFSET_NED positions relative to the
     vehicle; BODY_NED positions as LOCAL_NED, velocities along the heading (x forward,
-    y right); BODY_OFFSET_NED both along the heading, positions relative to the vehicle.
+    y right); BODY_OFFSET_NED both along the heading, positions relative to the vehicle;
+    the global frames: velocities NED.  Every axis a position: ``position_W``; none:
+    ``velocity_W``; some (velocity x, y with position z, or the converse): ``mixed`` with
+    both, NaN where the axis is the other kind's (the machine flies them).
     """
+    use_position = np.broadcast_to(np.asarray(use_position, bool), 3)
+    use_velocity = np.broadcast_to(np.asarray(use_velocity, bool), 3)
     frame = msg.coordinate_frame
     R_heading = pin.rpy.rpyToMatrix(0.0, 0.0, frames.yaw_ned_from_enu(view.yaw))
     fields: dict = {}
-    if use_position:
+    if p_NED is None:
         p_NED = np.array([msg.x, msg.y, msg.z], float)
         if frame == MAV_FRAME_BODY_OFFSET_NED:
             p_NED = R_heading @ p_NED
         if frame in (MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_OFFSET_NED):
             p_NED = p_NED + frames.ned_from_enu(view.p_W)
+    v_NED = np.array([msg.vx, msg.vy, msg.vz], float)
+    if frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+        v_NED = R_heading @ v_NED
+    if use_position.all():  # (with a position, PX4's velocity is a feed-forward: the target rules)
         fields["position_W"] = frames.enu_from_ned(p_NED)
-    elif use_velocity:  # (with a position, PX4's velocity is a feed-forward: the target rules)
-        v_NED = np.array([msg.vx, msg.vy, msg.vz], float)
-        if frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
-            v_NED = R_heading @ v_NED
-        fields["velocity_W"] = frames.enu_from_ned(v_NED)
+    elif not use_position.any():
+        fields["velocity_W"] = frames.enu_from_ned(v_NED) if use_velocity.any() else np.zeros(3)  # none: turn on the spot
     else:
-        fields["velocity_W"] = np.zeros(3)  # yaw rate only: turn on the spot
+        fields["mixed"] = True
+        fields["position_W"] = np.where(use_position, frames.enu_from_ned(p_NED), np.nan)
+        fields["velocity_W"] = np.where(use_position, np.nan, frames.enu_from_ned(v_NED))
     if not msg.type_mask & IGNORE_YAW:
         fields["yaw"] = frames.yaw_enu_from_ned(msg.yaw)
     elif not msg.type_mask & IGNORE_YAW_RATE:
         fields["yaw_rate"] = -float(msg.yaw_rate)  # NED yaw rate is about down
     return fields
-
 
 
 def addressed_to_us(msg) -> bool:

@@ -229,6 +229,70 @@ def autopilot_version(mav):
     return mav.autopilot_version_encode(capabilities, version, 0, 0, 0, [0] * 8, [0] * 8, [0] * 8, 0, 0, SYSTEM_ID, [0] * 18)
 
 
+def altitude(mav, s: Sample):
+    """ALTITUDE: AMSL (also the monotonic one), local (up from W's origin), above home, above the
+    (flat) ground; no range sensor: bottom clearance NaN."""
+    amsl = s.geodetic[2]
+    home = s.machine.home_W
+    relative = float(s.view.p_W[2] - (home[2] if home is not None else s.machine.ground_z))
+    return mav.altitude_encode(s.boot_ms * 1000, amsl, amsl, float(s.view.p_W[2]), relative, s.machine.height(), math.nan)
+
+
+def system_time(mav, s: Sample):
+    """SYSTEM_TIME: the UNIX time now and the vehicle's boot time (the session's clock)."""
+    return mav.system_time_encode(int(time.time() * 1e6), s.boot_ms)
+
+
+def odometry(mav, s: Sample):
+    """ODOMETRY as PX4 sends it: pose in LOCAL_NED, velocity and rates in BODY_FRD; covariances unknown (NaN)."""
+    x, y, z, w = frames.quat_xyzw_from_rotation(s.R_NED_FRD)
+    v_FRD = s.R_NED_FRD.T @ s.v_NED
+    unknown = [math.nan] + [0.0] * 20
+    return mav.odometry_encode(s.boot_ms * 1000, 1, 12, *s.p_NED, [w, x, y, z], *v_FRD, *s.w_FRD, unknown, unknown, 0, 0)
+
+
+TARGET_POSITION_YAW = 8 | 16 | 32 | 64 | 128 | 256 | 2048
+"""POSITION_TARGET_LOCAL_NED type_mask: position and yaw used, velocity, acceleration, yaw rate ignored."""
+
+
+def position_target_local(mav, s: Sample):
+    """POSITION_TARGET_LOCAL_NED: the session's position reference and heading, NED."""
+    if s.view.p_ref_W is None:
+        return None
+    p = frames.ned_from_enu(s.view.p_ref_W)
+    yaw = frames.yaw_ned_from_enu(s.view.yaw_ref if s.view.yaw_ref is not None else s.view.yaw)
+    return mav.position_target_local_ned_encode(s.boot_ms, 1, TARGET_POSITION_YAW, *p, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, yaw, 0.0)
+
+
+def arm_actuators(view: px4.VehicleView, machine: px4.Px4Machine) -> np.ndarray:
+    """The arm's joints as actuator values in -1..1 (DO_SET_ACTUATOR's scale: -1 the lower end, 1 the upper)."""
+    span = machine.q_arm_upper - machine.q_arm_lower
+    return np.clip(2.0 * (view.q_arm - machine.q_arm_lower) / span - 1.0, -1.0, 1.0)
+
+
+def rotor_outputs(view: px4.VehicleView, machine: px4.Px4Machine) -> np.ndarray:
+    """Each rotor's thrust over its full thrust, 0..1 (empty if unknown)."""
+    if view.rotor_thrusts is None or machine.rotor_max_thrust is None:
+        return np.zeros(0)
+    return np.clip(view.rotor_thrusts / machine.rotor_max_thrust, 0.0, 1.0)
+
+
+def servo_output_raw(mav, s: Sample):
+    """SERVO_OUTPUT_RAW: the rotors first (PWM 1000..2000 us over their thrust range), then the
+    arm's joints (1500 +- 500 us over actuator -1..1); unused outputs 0."""
+    pwm = [int(round(1000 + 1000 * u)) for u in rotor_outputs(s.view, s.machine)]
+    pwm += [int(round(1500 + 500 * a)) for a in arm_actuators(s.view, s.machine)]
+    pwm = (pwm + [0] * 16)[:16]
+    return mav.servo_output_raw_encode(s.boot_ms * 1000, 0, *pwm)
+
+
+def actuator_output_status(mav, s: Sample):
+    """ACTUATOR_OUTPUT_STATUS: the rotors (0..1 of full thrust), then the arm's joints (-1..1)."""
+    values = list(rotor_outputs(s.view, s.machine)) + list(arm_actuators(s.view, s.machine))
+    values = values[:32]
+    return mav.actuator_output_status_encode(s.boot_ms * 1000, (1 << len(values)) - 1, values + [0.0] * (32 - len(values)))
+
+
 @dataclass(frozen=True)
 class Stream:
     """A telemetry stream: its default rate, Hz, and its encoder; ``needs_state``: it says
@@ -237,6 +301,11 @@ class Stream:
     default_hz: float
     encode: Callable
     needs_state: bool = True
+
+    @property
+    def default_period(self) -> float:
+        """s between two messages by default (inf: not streamed unless asked)."""
+        return 1.0 / self.default_hz if self.default_hz > 0 else math.inf
 
 
 STREAMS = {
@@ -253,6 +322,13 @@ STREAMS = {
     "HOME_POSITION": Stream(0.5, home_position),
     "DEBUG_VECT": Stream(10.0, debug_vectors),  # the arm: four vectors per period (arm_vectors)
     "MISSION_CURRENT": Stream(1.0, mission_current, needs_state=False),  # and at once when it changes
+    # as PX4's GCS link (its "normal" mode) rates them; 0: not streamed there, on request (and SET_MESSAGE_INTERVAL)
+    "ALTITUDE": Stream(1.0, altitude),
+    "SYSTEM_TIME": Stream(1.0, system_time),
+    "POSITION_TARGET_LOCAL_NED": Stream(1.5, position_target_local),
+    "SERVO_OUTPUT_RAW": Stream(1.0, servo_output_raw),
+    "ODOMETRY": Stream(0.0, odometry),
+    "ACTUATOR_OUTPUT_STATUS": Stream(0.0, actuator_output_status),
 }
 """The telemetry streams by message name."""
 

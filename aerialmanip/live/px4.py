@@ -120,6 +120,8 @@ PARAMS = (
     Param("MPC_XY_CRUISE", 1.0, 0.2, 5.0, doc="mission and RTL horizontal speed, m/s"),
     Param("RTL_RETURN_ALT", 3.0, 0.5, 20.0, doc="RTL climbs to at least this altitude above home, m"),
     Param("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, doc="the horizontal speed limit of every mode, m/s (MAVSDK's set_maximum_speed)"),
+    Param("MPC_XY_P", 0.95, 0.0, 2.0, doc="offboard, a position axis mixed with velocity ones: horizontal position gain, 1/s"),
+    Param("MPC_Z_P", 1.0, 0.1, 1.5, doc="offboard, a position axis mixed with velocity ones: vertical position gain, 1/s"),
     Param("MC_ORBIT_RAD_MAX", 1000.0, 1.0, 10000.0, doc="DO_ORBIT: the largest radius, m"),
     Param("MPC_VEL_MANUAL", 2.0, 0.1, 10.0, doc="Position mode: horizontal speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_UP", 1.0, 0.1, 5.0, doc="Position mode: climb speed at full stick, m/s"),
@@ -180,7 +182,7 @@ class VehicleView:
     p_ref_W (3,) m: the session's position reference (None if not broadcast).
     landed: standing on the ground or a static object, a fact of the world's contact
     (None: the session has no world).  held: the object the gripper holds (None: none).
-    rotor_thrusts (n_rotors,) N (None if not broadcast).
+    rotor_thrusts (n_rotors,) N and yaw_ref rad (ENU: the session's heading reference) (None if not broadcast).
     """
 
     t: float
@@ -198,6 +200,7 @@ class VehicleView:
     landed: bool | None = None
     held: str | None = None
     rotor_thrusts: np.ndarray | None = None
+    yaw_ref: float | None = None
 
     @classmethod
     def from_state(cls, state: dict) -> "VehicleView":
@@ -211,6 +214,7 @@ class VehicleView:
             p_ref_W=None if state.get("p_ref_W") is None else np.asarray(state["p_ref_W"], float),
             landed=bool(state.get("landed")) if state.get("world") else None, held=state.get("held"),
             rotor_thrusts=None if state.get("rotor_thrusts") is None else np.asarray(state["rotor_thrusts"], float),
+            yaw_ref=None if state.get("yaw_ref") is None else float(state["yaw_ref"]),
         )
 
     @property
@@ -274,6 +278,8 @@ class Px4Machine:
     q_arm_upper: np.ndarray
     ground_z: float = 0.0
     world: bool = False
+    rotor_max_thrust: np.ndarray | None = None
+    """(n_rotors,) N: each rotor's full thrust (SERVO_OUTPUT_RAW's scale; None: unknown)."""
     armed: bool = False
     mode: tuple[int, int] = HOLD
     landed: bool = True
@@ -857,6 +863,8 @@ class Px4Machine:
             self._fly_ramp(now)
         elif self.mode == ORBIT:
             self._fly_orbit(now)
+        elif self.mode == OFFBOARD and self._offboard_fields and self._offboard_fields.get("mixed"):
+            self._forward_offboard(now)  # the position axes' loop runs at the tick, not at the client's rate
         elif self.mode == HOLD and self._yaw_turn is not None and self._hold_W is not None:
             self._turn(now)
         elif self.mode == HOLD and self._hold_W is not None and now - self._last_resend >= RESEND_PERIOD:
@@ -927,6 +935,8 @@ class Px4Machine:
         if self._offboard_fields is None or not self.armed:
             return
         fields = dict(self._offboard_fields, timeout=self.params["COM_OF_LOSS_T"])
+        if fields.pop("mixed", False):
+            fields["velocity_W"] = self._mixed_velocity(fields.pop("position_W"), fields["velocity_W"])
         if "position_W" in fields:
             fields["position_W"] = fields["position_W"].copy()
             fields["position_W"][2] = max(fields["position_W"][2], self.ground_z)
@@ -943,6 +953,19 @@ class Px4Machine:
                 return
             self.landed = False
         self._send_setpoint(now, fields)
+
+    def _mixed_velocity(self, position_W: np.ndarray, velocity_W: np.ndarray) -> np.ndarray:
+        """A target with a position on some axes and a velocity on the others (NaN: the other
+        kind) as one velocity, m/s (W): PX4's position loop on the position axes (MPC_XY_P,
+        MPC_Z_P), within MPC_XY_VEL_MAX and MPC_Z_VEL_MAX_UP/DN."""
+        p = self.view.p_W
+        target_z = max(position_W[2], self.ground_z) if math.isfinite(position_W[2]) else math.nan
+        v = np.array(velocity_W, float)
+        if math.isfinite(position_W[0]):
+            v[:2] = self.params["MPC_XY_P"] * (position_W[:2] - p[:2])
+        if math.isfinite(target_z):
+            v[2] = np.clip(self.params["MPC_Z_P"] * (target_z - p[2]), -self.params["MPC_Z_VEL_MAX_DN"], self.params["MPC_Z_VEL_MAX_UP"])
+        return v
 
     def _fly_ramp(self, now: float) -> None:
         if not self._ramps:
