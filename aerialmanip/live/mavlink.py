@@ -243,6 +243,12 @@ class MavlinkEndpoint:
         """The latest vehicle state (fresh or not), None before the first."""
         return self._view
 
+    def set_signing_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        """MAVLink 2 signing with ``key`` (32 bytes) on every link from now on; None: off."""
+        self.key = key
+        for link in self.links:
+            link.set_key(key, initial_timestamp)
+
     def set_period(self, name: str, period: float) -> None:
         """Send stream ``name`` every ``period`` s from now on (inf: never)."""
         self.periods[name] = period

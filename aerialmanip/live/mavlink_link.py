@@ -114,9 +114,19 @@ class Link:
                                                    dialect="common", autoreconnect=True)
         except OSError as exc:  # a busy port, an unknown host
             raise ConfigError(f"--mavlink {url}: {exc.strerror or exc}") from None
-        if key is not None:
-            self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None)
         self.lock = threading.Lock()
+        if key is not None:
+            self.set_key(key)
+
+    def set_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        """Sign what is sent and refuse what is not signed with ``key`` (32 bytes); None: signing off.
+        ``initial_timestamp``: the signing clock's start (10 us units since 2015, MAVLink's; 0: now)."""
+        with self.lock:
+            if key is None:
+                self.conn.disable_signing()
+            else:
+                self.conn.setup_signing(key, sign_outgoing=True, allow_unsigned_callback=None,
+                                        initial_timestamp=initial_timestamp or None)
 
     def send(self, message) -> None:
         with self.lock:

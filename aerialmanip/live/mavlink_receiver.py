@@ -294,6 +294,13 @@ class Receiver:
         if not self.endpoint.machine.set_mission_current(self.endpoint.clock(), msg.seq):
             self.endpoint.broadcast_text(3, f"MISSION: no item {msg.seq} to set current")  # MAV_SEVERITY_ERROR, as the protocol says
 
+    def _on_setup_signing(self, link: Link, msg) -> None:
+        """SETUP_SIGNING from a ground station: the signing key of every link from now on (the
+        vehicle has one key, as PX4), all zeros: signing off.  While signing is on, only a
+        SETUP_SIGNING signed with the present key gets here (unsigned input is dropped)."""
+        key = bytes(msg.secret_key)
+        self.endpoint.set_signing_key(key if any(key) else None, msg.initial_timestamp)
+
     def _on_timesync(self, link: Link, msg) -> None:
         if msg.tc1 == 0:
             link.send(link.conn.mav.timesync_encode(time.monotonic_ns(), msg.ts1))
@@ -317,6 +324,7 @@ class Receiver:
         "MISSION_REQUEST": _on_mission_request_item,
         "MISSION_SET_CURRENT": _on_mission_set_current,
         "TIMESYNC": _on_timesync,
+        "SETUP_SIGNING": _on_setup_signing,
     }
 
     # -- commands (MAV_CMD_*): each returns a MAV_RESULT --------------------------------------------
