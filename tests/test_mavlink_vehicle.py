@@ -343,3 +343,53 @@ def test_setup_signing_from_the_ground_station_then_off_again(vehicle):
         assert wait_until(lambda: front.endpoint.key is None, timeout=5.0)
         gcs.conn.disable_signing()
     assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, mavlink2.MAVLINK_MSG_ID_AUTOPILOT_VERSION).result == px4.ACCEPTED
+
+
+def test_on_sensors_highres_imu_and_estimator_status_come_from_the_imu_and_the_filter(tmp_path):
+    """A session flying on sensors (motion capture and the ICM-42688-P IMU, the ESKF): HIGHRES_IMU is
+    the IMU's last sample, ESTIMATOR_STATUS the filter's accuracy; in empty space (the module's
+    session, on the truth) neither is sent."""
+    from aerialmanip.live.session import hover_scenario
+    from aerialmanip.sensing import preset
+
+    port = free_udp_port()
+    session = LiveSession(hover_scenario().replace(sensing=preset("mocap", seed=3)), record=tmp_path / "rec", quiet=True)
+    front = MavlinkFrontEnd(session, urls=[f"udpout:127.0.0.1:{port}"])
+    session.start()
+    front.start()
+    gcs = GroundStation(port, wait=HANG)
+    try:
+        assert wait_until(lambda: front.endpoint.machine.view is not None and front.link.state().get("sensing"), timeout=HANG)
+        assert gcs.command(mavlink2.MAV_CMD_SET_MESSAGE_INTERVAL, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU, 50_000).result == px4.ACCEPTED
+        samples, session_samples = [], []
+        gcs.drain()
+        while len(samples) < 20:  # 1 s at 20 Hz (a hang guard: 5 s each)
+            imu = gcs.conn.recv_match(type="HIGHRES_IMU", blocking=True, timeout=5.0)
+            assert imu is not None, "no HIGHRES_IMU at 20 Hz"
+            samples.append([imu.xacc, imu.yacc, imu.zacc, imu.xgyro, imu.ygyro, imu.zgyro])
+            sensing = front.link.state()["sensing"]  # the session's own last sample, FLU -> FRD (y, z negated)
+            session_samples.append([sensing["accel_B"][0], -sensing["accel_B"][1], -sensing["accel_B"][2],
+                                    sensing["gyro_B"][0], -sensing["gyro_B"][1], -sensing["gyro_B"][2]])
+        assert imu.fields_updated == 0b111111 and abs(imu.time_usec * 1e-6 - sensing["t"]) < 1.0
+        # the IMU's samples, in FRD: hovering, the specific force about g up the body (FRD z: -g, within the
+        # IMU's bias and the arm's reaction), as the session's samples of the same second say
+        mean, session_mean = np.mean(samples, axis=0), np.mean(session_samples, axis=0)
+        np.testing.assert_allclose(mean, session_mean, atol=0.1)
+        assert mean[2] == pytest.approx(-9.81, abs=0.6) and np.all(np.abs(mean[3:]) < 0.05), mean
+        assert np.std(np.array(samples)[:, 2]) > 0.0  # samples, not one value re-sent
+        status = gcs.latest("ESTIMATOR_STATUS", timeout=10.0)  # 0.5 Hz
+        sensing = front.link.state()["sensing"]
+        assert status.flags & 63 == 63
+        assert status.pos_horiz_accuracy == pytest.approx(math.hypot(*sensing["p_std_W"][:2]), rel=0.5)
+        assert 0.0 < status.pos_vert_accuracy < 0.05  # m: motion capture
+    finally:
+        gcs.close()
+        front.stop()
+        session.stop()
+
+
+def test_on_the_truth_no_imu_or_estimator_is_reported(vehicle):
+    front, gcs, _ = vehicle
+    assert "sensing" not in front.link.state()
+    assert gcs.command(mavlink2.MAV_CMD_REQUEST_MESSAGE, mavlink2.MAVLINK_MSG_ID_HIGHRES_IMU).result == px4.FAILED
+    assert gcs.conn.recv_match(type=["HIGHRES_IMU", "ESTIMATOR_STATUS"], blocking=True, timeout=2.5) is None

@@ -269,8 +269,10 @@ class MavlinkEndpoint:
                     for link in self.links:
                         link.send(each)
 
-    def telemetry(self, name: str, now: float):
-        """The message (or list of messages) of stream ``name`` now, None if there is nothing to say yet."""
+    def telemetry(self, name: str, now: float | None = None):
+        """The message (or list of messages) of stream ``name`` now (``now``: wall clock, monotonic s;
+        None: now), None if there is nothing to say (yet)."""
+        now = time.monotonic() if now is None else now
         view = self._view if self._state_is_fresh(now) else None
         return encode(name, self.links[0].conn.mav, Sample(self.machine, view, now, self._geodetic, self.dropped))
 

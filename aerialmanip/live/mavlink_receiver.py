@@ -56,7 +56,7 @@ MAV_COMP_ID_MISSIONPLANNER = 190
 class Receiver:
     """The handlers of the endpoint ``endpoint`` (a :class:`~aerialmanip.live.mavlink.MavlinkEndpoint`):
     it uses its ``machine``, ``origin``, ``links``, ``view``, ``dropped`` and ``received``,
-    ``telemetry(name, now)`` and ``set_period(name, s)``."""
+    ``telemetry(name)`` and ``set_period(name, s)``."""
 
     def __init__(self, endpoint):
         self.endpoint = endpoint
@@ -387,7 +387,9 @@ class Receiver:
             self._replies.append(autopilot_version(link.conn.mav))
             return px4.ACCEPTED
         if name in STREAMS:
-            message = self.endpoint.telemetry(name, now)
+            message = self.endpoint.telemetry(name)
+            if message is None:
+                return px4.FAILED  # nothing to send: no state yet, or not this vehicle's (HIGHRES_IMU on the truth)
             for each in message if isinstance(message, list) else [message]:
                 if each is not None:
                     self._replies.append(each)
@@ -399,7 +401,7 @@ class Receiver:
         return px4.ACCEPTED
 
     def _cmd_get_home(self, link, now, p) -> int:
-        message = self.endpoint.telemetry("HOME_POSITION", now)
+        message = self.endpoint.telemetry("HOME_POSITION")
         if message is None:
             return px4.TEMPORARILY_REJECTED
         self._replies.append(message)
@@ -452,7 +454,7 @@ class Receiver:
                 return px4.DENIED
         result = self.endpoint.machine.set_home(now, home)
         if result == px4.ACCEPTED:
-            message = self.endpoint.telemetry("HOME_POSITION", now)
+            message = self.endpoint.telemetry("HOME_POSITION")
             if message is not None:
                 self.endpoint.broadcast(message)  # PX4 sends the new home at once
         return result

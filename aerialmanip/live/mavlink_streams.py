@@ -293,6 +293,35 @@ def actuator_output_status(mav, s: Sample):
     return mav.actuator_output_status_encode(s.boot_ms * 1000, (1 << len(values)) - 1, values + [0.0] * (32 - len(values)))
 
 
+IMU_FIELDS = 0b111111
+"""HIGHRES_IMU fields_updated: x, y, z acceleration and gyro (no magnetometer or barometer here)."""
+ESTIMATOR_FLAGS = 1 | 2 | 4 | 8 | 16 | 32
+"""ESTIMATOR_STATUS flags: attitude, horizontal and vertical velocity, relative and absolute
+horizontal position, absolute vertical position: what the filter estimates."""
+
+
+def highres_imu(mav, s: Sample):
+    """HIGHRES_IMU, flying on sensors: the last IMU sample (FRD): specific force m/s^2, rates rad/s."""
+    sensing = s.view.sensing
+    if sensing is None:
+        return None
+    accel, gyro = frames.frd_from_flu(np.asarray(sensing["accel_B"])), frames.frd_from_flu(np.asarray(sensing["gyro_B"]))
+    nan = math.nan
+    return mav.highres_imu_encode(int(sensing["t"] * 1e6), *accel, *gyro, nan, nan, nan, nan, nan, nan, nan, IMU_FIELDS)
+
+
+def estimator_status(mav, s: Sample):
+    """ESTIMATOR_STATUS, flying on sensors: the filter's 1-sigma horizontal and vertical position
+    accuracy; its innovation test ratios are not computed here (NaN)."""
+    sensing = s.view.sensing
+    if sensing is None:
+        return None
+    p_std = np.asarray(sensing["p_std_W"])
+    nan = math.nan
+    return mav.estimator_status_encode(int(sensing["t"] * 1e6), ESTIMATOR_FLAGS, nan, nan, nan, nan, nan, nan,
+                                       float(np.hypot(p_std[0], p_std[1])), float(p_std[2]))
+
+
 @dataclass(frozen=True)
 class Stream:
     """A telemetry stream: its default rate, Hz, and its encoder; ``needs_state``: it says
@@ -328,6 +357,8 @@ STREAMS = {
     "POSITION_TARGET_LOCAL_NED": Stream(1.5, position_target_local),
     "SERVO_OUTPUT_RAW": Stream(1.0, servo_output_raw),
     "ODOMETRY": Stream(0.0, odometry),
+    "ESTIMATOR_STATUS": Stream(0.5, estimator_status),  # flying on sensors only
+    "HIGHRES_IMU": Stream(0.0, highres_imu),  # flying on sensors only
     "ACTUATOR_OUTPUT_STATUS": Stream(0.0, actuator_output_status),
 }
 """The telemetry streams by message name."""

@@ -183,6 +183,8 @@ class VehicleView:
     landed: standing on the ground or a static object, a fact of the world's contact
     (None: the session has no world).  held: the object the gripper holds (None: none).
     rotor_thrusts (n_rotors,) N and yaw_ref rad (ENU: the session's heading reference) (None if not broadcast).
+    sensing: flying on sensors, the last IMU sample and the estimator's uncertainty (the
+    session's ``sensing`` key), else None.
     """
 
     t: float
@@ -201,6 +203,7 @@ class VehicleView:
     held: str | None = None
     rotor_thrusts: np.ndarray | None = None
     yaw_ref: float | None = None
+    sensing: dict | None = None
 
     @classmethod
     def from_state(cls, state: dict) -> "VehicleView":
@@ -215,6 +218,7 @@ class VehicleView:
             landed=bool(state.get("landed")) if state.get("world") else None, held=state.get("held"),
             rotor_thrusts=None if state.get("rotor_thrusts") is None else np.asarray(state["rotor_thrusts"], float),
             yaw_ref=None if state.get("yaw_ref") is None else float(state["yaw_ref"]),
+            sensing=state.get("sensing"),
         )
 
     @property

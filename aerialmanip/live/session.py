@@ -213,7 +213,8 @@ class SessionCore:
         "failsafe") and mode_since s; source and input_t s (of the last input, None
         before any); operator (client id or None); world (the scenario has a world),
         landed (standing on the ground or a static object: a fact of contact, False without
-        a world) and held (the name of the object the gripper holds, or None);
+        a world) and held (the name of the object the gripper holds, or None); flying on
+        sensors, sensing (:meth:`~aerialmanip.sensing.sensing.Sensing.latest`);
         status ("running", or why the simulation ended); and from ``pacing``: rtf,
         lateness_p50_ms, lateness_p99_ms, overruns.
         """
@@ -240,6 +241,8 @@ class SessionCore:
             "status": sim.status.value if sim.status else "running",
             "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0,
         }
+        if sim.sensing is not None:  # flying on sensors: the last IMU sample and the estimator's uncertainty
+            snapshot["sensing"] = sim.sensing.latest()
         if pacing:
             snapshot.update(pacing)
         return snapshot

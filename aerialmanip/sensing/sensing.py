@@ -145,6 +145,17 @@ class Sensing:
         if (self._imu_samples - 1) % COVARIANCE_LOG_EVERY == 0:
             self._append("est_P", t=t, matrix=P)
 
+    def latest(self) -> dict | None:
+        """The last IMU sample and the estimator then, for live telemetry (None before the
+        first sample): t s, gyro_B rad/s and accel_B m/s^2 (specific force) in B, the estimate's
+        1-sigma p_std_W m, v_std_W m/s and attitude_std rad (3,) each, and NEES (its consistency)."""
+        if not self._log.get("imu_t") or not self._log.get("est_sigma"):
+            return None
+        sigma = self._log["est_sigma"][-1]
+        return {"t": float(self._log["imu_t"][-1]), "gyro_B": self._log["imu_gyro_B"][-1].tolist(),
+                "accel_B": self._log["imu_accel_B"][-1].tolist(), "p_std_W": sigma[0:3].tolist(),
+                "v_std_W": sigma[3:6].tolist(), "attitude_std": sigma[6:9].tolist(), "nees": float(self._log["est_nees"][-1])}
+
     def channels(self) -> dict[str, np.ndarray]:
         """Every sensor sample and estimate beside its truth (keys: sim/result.py's table)."""
         out = {}
