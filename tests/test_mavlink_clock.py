@@ -77,5 +77,6 @@ def test_offboard_loss_is_com_of_loss_t_of_simulated_time(slow_vehicle):
     assert wait_until(lambda: machine.mode == px4.HOLD, timeout=HANG)
     failsafe = [e for e in machine.events if e.reason.startswith("failsafe: offboard")][-1]
     loss = machine.params["COM_OF_LOSS_T"]
-    assert loss <= failsafe.t - last <= loss + 0.1, failsafe.t - last
+    # never early; late by the tick (at a quarter of real time a late tick costs a quarter as much session time)
+    assert loss <= failsafe.t - last <= loss + 0.15, failsafe.t - last
     assert session.holds == 1

@@ -68,7 +68,8 @@ def test_ground_takeoff_stands_takes_off_lands_on_its_feet_and_reports_contact(t
         landed = [e for e in machine.events if e.reason == "landed"][-1]
         wait_sim(link, lambda: not machine.armed, 1.5, "auto-disarm after COM_DISARM_LAND")
         disarmed = machine.events[-1]
-        assert "COM_DISARM_LAND" in disarmed.reason and 0.5 <= disarmed.t - landed.t < 0.6
+        # on the session's time: never early, late by the tick (more on a loaded machine)
+        assert "COM_DISARM_LAND" in disarmed.reason and 0.5 <= disarmed.t - landed.t < 0.5 + 0.3
         assert gcs.latest("EXTENDED_SYS_STATE").landed_state == mavlink2.MAV_LANDED_STATE_ON_GROUND
         assert link.state()["landed"]
     finally:

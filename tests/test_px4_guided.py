@@ -72,8 +72,8 @@ def test_condition_yaw_turns_at_its_rate_the_way_it_is_told(angle, rate, directi
     assert m.condition_yaw(0.1, angle, rate, direction, relative) == px4.ACCEPTED
     seconds = abs(turn_ned_deg) / rate
     path = track(m, 0.1, seconds / 2)
-    # half-way in time: half the turn (NED clockwise = ENU negative)
-    assert math.degrees(path[-1][2] - yaw0) == pytest.approx(-turn_ned_deg / 2, abs=rate * DT + 1e-6)
+    # half-way in time: half the turn (NED clockwise = ENU negative), within a re-send period's turn
+    assert math.degrees(path[-1][2] - yaw0) == pytest.approx(-turn_ned_deg / 2, abs=rate * (px4.RESEND_PERIOD + DT))
     path = track(m, 0.1 + seconds / 2, seconds / 2 + 0.2)
     assert math.degrees(path[-1][2] - yaw0) == pytest.approx(-turn_ned_deg, abs=1e-6)
 
@@ -142,3 +142,14 @@ def test_offboard_velocity_xy_with_position_z_is_flown_as_px4_mixes_them():
     assert "position_W" not in sent
     m.update(0.1, view(p_W=(0.0, 0.0, 2.3), t=0.1))  # the loop runs at the tick on the vehicle's height
     np.testing.assert_allclose(setpoints(m)[-1]["velocity_W"][2], m.params["MPC_Z_P"] * 0.2, atol=1e-12)
+
+
+def test_condition_yaw_turns_during_a_go_to_and_a_pause_in_hold_has_nothing_to_continue():
+    m = machine()
+    m.go_to(0.0, np.array([3.0, 0.0, 1.5]), yaw=0.0)
+    track(m, 0.0, 0.2)
+    assert m.condition_yaw(0.2, 90.0, 90.0, 1.0, True) == px4.ACCEPTED  # 90 deg clockwise in 1 s, while flying
+    path = track(m, 0.2, 1.2)
+    assert path[-1][1][0] > 1.0 and path[-1][2] == pytest.approx(-math.pi / 2, abs=1e-9)  # flew on, and turned
+    track(m, 1.4, 3.0)
+    assert m.pause(4.4, True) == px4.ACCEPTED and m.pause(4.5, False) == px4.DENIED

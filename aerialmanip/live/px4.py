@@ -556,15 +556,17 @@ class Px4Machine:
         self._yaw_turn = (self._hold_yaw, -turn_ned, rate, now)  # NED clockwise = ENU negative
         self._event(now, f"yaw {math.degrees(turn_ned):+.0f} deg")
         self._turn(now)
+        if not self._ramps:
+            self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
         return ACCEPTED
 
     def _turn(self, now: float) -> None:
+        """CONDITION_YAW's heading now (the Hold or go-to re-sends it)."""
         start, turn, rate, t0 = self._yaw_turn
         done = min(abs(turn), rate * (now - t0))
         self._hold_yaw = start + math.copysign(done, turn)
         if done >= abs(turn):
             self._yaw_turn = None
-        self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
 
     def orbit(self, now: float, centre_W: np.ndarray, radius: float, speed: float, yaw_behaviour: int) -> int:
         """MAV_CMD_DO_ORBIT: circle centre_W (3,) m (its altitude flown) at ``radius`` m
@@ -617,7 +619,9 @@ class Px4Machine:
                 self._paused = (HOLD, self._hold_W.copy(), self._hold_yaw)
             elif self.mode in (MISSION, RTL, ORBIT):
                 self._paused = (self.mode, self._orbit)
-            elif self.mode != HOLD:
+            elif self.mode == HOLD:
+                self._paused = None  # holding already: nothing to continue
+            else:
                 return DENIED  # Position and Offboard: the operator's own input, nothing to pause
             self._take_control()
             self._enter_hold(now, "pause")
@@ -861,6 +865,8 @@ class Px4Machine:
             self._failsafe(now, "offboard setpoints lost (COM_OF_LOSS_T)")
         elif self.mode == POSITION and now - self._last_manual > self.params["COM_RC_LOSS_T"]:
             self._failsafe(now, "manual control lost (COM_RC_LOSS_T)")
+        if self.mode == HOLD and self._yaw_turn is not None:
+            self._turn(now)
         if self.mode == MISSION and self.has_control():
             self._fly_mission(now)
         elif self.mode in (TAKEOFF, LAND, RTL) or (self.mode == HOLD and self._ramps):
@@ -869,8 +875,6 @@ class Px4Machine:
             self._fly_orbit(now)
         elif self.mode == OFFBOARD and self._offboard_fields and self._offboard_fields.get("mixed"):
             self._forward_offboard(now)  # the position axes' loop runs at the tick, not at the client's rate
-        elif self.mode == HOLD and self._yaw_turn is not None and self._hold_W is not None:
-            self._turn(now)
         elif self.mode == HOLD and self._hold_W is not None and now - self._last_resend >= RESEND_PERIOD:
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
         self._check_fence(now, view)
