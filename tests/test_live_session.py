@@ -253,8 +253,8 @@ def test_an_operator_grips_a_box_in_a_world_and_the_state_says_so(robot):
     grasp_at = _over((1.0, 0.0), 0.4 + 0.06 + 0.016)
     core = SessionCore(live_scenario(base.replace(events=(), initial=InitialState(p_WB=grasp_at))), robot=robot)
     core.advance(0.2)
-    assert core.handle("watcher", Control("gripper_close")) == "take control before using the gripper"
     core.handle("pilot", Control("takeover"))
+    assert core.handle("watcher", Control("gripper_close")) == "pilot has control; send a takeover to take it"
     assert core.handle("pilot", Control("gripper_close")) is None
     state = core.snapshot()
     assert state["held"] == "box" and state["landed"] is False

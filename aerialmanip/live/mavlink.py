@@ -54,7 +54,8 @@ class SessionPort(Protocol):
     ``submit(fields)``: a setpoint, as a dict of :class:`~aerialmanip.live.commands.Setpoint`
     fields (ENU, SI); the port adds ``source="mavlink"``.  ``hold()``: the failsafe hold.
     ``state()``: the latest state broadcast (dict, commands-spec) or None before the first.
-    ``takeover()``: make this client the session's operator.
+    ``takeover()``: make this client the session's operator.  ``gripper(grab)``: close
+    (True) or open the gripper.
     """
 
     def submit(self, fields: dict) -> None: ...
@@ -65,6 +66,8 @@ class SessionPort(Protocol):
 
     def takeover(self) -> None: ...
 
+    def gripper(self, grab: bool) -> None: ...
+
 
 class MavlinkEndpoint:
     """The vehicle side of MAVLink for one live session (module doc).
@@ -73,20 +76,21 @@ class MavlinkEndpoint:
     q_arm_lower, q_arm_upper (n_arm,) rad: the joint ranges actuators 1..n_arm map onto (the
     session commands the joints only this far: pass its range, :class:`MavlinkFrontEnd` does).
     origin : geodetic origin of W.  key : MAVLink 2 signing key (32 bytes) or None.
-    params : overrides of :data:`aerialmanip.live.px4.PARAMS` by name.  ground_z : the ground, m (W).
+    params : overrides of :data:`aerialmanip.live.px4.PARAMS` by name.  ground_z : the ground, m (W)
+    (in a world: the base's height standing on it).  world : the session flies a world (contact).
     """
 
     def __init__(self, port: SessionPort, urls: list[str], q_arm_lower, q_arm_upper, origin: GeodeticOrigin = GeodeticOrigin(),
-                 key: bytes | None = None, params: dict | None = None, ground_z: float = 0.0):
+                 key: bytes | None = None, params: dict | None = None, ground_z: float = 0.0, world: bool = False):
         self.port = port
         self.origin = origin
         self.key = key
         self.machine = px4.Px4Machine(px4.Parameters(params), np.asarray(q_arm_lower, float), np.asarray(q_arm_upper, float),
-                                      ground_z=ground_z, origin=origin)
+                                      ground_z=ground_z, world=world, origin=origin)
         self.missions = mission.MissionProtocol(self.machine.plans)
         """The mission protocol's state (uploads in progress) over the machine's plans."""
         self.links = [Link(url, key) for url in expand_urls(urls)]
-        self.periods = {name: 1.0 / stream.default_hz for name, stream in STREAMS.items()}
+        self.periods = {name: stream.default_period for name, stream in STREAMS.items()}
         """Each stream's period, s (inf: off)."""
         self.dropped: Counter[str] = Counter()
         self.received: Counter[str] = Counter()
@@ -154,7 +158,7 @@ class MavlinkEndpoint:
             try:
                 with self._lock:
                     self._refresh_state(now)
-                    self.machine.update(now, self._view if self._state_is_fresh(now) else None)
+                    self.machine.update(self.clock(), self._view if self._state_is_fresh(now) else None)
                     self._flush_commands()
                     self._announce_events()
                     self.receiver.send_mission(self.missions.poll(now))
@@ -178,12 +182,17 @@ class MavlinkEndpoint:
             severity = 4 if event.reason.startswith("failsafe") or "took control" in event.reason else 6  # WARNING / INFO
             if event.reason.startswith("geofence"):
                 severity = 2  # MAV_SEVERITY_CRITICAL
+            elif event.reason.startswith("battery"):
+                severity = 4 if event.reason.startswith("battery low") else 2  # PX4: low warns, critical/emergency critical
             self.broadcast_text(severity, f"{event.mode}: {event.reason}")
         self._announced = len(events)
 
     def broadcast_text(self, severity: int, text: str) -> None:
         """A STATUSTEXT (MAV_SEVERITY, at most 50 characters) on every link."""
-        message = self.links[0].conn.mav.statustext_encode(severity, text[:50].encode("ascii", "replace"))
+        self.broadcast(self.links[0].conn.mav.statustext_encode(severity, text[:50].encode("ascii", "replace")))
+
+    def broadcast(self, message) -> None:
+        """One message on every link."""
         for link in self.links:
             link.send(message)
 
@@ -214,14 +223,27 @@ class MavlinkEndpoint:
                 self.port.hold()
             elif kind == "takeover":
                 self.port.takeover()
+            elif kind in ("grip", "ungrip"):
+                self.port.gripper(kind == "grip")
             else:
                 self.port.submit(fields)
 
     # -- what the receiver uses -------------------------------------------------------------------
+    def clock(self) -> float:
+        """The vehicle's clock, s: the session's simulated time (its latest state's), as PX4
+        SITL's in lockstep; every timer of the machine runs on it (0 before the first state)."""
+        return self._view.t if self._view is not None else 0.0
+
     @property
     def view(self) -> px4.VehicleView | None:
         """The latest vehicle state (fresh or not), None before the first."""
         return self._view
+
+    def set_signing_key(self, key: bytes | None, initial_timestamp: int = 0) -> None:
+        """MAVLink 2 signing with ``key`` (32 bytes) on every link from now on; None: off."""
+        self.key = key
+        for link in self.links:
+            link.set_key(key, initial_timestamp)
 
     def set_period(self, name: str, period: float) -> None:
         """Send stream ``name`` every ``period`` s from now on (inf: never)."""
@@ -243,8 +265,10 @@ class MavlinkEndpoint:
                     for link in self.links:
                         link.send(each)
 
-    def telemetry(self, name: str, now: float):
-        """The message (or list of messages) of stream ``name`` now, None if there is nothing to say yet."""
+    def telemetry(self, name: str, now: float | None = None):
+        """The message (or list of messages) of stream ``name`` now (``now``: wall clock, monotonic s;
+        None: now), None if there is nothing to say (yet)."""
+        now = time.monotonic() if now is None else now
         view = self._view if self._state_is_fresh(now) else None
         return encode(name, self.links[0].conn.mav, Sample(self.machine, view, now, self._geodetic, self.dropped))
 
@@ -301,6 +325,10 @@ class SessionLink:
         from .commands import Control
         self.session.send(px4.CLIENT_ID, Control("takeover", reason="MAVLink command"))
 
+    def gripper(self, grab: bool) -> None:
+        from .commands import Control
+        self.session.send(px4.CLIENT_ID, Control("gripper_close" if grab else "gripper_open", reason="MAVLink DO_GRIPPER"))
+
     def close(self) -> None:
         self._running = False
         self._thread.join(timeout=1.0)
@@ -311,8 +339,8 @@ class MavlinkFrontEnd:
 
     urls : pymavlink connection strings (default ``px4``).  key : signing key or None.
     origin : the geodetic origin of W (default PX4 SITL's).  params : parameter overrides.
-    The ground the vehicle lands on is the session geofence's floor (the simulator has no
-    ground contact).
+    The ground the vehicle lands on: in a world scenario, the world's ground (the vehicle
+    stands on its feet there); else the session geofence's floor (no ground contact).
     """
 
     def __init__(self, session, *, robot=None, urls: list[str] | None = None, key: bytes | None = None,
@@ -322,11 +350,21 @@ class MavlinkFrontEnd:
         require_libraries()
         urls = expand_urls(urls or ["px4"])
         robot = robot if robot is not None else load(session.scenario.robot)
-        ground_z = float(session.options.limits.geofence_min_W[2])
+        world = session.scenario.world
+        if world is not None and world.ground is not None:
+            from ..scenarios.world import STANDING_HEIGHT
+            ground_z = world.ground.height + STANDING_HEIGHT  # the base's height standing on its feet
+        else:
+            ground_z = float(session.options.limits.geofence_min_W[2])
         self.link = SessionLink(session)
         # actuator -1 / +1: the extremes the session commands, JOINT_LIMIT_MARGIN inside the limits
+        from ..stack.stacks import plant_rotors
+        rotors = plant_rotors(session.scenario.rotor_layout, robot)
         self.endpoint = MavlinkEndpoint(self.link, urls, robot.q_arm_lower + JOINT_LIMIT_MARGIN, robot.q_arm_upper - JOINT_LIMIT_MARGIN,
-                                        origin=origin or GeodeticOrigin(), key=key, params=params, ground_z=ground_z)
+                                        origin=origin or GeodeticOrigin(), key=key, params=params, ground_z=ground_z,
+                                        world=world is not None)
+        if rotors:
+            self.endpoint.machine.rotor_max_thrust = np.array([r.max_thrust for r in rotors], float)
 
     @property
     def description(self) -> str:

@@ -45,8 +45,9 @@ ALTITUDE_AMSL_FRAMES = (MAV_FRAME_GLOBAL, MAV_FRAME_GLOBAL_INT)
 ALTITUDE_ABOVE_HOME_FRAMES = (MAV_FRAME_GLOBAL_RELATIVE_ALT, MAV_FRAME_GLOBAL_RELATIVE_ALT_INT,
                               MAV_FRAME_GLOBAL_TERRAIN_ALT, MAV_FRAME_GLOBAL_TERRAIN_ALT_INT)
 """The terrain frames are "above the ground": the ground is flat at home's height here."""
-POSITIONAL_COMMANDS = (22, 192)
-"""MAV_CMD_NAV_TAKEOFF, MAV_CMD_DO_REPOSITION: their x, y, z are a place, read in the COMMAND_INT's frame."""
+POSITIONAL_COMMANDS = (22, 192, 17, 34, 179)
+"""MAV_CMD_NAV_TAKEOFF, DO_REPOSITION, NAV_LOITER_UNLIM, DO_ORBIT, DO_SET_HOME: their x, y, z are a
+place, read in the COMMAND_INT's frame."""
 BROADCAST_COMMANDS = (519, 520)
 """REQUEST_PROTOCOL_VERSION, REQUEST_AUTOPILOT_CAPABILITIES: PX4 takes them for system 0 too, any component."""
 MAV_COMP_ID_MISSIONPLANNER = 190
@@ -55,7 +56,7 @@ MAV_COMP_ID_MISSIONPLANNER = 190
 class Receiver:
     """The handlers of the endpoint ``endpoint`` (a :class:`~aerialmanip.live.mavlink.MavlinkEndpoint`):
     it uses its ``machine``, ``origin``, ``links``, ``view``, ``dropped`` and ``received``,
-    ``telemetry(name, now)`` and ``set_period(name, s)``."""
+    ``telemetry(name)`` and ``set_period(name, s)``."""
 
     def __init__(self, endpoint):
         self.endpoint = endpoint
@@ -107,7 +108,7 @@ class Receiver:
 
     def _command(self, link: Link, msg, command: int, params: list[float], result: int | None = None) -> None:
         """Run a command (or answer ``result`` without running it) and send its COMMAND_ACK."""
-        now = time.monotonic()
+        now = self.endpoint.clock()
         self._replies = []
         if not command_for_us(command, msg):
             result = px4.FAILED  # PX4: a command for another system or component is answered, not run
@@ -125,35 +126,70 @@ class Receiver:
         self._replies = []
 
     def _on_set_mode(self, link: Link, msg) -> None:
-        self.endpoint.machine.set_mode(time.monotonic(), _px4_mode(msg.custom_mode))
+        self.endpoint.machine.set_mode(self.endpoint.clock(), _px4_mode(msg.custom_mode))
 
     def _on_position_target(self, link: Link, msg) -> None:
         fields = self._setpoint_fields(msg)
         if fields is None:
             return
-        self.endpoint.machine.offboard_setpoint(time.monotonic(), fields)
+        self.endpoint.machine.offboard_setpoint(self.endpoint.clock(), fields)
 
     def _setpoint_fields(self, msg) -> dict | None:
-        """SET_POSITION_TARGET_LOCAL_NED -> setpoint fields (ENU); None (counted) if unusable."""
+        """SET_POSITION_TARGET_LOCAL_NED / _GLOBAL_INT -> setpoint fields (ENU); None (counted) if unusable."""
         usable = self._usable_target(msg)
         if usable is None or self.endpoint.view is None:
             return None
         use_position, use_velocity = usable
+        if msg.get_type() == "SET_POSITION_TARGET_GLOBAL_INT":
+            p_NED = self._global_target_ned(msg, use_position)
+            if p_NED is None:
+                return None
+            return target_fields(msg, self.endpoint.view, use_position, use_velocity, p_NED=p_NED)
         return target_fields(msg, self.endpoint.view, use_position, use_velocity)
 
-    def _usable_target(self, msg) -> tuple[bool, bool] | None:
-        """(position used, velocity used) of a target whose mask, frame and values make sense."""
-        mask = msg.type_mask
-        use_position, use_velocity = not mask & IGNORE_POSITION, not mask & IGNORE_VELOCITY
-        partial = (mask & IGNORE_POSITION) not in (0, IGNORE_POSITION) or (mask & IGNORE_VELOCITY) not in (0, IGNORE_VELOCITY)
-        if partial or mask & FORCE_SET or not (use_position or use_velocity or not mask & IGNORE_YAW_RATE):
-            self._absurd("type_mask")  # PX4 also rejects per-axis mixes it cannot fly
-            return None
-        if msg.coordinate_frame not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+    def _global_target_ned(self, msg, use_position) -> np.ndarray | None:
+        """SET_POSITION_TARGET_GLOBAL_INT's place as a local NED position (m); None (counted) if its
+        frame is not a global one or the place is absurd."""
+        if not any(use_position):
+            return np.zeros(3)
+        if msg.coordinate_frame not in ALTITUDE_AMSL_FRAMES + ALTITUDE_ABOVE_HOME_FRAMES:
             self._absurd("frame")
             return None
-        if (use_position and not _bounded([msg.x, msg.y, msg.z], LIMIT_POSITION_M)) or (
-                use_velocity and not _bounded([msg.vx, msg.vy, msg.vz], LIMIT_SPEED_M_S)):
+        if not (abs(msg.lat_int) <= 900_000_000 and abs(msg.lon_int) <= 1_800_000_000 and _bounded([msg.alt], LIMIT_POSITION_M)):
+            self._absurd("setpoint")
+            return None
+        alt = msg.alt
+        if msg.coordinate_frame in ALTITUDE_ABOVE_HOME_FRAMES:
+            home_amsl = self._home_amsl()
+            if home_amsl is None:
+                return None
+            alt += home_amsl
+        p_W = self.endpoint.origin.enu(msg.lat_int * 1e-7, msg.lon_int * 1e-7, alt)
+        if not _bounded(p_W, LIMIT_POSITION_M):
+            self._absurd("setpoint")
+            return None
+        return frames.ned_from_enu(p_W)
+
+    def _usable_target(self, msg) -> tuple[tuple, tuple] | None:
+        """(position used, velocity used), each per axis (x, y, z), of a target whose mask, frame and
+        values make sense, as PX4 takes them: x and y of a kind together, every axis with a position
+        or a velocity (accelerations and forces cannot be flown here), or a yaw rate alone."""
+        mask = msg.type_mask
+        use_position = tuple(not mask & bit for bit in (IGNORE_X, IGNORE_Y, IGNORE_Z))
+        use_velocity = tuple(not mask & bit for bit in (IGNORE_VX, IGNORE_VY, IGNORE_VZ))
+        paired = use_position[0] == use_position[1] and use_velocity[0] == use_velocity[1]
+        every_axis = all(p or v for p, v in zip(use_position, use_velocity))
+        turn_only = not any(use_position) and not any(use_velocity) and not mask & IGNORE_YAW_RATE
+        if not paired or mask & FORCE_SET or not (every_axis or turn_only):
+            self._absurd("type_mask")  # PX4's position controller refuses these too
+            return None
+        local = msg.get_type() == "SET_POSITION_TARGET_LOCAL_NED"
+        if local and msg.coordinate_frame not in (MAV_FRAME_LOCAL_NED, MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_NED,
+                                                  MAV_FRAME_BODY_OFFSET_NED):
+            self._absurd("frame")
+            return None
+        if (local and any(use_position) and not _bounded([msg.x, msg.y, msg.z], LIMIT_POSITION_M)) or (
+                any(use_velocity) and not _bounded([msg.vx, msg.vy, msg.vz], LIMIT_SPEED_M_S)):
             self._absurd("setpoint")
             return None
         if (not mask & IGNORE_YAW and not _bounded([msg.yaw], LIMIT_ANGLE_RAD)) or (
@@ -176,7 +212,7 @@ class Receiver:
         up = 2.0 * throttle - 1.0
         dead = 0.05
         sticks = [0.0 if abs(a) < dead else a for a in (forward, right, up, yaw_right)]
-        self.endpoint.machine.manual_control(time.monotonic(), *sticks)
+        self.endpoint.machine.manual_control(self.endpoint.clock(), *sticks)
 
     def _on_param_request_list(self, link: Link, msg) -> None:
         names = self.endpoint.machine.params.names()
@@ -255,8 +291,15 @@ class Receiver:
         self.send_mission(self.endpoint.missions.on_clear_all(self._partner(link, msg), _mission_type(msg)))
 
     def _on_mission_set_current(self, link: Link, msg) -> None:
-        if not self.endpoint.machine.set_mission_current(time.monotonic(), msg.seq):
+        if not self.endpoint.machine.set_mission_current(self.endpoint.clock(), msg.seq):
             self.endpoint.broadcast_text(3, f"MISSION: no item {msg.seq} to set current")  # MAV_SEVERITY_ERROR, as the protocol says
+
+    def _on_setup_signing(self, link: Link, msg) -> None:
+        """SETUP_SIGNING from a ground station: the signing key of every link from now on (the
+        vehicle has one key, as PX4), all zeros: signing off.  While signing is on, only a
+        SETUP_SIGNING signed with the present key gets here (unsigned input is dropped)."""
+        key = bytes(msg.secret_key)
+        self.endpoint.set_signing_key(key if any(key) else None, msg.initial_timestamp)
 
     def _on_timesync(self, link: Link, msg) -> None:
         if msg.tc1 == 0:
@@ -267,6 +310,7 @@ class Receiver:
         "COMMAND_INT": _on_command_int,
         "SET_MODE": _on_set_mode,
         "SET_POSITION_TARGET_LOCAL_NED": _on_position_target,
+        "SET_POSITION_TARGET_GLOBAL_INT": _on_position_target,
         "MANUAL_CONTROL": _on_manual_control,
         "PARAM_REQUEST_LIST": _on_param_request_list,
         "PARAM_REQUEST_READ": _on_param_request_read,
@@ -280,6 +324,7 @@ class Receiver:
         "MISSION_REQUEST": _on_mission_request_item,
         "MISSION_SET_CURRENT": _on_mission_set_current,
         "TIMESYNC": _on_timesync,
+        "SETUP_SIGNING": _on_setup_signing,
     }
 
     # -- commands (MAV_CMD_*): each returns a MAV_RESULT --------------------------------------------
@@ -318,12 +363,22 @@ class Receiver:
             return px4.UNSUPPORTED if name not in STREAMS else px4.DENIED
         interval_us = p[1]
         if interval_us == 0:
-            period = 1.0 / STREAMS[name].default_hz
+            period = STREAMS[name].default_period
         elif interval_us < 0:
             period = math.inf
         else:
             period = max(interval_us * 1e-6, 1.0 / TICK_HZ)
         self.endpoint.set_period(name, period)
+        return px4.ACCEPTED
+
+    def _cmd_get_message_interval(self, link, now, p) -> int:
+        """MAV_CMD_GET_MESSAGE_INTERVAL: MESSAGE_INTERVAL follows, in us (-1: not streamed; 0: no such stream)."""
+        if not math.isfinite(p[0]) or p[0] < 0:
+            return px4.DENIED
+        name = _message_name(p[0])
+        period = self.endpoint.periods.get(name)
+        interval = 0 if period is None else -1 if period == math.inf else int(round(period * 1e6))
+        self._replies.append(link.conn.mav.message_interval_encode(int(p[0]), interval))
         return px4.ACCEPTED
 
     def _cmd_request_message(self, link, now, p) -> int:
@@ -332,7 +387,9 @@ class Receiver:
             self._replies.append(autopilot_version(link.conn.mav))
             return px4.ACCEPTED
         if name in STREAMS:
-            message = self.endpoint.telemetry(name, now)
+            message = self.endpoint.telemetry(name)
+            if message is None:
+                return px4.FAILED  # nothing to send: no state yet, or not this vehicle's (HIGHRES_IMU on the truth)
             for each in message if isinstance(message, list) else [message]:
                 if each is not None:
                     self._replies.append(each)
@@ -344,7 +401,7 @@ class Receiver:
         return px4.ACCEPTED
 
     def _cmd_get_home(self, link, now, p) -> int:
-        message = self.endpoint.telemetry("HOME_POSITION", now)
+        message = self.endpoint.telemetry("HOME_POSITION")
         if message is None:
             return px4.TEMPORARILY_REJECTED
         self._replies.append(message)
@@ -352,17 +409,83 @@ class Receiver:
 
     def _cmd_reposition(self, link, now, p) -> int:
         """MAV_CMD_DO_REPOSITION (QGC's "go to"): lat, lon (deg), alt AMSL; NaN keeps the current.
-        param4: the heading, NED yaw in rad as PX4 reads it (and MAVSDK sends it); NaN keeps it."""
-        view = self.endpoint.machine.view
-        if view is None or not self.endpoint.machine.armed or self.endpoint.machine.landed:
+        param1 the ground speed, m/s (-1 or NaN: DO_CHANGE_SPEED's or MPC_XY_CRUISE); param4 the
+        heading, NED yaw in rad as PX4 reads it (and MAVSDK sends it); NaN keeps it."""
+        machine = self.endpoint.machine
+        if machine.view is None or not machine.armed or machine.landed:
             return px4.DENIED
-        lat, lon, alt = self.endpoint.origin.geodetic(view.p_W)
-        goal = self.endpoint.origin.enu(p[4] if math.isfinite(p[4]) else lat, p[5] if math.isfinite(p[5]) else lon,
-                               p[6] if math.isfinite(p[6]) else alt)
-        if not _bounded(goal, LIMIT_POSITION_M) or (math.isfinite(p[3]) and not _bounded([p[3]], LIMIT_ANGLE_RAD)):
+        goal = self._place(p)
+        if goal is None or (math.isfinite(p[3]) and not _bounded([p[3]], LIMIT_ANGLE_RAD)):
             return px4.DENIED
         yaw = frames.yaw_enu_from_ned(p[3]) if math.isfinite(p[3]) else None
-        return self.endpoint.machine.go_to(now, goal, yaw)
+        speed = p[0] if math.isfinite(p[0]) and p[0] > 0.0 else None
+        return machine.go_to(now, goal, yaw, speed)
+
+    def _cmd_gripper(self, link, now, p) -> int:
+        """MAV_CMD_DO_GRIPPER: param1 the gripper (any: there is one), param2 GRIPPER_ACTIONS (0 release, 1 grab)."""
+        if p[1] not in (mission.GRIPPER_RELEASE, mission.GRIPPER_GRAB):
+            return px4.DENIED
+        return self.endpoint.machine.gripper(now, p[1] == mission.GRIPPER_GRAB)
+
+    def _place(self, p) -> np.ndarray | None:
+        """The place of a command's params 5, 6, 7 (lat, lon deg, alt AMSL; NaN: the vehicle's), W (3,) m;
+        None if out of bounds or there is no state yet."""
+        view = self.endpoint.machine.view
+        if view is None:
+            return None
+        lat, lon, alt = self.endpoint.origin.geodetic(view.p_W)
+        goal = self.endpoint.origin.enu(p[4] if math.isfinite(p[4]) else lat, p[5] if math.isfinite(p[5]) else lon,
+                                        p[6] if math.isfinite(p[6]) else alt)
+        return goal if _bounded(goal, LIMIT_POSITION_M) else None
+
+    def _cmd_change_speed(self, link, now, p) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED: param1 speed type, param2 speed m/s (-1 keep, -2 default); param3 throttle: not used."""
+        return self.endpoint.machine.change_speed(now, p[0], p[1])
+
+    def _cmd_set_home(self, link, now, p) -> int:
+        """MAV_CMD_DO_SET_HOME: param1 1 where the vehicle is, else params 5-7; HOME_POSITION follows."""
+        if p[0] == 1.0:
+            home = None
+        elif not (math.isfinite(p[4]) and math.isfinite(p[5]) and math.isfinite(p[6])):
+            return px4.DENIED
+        else:
+            home = self._place(p)
+            if home is None:
+                return px4.DENIED
+        result = self.endpoint.machine.set_home(now, home)
+        if result == px4.ACCEPTED:
+            message = self.endpoint.telemetry("HOME_POSITION")
+            if message is not None:
+                self.endpoint.broadcast(message)  # PX4 sends the new home at once
+        return result
+
+    def _cmd_condition_yaw(self, link, now, p) -> int:
+        """MAV_CMD_CONDITION_YAW: param1 angle deg, param2 rate deg/s, param3 direction (-1, 0, 1), param4 1 relative."""
+        return self.endpoint.machine.condition_yaw(now, p[0], p[1], 0.0 if math.isnan(p[2]) else p[2], p[3] == 1.0)
+
+    def _cmd_orbit(self, link, now, p) -> int:
+        """MAV_CMD_DO_ORBIT: param1 radius m (+ clockwise), param2 speed m/s (NaN default), param3 yaw behaviour
+        (NaN: 0, face the centre), param4 orbits (not used: for ever, as PX4), params 5-7 the centre (NaN: here)."""
+        centre = self._place(p)
+        if centre is None or not math.isfinite(p[0]):
+            return px4.DENIED
+        behaviour = 0 if math.isnan(p[2]) else int(p[2]) if p[2] == int(p[2]) else -1
+        return self.endpoint.machine.orbit(now, centre, p[0], p[1], behaviour)
+
+    def _cmd_loiter_unlimited(self, link, now, p) -> int:
+        """MAV_CMD_NAV_LOITER_UNLIM: fly to params 5-7 (NaN: here) and hold; param4 the heading, NED deg (NaN: keep);
+        param3 (radius) is fixed-wing only."""
+        goal = self._place(p)
+        if goal is None or (math.isfinite(p[3]) and abs(p[3]) > 360.0):
+            return px4.DENIED
+        yaw = frames.yaw_enu_from_ned(math.radians(p[3])) if math.isfinite(p[3]) else None
+        return self.endpoint.machine.go_to(now, goal, yaw, reason="loiter")
+
+    def _cmd_pause_continue(self, link, now, p) -> int:
+        """MAV_CMD_DO_PAUSE_CONTINUE: param1 0 pause (hold), 1 continue."""
+        if p[0] not in (0.0, 1.0):
+            return px4.DENIED
+        return self.endpoint.machine.pause(now, p[0] == 0.0)
 
     def _cmd_mission_start(self, link, now, p) -> int:
         """MAV_CMD_MISSION_START: param1 the first item (NaN: the current one); param2 (last item) is not used, as in PX4."""
@@ -388,9 +511,17 @@ class Receiver:
         176: _cmd_set_mode,  # MAV_CMD_DO_SET_MODE
         187: _cmd_set_actuator,  # MAV_CMD_DO_SET_ACTUATOR
         192: _cmd_reposition,  # MAV_CMD_DO_REPOSITION
+        178: _cmd_change_speed,  # MAV_CMD_DO_CHANGE_SPEED
+        179: _cmd_set_home,  # MAV_CMD_DO_SET_HOME
+        115: _cmd_condition_yaw,  # MAV_CMD_CONDITION_YAW
+        34: _cmd_orbit,  # MAV_CMD_DO_ORBIT
+        17: _cmd_loiter_unlimited,  # MAV_CMD_NAV_LOITER_UNLIM
+        193: _cmd_pause_continue,  # MAV_CMD_DO_PAUSE_CONTINUE
+        211: _cmd_gripper,  # MAV_CMD_DO_GRIPPER
         224: _cmd_set_mission_current,  # MAV_CMD_DO_SET_MISSION_CURRENT
         300: _cmd_mission_start,  # MAV_CMD_MISSION_START
         410: _cmd_get_home,  # MAV_CMD_GET_HOME_POSITION
+        510: _cmd_get_message_interval,  # MAV_CMD_GET_MESSAGE_INTERVAL
         511: _cmd_message_interval,  # MAV_CMD_SET_MESSAGE_INTERVAL
         512: _cmd_request_message,  # MAV_CMD_REQUEST_MESSAGE
         520: _cmd_autopilot_capabilities,  # MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES
@@ -398,36 +529,45 @@ class Receiver:
 
 
 
-def target_fields(msg, view: px4.VehicleView, use_position: bool, use_velocity: bool) -> dict:
-    """A checked SET_POSITION_TARGET_LOCAL_NED as setpoint fields (ENU, SI).
+def target_fields(msg, view: px4.VehicleView, use_position, use_velocity, p_NED: np.ndarray | None = None) -> dict:
+    """A checked position target as setpoint fields (ENU, SI).  use_position, use_velocity: per
+    axis (x, y, z) or one bool for all three.  p_NED: the target's position already local
+    (SET_POSITION_TARGET_GLOBAL_INT's; None: the message's x, y, z in its frame).
 
     MAVLink's frames: LOCAL_NED absolute; LOCAL_OFFSET_NED positions relative to the
     vehicle; BODY_NED positions as LOCAL_NED, velocities along the heading (x forward,
-    y right); BODY_OFFSET_NED both along the heading, positions relative to the vehicle.
+    y right); BODY_OFFSET_NED both along the heading, positions relative to the vehicle;
+    the global frames: velocities NED.  Every axis a position: ``position_W``; none:
+    ``velocity_W``; some (velocity x, y with position z, or the converse): ``mixed`` with
+    both, NaN where the axis is the other kind's (the machine flies them).
     """
+    use_position = np.broadcast_to(np.asarray(use_position, bool), 3)
+    use_velocity = np.broadcast_to(np.asarray(use_velocity, bool), 3)
     frame = msg.coordinate_frame
     R_heading = pin.rpy.rpyToMatrix(0.0, 0.0, frames.yaw_ned_from_enu(view.yaw))
     fields: dict = {}
-    if use_position:
+    if p_NED is None:
         p_NED = np.array([msg.x, msg.y, msg.z], float)
         if frame == MAV_FRAME_BODY_OFFSET_NED:
             p_NED = R_heading @ p_NED
         if frame in (MAV_FRAME_LOCAL_OFFSET_NED, MAV_FRAME_BODY_OFFSET_NED):
             p_NED = p_NED + frames.ned_from_enu(view.p_W)
+    v_NED = np.array([msg.vx, msg.vy, msg.vz], float)
+    if frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
+        v_NED = R_heading @ v_NED
+    if use_position.all():  # (with a position, PX4's velocity is a feed-forward: the target rules)
         fields["position_W"] = frames.enu_from_ned(p_NED)
-    elif use_velocity:  # (with a position, PX4's velocity is a feed-forward: the target rules)
-        v_NED = np.array([msg.vx, msg.vy, msg.vz], float)
-        if frame in (MAV_FRAME_BODY_NED, MAV_FRAME_BODY_OFFSET_NED):
-            v_NED = R_heading @ v_NED
-        fields["velocity_W"] = frames.enu_from_ned(v_NED)
+    elif not use_position.any():
+        fields["velocity_W"] = frames.enu_from_ned(v_NED) if use_velocity.any() else np.zeros(3)  # none: turn on the spot
     else:
-        fields["velocity_W"] = np.zeros(3)  # yaw rate only: turn on the spot
+        fields["mixed"] = True
+        fields["position_W"] = np.where(use_position, frames.enu_from_ned(p_NED), np.nan)
+        fields["velocity_W"] = np.where(use_position, np.nan, frames.enu_from_ned(v_NED))
     if not msg.type_mask & IGNORE_YAW:
         fields["yaw"] = frames.yaw_enu_from_ned(msg.yaw)
     elif not msg.type_mask & IGNORE_YAW_RATE:
         fields["yaw_rate"] = -float(msg.yaw_rate)  # NED yaw rate is about down
     return fields
-
 
 
 def addressed_to_us(msg) -> bool:

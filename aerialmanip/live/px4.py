@@ -26,9 +26,12 @@ Deviations from PX4, on purpose (docs/mavlink.md):
   position and arm (Hold), the live console's failsafe, instead of PX4's Return; the
   machine sends nothing then, until an explicit command (DO_SET_MODE Hold, a
   DO_SET_ACTUATOR) makes the Hold its own again;
-- the simulator has no ground contact: "the ground" is the plane z = ``ground_z`` (ENU);
-  landing tracks a target on it and a disarmed vehicle is held there by the controller,
-  it does not rest on anything;
+- without a world the simulator has no ground contact: "the ground" is the plane
+  z = ``ground_z`` (ENU); landing tracks a target on it and a disarmed vehicle is held there
+  by the controller, it does not rest on anything.  In a world scenario (``world``) the
+  vehicle stands on its feet: ``ground_z`` is the base's standing height, landing is
+  the contact's fact (``VehicleView.landed``), and the ground targets sit LAND_PRESS below;
+  a disarmed vehicle's rotors still hold it there (nothing here cuts them);
 - disarming in the air is denied, forced or not (nothing here cuts the rotors);
 - the session starts hovering: if the vehicle is above the ground at start it is
   reported armed, in the air, in Hold;
@@ -39,12 +42,14 @@ Deviations from PX4, on purpose (docs/mavlink.md):
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .. import frames
 from . import mission
+from .battery import CHARGE_CRITICAL, CHARGE_LOW, CHARGE_NAMES, CHARGE_OK, Battery
 from .mavlink_link import GeodeticOrigin
 from .mission import Ramp
 
@@ -59,8 +64,18 @@ HOLD = (MAIN_AUTO, SUB_LOITER)
 LAND = (MAIN_AUTO, SUB_LAND)
 RTL = (MAIN_AUTO, SUB_RTL)
 MISSION = (MAIN_AUTO, SUB_MISSION)
+SUB_POSCTL_ORBIT = 1
+ORBIT = (MAIN_POSCTL, SUB_POSCTL_ORBIT)
+"""PX4's Orbit (MAV_CMD_DO_ORBIT), a sub mode of Position in its custom mode."""
 MODE_NAMES = {POSITION: "POSITION", OFFBOARD: "OFFBOARD", TAKEOFF: "TAKEOFF", HOLD: "HOLD", LAND: "LAND", RTL: "RTL",
-              MISSION: "MISSION"}
+              MISSION: "MISSION", ORBIT: "ORBIT"}
+
+# DO_ORBIT's param3 (ORBIT_YAW_BEHAVIOUR)
+ORBIT_FACE_CENTER, ORBIT_HOLD_HEADING, ORBIT_UNCONTROLLED, ORBIT_FACE_TANGENT, ORBIT_RC = 0, 1, 2, 3, 4
+ORBIT_RADIUS_MIN = 1.0
+"""m: PX4's smallest orbit radius."""
+ORBIT_SPEED_DEFAULT = 1.0
+"""m/s: the tangential speed of a DO_ORBIT without one (PX4's)."""
 
 # COMMAND_ACK results (MAV_RESULT)
 ACCEPTED, TEMPORARILY_REJECTED, DENIED, UNSUPPORTED, FAILED = 0, 1, 2, 3, 4
@@ -104,6 +119,10 @@ PARAMS = (
     Param("MPC_LAND_SPEED", 0.7, 0.2, 2.0, doc="landing descent speed, m/s"),
     Param("MPC_XY_CRUISE", 1.0, 0.2, 5.0, doc="mission and RTL horizontal speed, m/s"),
     Param("RTL_RETURN_ALT", 3.0, 0.5, 20.0, doc="RTL climbs to at least this altitude above home, m"),
+    Param("MPC_XY_VEL_MAX", 12.0, 0.0, 20.0, doc="the horizontal speed limit of every mode, m/s (MAVSDK's set_maximum_speed)"),
+    Param("MPC_XY_P", 0.95, 0.0, 2.0, doc="offboard, a position axis mixed with velocity ones: horizontal position gain, 1/s"),
+    Param("MPC_Z_P", 1.0, 0.1, 1.5, doc="offboard, a position axis mixed with velocity ones: vertical position gain, 1/s"),
+    Param("MC_ORBIT_RAD_MAX", 1000.0, 1.0, 10000.0, doc="DO_ORBIT: the largest radius, m"),
     Param("MPC_VEL_MANUAL", 2.0, 0.1, 10.0, doc="Position mode: horizontal speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_UP", 1.0, 0.1, 5.0, doc="Position mode: climb speed at full stick, m/s"),
     Param("MPC_Z_VEL_MAX_DN", 1.0, 0.1, 5.0, doc="Position mode: descent speed at full stick, m/s"),
@@ -111,6 +130,16 @@ PARAMS = (
     Param("NAV_ACC_RAD", 0.3, 0.05, 10.0, doc="mission: horizontal acceptance radius of an item without its own, m"),
     Param("NAV_MC_ALT_RAD", 0.3, 0.05, 10.0, doc="mission: vertical acceptance radius, m"),
     Param("GF_ACTION", 2, 0, 5, is_int=True, doc="geofence breach: 0 none, 1 warning, 2 hold, 3 return, 4 terminate (lands), 5 land"),
+    Param("BAT1_N_CELLS", 3, 1, 50, is_int=True, doc="battery: cells in series"),
+    Param("BAT1_V_CHARGED", 4.05, 3.0, 5.0, doc="battery: full cell voltage, V"),
+    Param("BAT1_V_EMPTY", 3.6, 2.5, 4.0, doc="battery: empty cell voltage, V"),
+    Param("BAT1_CAPACITY", 5000.0, -1.0, 100000.0, doc="battery: capacity, mAh (-1: unknown, the pack does not drain)"),
+    Param("BAT1_R_INTERNAL", 0.005, -1.0, 0.2, doc="battery: internal resistance per cell, ohm (the voltage sag)"),
+    Param("BAT_LOW_THR", 0.15, 0.12, 0.5, doc="battery: low below this fraction (a warning)"),
+    Param("BAT_CRIT_THR", 0.07, 0.05, 0.25, doc="battery: critical below this fraction (COM_LOW_BAT_ACT)"),
+    Param("BAT_EMERGEN_THR", 0.05, 0.03, 0.1, doc="battery: emergency below this fraction (land, unless COM_LOW_BAT_ACT 0)"),
+    Param("COM_LOW_BAT_ACT", 0, 0, 3, is_int=True, doc="battery failsafe: 0 warning, 2 land, 3 return at critical, land at emergency"),
+    Param("SIM_BAT_MIN_PCT", 50.0, 0.0, 100.0, doc="simulated battery: the remaining charge never goes below this, %"),
     Param("MAV_SYS_ID", 1, 1, 1, is_int=True, doc="MAVLink system id: this vehicle is always 1 (read only)"),
     Param("MAV_TYPE", 2, 2, 2, is_int=True, doc="vehicle type: quadrotor (read only)"),
     Param("SYS_AUTOSTART", 10015, 10015, 10015, is_int=True, doc="airframe id, PX4 SITL's quadrotor (read only)"),
@@ -151,6 +180,11 @@ class VehicleView:
     q_arm (n_arm,) rad, F_hat_W (3,) m/s^2, T_hat_B (3,) rad/s^2 (the arm-reaction
     estimates), mode: the session's reference mode ("flying" | "hold" | "failsafe"),
     p_ref_W (3,) m: the session's position reference (None if not broadcast).
+    landed: standing on the ground or a static object, a fact of the world's contact
+    (None: the session has no world).  held: the object the gripper holds (None: none).
+    rotor_thrusts (n_rotors,) N and yaw_ref rad (ENU: the session's heading reference) (None if not broadcast).
+    sensing: flying on sensors, the last IMU sample and the estimator's uncertainty (the
+    session's ``sensing`` key), else None.
     """
 
     t: float
@@ -165,6 +199,11 @@ class VehicleView:
     rotor_saturated: bool = False
     operator: str | None = None
     p_ref_W: np.ndarray | None = None
+    landed: bool | None = None
+    held: str | None = None
+    rotor_thrusts: np.ndarray | None = None
+    yaw_ref: float | None = None
+    sensing: dict | None = None
 
     @classmethod
     def from_state(cls, state: dict) -> "VehicleView":
@@ -176,6 +215,10 @@ class VehicleView:
             mode=str(state.get("mode", "flying")), rotor_saturated=bool(state.get("rotor_saturated", False)),
             operator=state.get("operator"),
             p_ref_W=None if state.get("p_ref_W") is None else np.asarray(state["p_ref_W"], float),
+            landed=bool(state.get("landed")) if state.get("world") else None, held=state.get("held"),
+            rotor_thrusts=None if state.get("rotor_thrusts") is None else np.asarray(state["rotor_thrusts"], float),
+            yaw_ref=None if state.get("yaw_ref") is None else float(state["yaw_ref"]),
+            sensing=state.get("sensing"),
         )
 
     @property
@@ -191,12 +234,13 @@ class VehicleView:
 
 @dataclass
 class Event:
-    """A transition the machine made: wall time (s), mode name, why, and the session's time (s) then."""
+    """A transition the machine made: the machine's clock then (the session's time, s), mode
+    name, why, and the wall clock then (monotonic s, for diagnosis only)."""
 
-    wall: float
+    t: float
     mode: str
     reason: str
-    t: float = math.nan
+    wall: float = field(default_factory=time.monotonic)
 
 
 LAND_DETECT_HEIGHT = 0.15
@@ -204,6 +248,9 @@ LAND_DETECT_HEIGHT = 0.15
 LAND_DETECT_SPEED = 0.2
 LAND_DETECT_TIME = 0.5
 """...for this long, s."""
+LAND_PRESS = 0.1
+"""m: in a world, the ground targets (landing, holding landed) sit this far below the base's
+standing height, so that the feet, not the thrust, carry the vehicle (as the world scenarios land)."""
 TARGET_REACHED = 0.1
 """A takeoff/RTL leg is done within this distance of its goal, m."""
 RESEND_PERIOD = 0.1
@@ -225,13 +272,18 @@ class Px4Machine:
     ``manual_control``, ``set_arm_target``; ``update(now, view)`` at the telemetry rate
     runs failsafes and the autonomous modes.  Each returns commands for the session
     (module doc) in ``self.outbox``; the caller drains it with :meth:`take_commands`.
-    ``now`` is wall time, s (monotonic): operator timeouts are wall-clock, as PX4's.
+    ``now`` is the vehicle's clock, s: the session's simulated time, as PX4 SITL's in
+    lockstep (the endpoint passes its latest state's time); every timer (COM_OF_LOSS_T,
+    COM_RC_LOSS_T, COM_DISARM_LAND, the ramps of the AUTO modes) runs on it.
     """
 
     params: Parameters
     q_arm_lower: np.ndarray
     q_arm_upper: np.ndarray
     ground_z: float = 0.0
+    world: bool = False
+    rotor_max_thrust: np.ndarray | None = None
+    """(n_rotors,) N: each rotor's full thrust (SERVO_OUTPUT_RAW's scale; None: unknown)."""
     armed: bool = False
     mode: tuple[int, int] = HOLD
     landed: bool = True
@@ -262,6 +314,17 @@ class Px4Machine:
         self._run_version = -1
         self._fence: tuple[int, mission.Fence] | None = None
         self._breached = False
+        self.battery = Battery(self.params)
+        """The simulated pack (:mod:`aerialmanip.live.battery`), drawn by the rotors' thrust."""
+        self._battery_acted = CHARGE_OK
+        self._cruise: float | None = None
+        """DO_CHANGE_SPEED's horizontal speed, m/s (None: MPC_XY_CRUISE)."""
+        self._yaw_turn: tuple[float, float, float, float] | None = None
+        """CONDITION_YAW in progress: (start yaw, signed turn, rate, t0) (ENU, rad, rad/s, s)."""
+        self._orbit: tuple[np.ndarray, float, float, int, float, float] | None = None
+        """DO_ORBIT: (centre_W, radius m (> 0 clockwise), speed m/s, yaw behaviour, start angle rad, t0 s)."""
+        self._paused: tuple | None = None
+        """DO_PAUSE_CONTINUE: what a pause stopped (the mode, a go-to goal)."""
         self.mission_reports: list[tuple[str, int]] = []
         """("reached", seq) and ("current", seq) for MISSION_ITEM_REACHED / MISSION_CURRENT, drained by the endpoint."""
         self.reached_log: list[tuple[float, int, np.ndarray]] = []
@@ -296,7 +359,7 @@ class Px4Machine:
         return 0.0 if self.view is None else float(self.view.p_W[2] - self.ground_z)
 
     def _event(self, now: float, reason: str) -> None:
-        self.events.append(Event(now, self.mode_name, reason, self.view.t if self.view is not None else math.nan))
+        self.events.append(Event(now, self.mode_name, reason))
 
     # -- commands (each returns a MAV_RESULT) ---------------------------------------------------
     def _take_control(self) -> None:
@@ -391,7 +454,7 @@ class Px4Machine:
         p = self.view.p_W
         self._enter(now, LAND, "land")
         self._hold_yaw = self.view.yaw
-        self._ramps = [Ramp(p.copy(), np.array([p[0], p[1], self.ground_z]), self.params["MPC_LAND_SPEED"], now)]
+        self._ramps = [Ramp(p.copy(), np.array([p[0], p[1], self.ground_target_z]), self.params["MPC_LAND_SPEED"], now)]
         self._fly_ramp(now)
         return ACCEPTED
 
@@ -407,12 +470,12 @@ class Px4Machine:
         safe = self.safe_point(p)
         up = np.array([p[0], p[1], max(p[2], self.home_W[2] + self.params["RTL_RETURN_ALT"])])
         over_home = np.array([safe[0], safe[1], up[2]])
-        down = np.array([safe[0], safe[1], self.ground_z])
+        down = np.array([safe[0], safe[1], self.ground_target_z])
         self._enter(now, RTL, "return")
         self._hold_yaw = self.view.yaw
         self._ramps = [
             Ramp(p, up, self.params["MPC_TKO_SPEED"], now),
-            Ramp(up, over_home, self.params["MPC_XY_CRUISE"], math.inf),
+            Ramp(up, over_home, self.xy_speed(), math.inf),
             Ramp(over_home, down, self.params["MPC_LAND_SPEED"], math.inf),
         ]
         self._rtl_phase = "climb"
@@ -424,17 +487,156 @@ class Px4Machine:
         points = [self.home_W] + [self._place(item, p_W) for item in self.plans.items[mission.RALLY]]
         return min(points, key=lambda q: float(np.linalg.norm(q[:2] - p_W[:2]))).copy()
 
-    def go_to(self, now: float, goal_W: np.ndarray, yaw: float | None = None) -> int:
-        """Fly to goal_W (3,) m and hold there, turned to ``yaw`` (ENU, rad; None: as it
-        is) (QGC's "go to location", MAVSDK's goto_location)."""
+    def go_to(self, now: float, goal_W: np.ndarray, yaw: float | None = None, speed: float | None = None,
+              reason: str = "go to") -> int:
+        """Fly to goal_W (3,) m in a straight line and hold there, turned to ``yaw`` (ENU, rad;
+        None: as it is) (QGC's "go to location", MAVSDK's goto_location, NAV_LOITER_UNLIM):
+        horizontally at ``speed`` m/s (None: DO_CHANGE_SPEED's or MPC_XY_CRUISE), within
+        MPC_XY_VEL_MAX, vertically within MPC_Z_VEL_MAX_UP/DN."""
         if not self.armed or self.landed or self.view is None:
             return DENIED
         self._take_control()
-        self._enter(now, HOLD, "go to")
+        self._enter(now, HOLD, reason)
         self._hold_W = np.array([goal_W[0], goal_W[1], max(goal_W[2], self.ground_z + LAND_DETECT_HEIGHT)])
         self._hold_yaw = self.view.yaw if yaw is None else float(yaw)
-        self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+        start = self.view.p_W.copy()
+        self._ramps = [Ramp(start, self._hold_W.copy(), mission.leg_speed(start, self._hold_W, self.xy_speed(speed), self.params), now)]
+        self._fly_ramp(now)
         return ACCEPTED
+
+    # -- guided commands (PX4's navigator in Hold / Loiter, and Orbit) ------------------------------
+    def xy_speed(self, wanted: float | None = None) -> float:
+        """The horizontal speed of guided legs and RTL, m/s: ``wanted`` (> 0), else
+        DO_CHANGE_SPEED's, else MPC_XY_CRUISE; never above MPC_XY_VEL_MAX."""
+        speed = wanted if wanted is not None and wanted > 0.0 else (self._cruise or self.params["MPC_XY_CRUISE"])
+        return min(speed, self.params["MPC_XY_VEL_MAX"])
+
+    def change_speed(self, now: float, kind: float, speed: float) -> int:
+        """MAV_CMD_DO_CHANGE_SPEED: kind 0 / 1 (air / ground speed) sets the horizontal speed of
+        go-to legs, RTL and the mission (-1: keep, -2: back to MPC_XY_CRUISE); 2 / 3 (climb /
+        descent) are accepted and not used (the vertical rates are MPC_Z_VEL_MAX_UP/DN)."""
+        if kind not in (0.0, 1.0, 2.0, 3.0) or not (speed > 0.0 or speed in (-1.0, -2.0)):
+            return DENIED
+        if kind in (0.0, 1.0) and speed != -1.0:
+            self._cruise = float(speed) if speed > 0.0 else None
+            self.mission_run().cruise = self._cruise
+            if self.mode == HOLD and self._ramps and self.view is not None:  # a go-to under way: on at the new speed
+                start = self._ramps[0].at(now)
+                self._ramps = [Ramp(start, self._hold_W.copy(), mission.leg_speed(start, self._hold_W, self.xy_speed(), self.params), now)]
+        self._event(now, f"speed {speed:g} m/s" if speed > 0 else "speed default")
+        return ACCEPTED
+
+    def set_home(self, now: float, home_W: np.ndarray | None) -> int:
+        """MAV_CMD_DO_SET_HOME: home at home_W (3,) m (None: where the vehicle is)."""
+        if self.view is None:
+            return TEMPORARILY_REJECTED
+        self.home_W = (self.view.p_W if home_W is None else np.asarray(home_W, float)).copy()
+        self._event(now, "home set")
+        return ACCEPTED
+
+    def condition_yaw(self, now: float, angle_deg: float, rate_deg_s: float, direction: float, relative: bool) -> int:
+        """MAV_CMD_CONDITION_YAW in Hold (and a go-to): turn to ``angle_deg`` (NED heading; with
+        ``relative`` by that much) at ``rate_deg_s`` (<= 0 or NaN: the session's yaw-rate limit),
+        ``direction`` -1 counter-clockwise, 1 clockwise, 0 the shorter way."""
+        if self.view is None or not self.armed or self.landed or self.mode != HOLD or self._hold_W is None:
+            return DENIED
+        if not math.isfinite(angle_deg) or direction not in (-1.0, 0.0, 1.0):
+            return DENIED
+        yaw_ned = frames.yaw_ned_from_enu(self._hold_yaw)
+        if relative:
+            turn_ned = math.radians(abs(angle_deg)) * (-1.0 if direction < 0 or (direction == 0 and angle_deg < 0) else 1.0)
+        else:
+            turn_ned = (math.radians(angle_deg) - yaw_ned + math.pi) % (2 * math.pi) - math.pi  # the shorter way
+            if direction > 0 and turn_ned < 0:
+                turn_ned += 2 * math.pi
+            elif direction < 0 and turn_ned > 0:
+                turn_ned -= 2 * math.pi
+        rate = math.radians(rate_deg_s) if math.isfinite(rate_deg_s) and rate_deg_s > 0 else math.inf
+        self._take_control()
+        self._yaw_turn = (self._hold_yaw, -turn_ned, rate, now)  # NED clockwise = ENU negative
+        self._event(now, f"yaw {math.degrees(turn_ned):+.0f} deg")
+        self._turn(now)
+        if not self._ramps:
+            self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
+        return ACCEPTED
+
+    def _turn(self, now: float) -> None:
+        """CONDITION_YAW's heading now (the Hold or go-to re-sends it)."""
+        start, turn, rate, t0 = self._yaw_turn
+        done = min(abs(turn), rate * (now - t0))
+        self._hold_yaw = start + math.copysign(done, turn)
+        if done >= abs(turn):
+            self._yaw_turn = None
+
+    def orbit(self, now: float, centre_W: np.ndarray, radius: float, speed: float, yaw_behaviour: int) -> int:
+        """MAV_CMD_DO_ORBIT: circle centre_W (3,) m (its altitude flown) at ``radius`` m
+        (positive clockwise seen from above, as MAVLink) and ``speed`` m/s (NaN: 1 m/s),
+        within MPC_XY_VEL_MAX; facing per ORBIT_YAW_BEHAVIOUR (0 the centre, 1 the first
+        heading, 2 uncontrolled: as it is, 3 the direction of flight, 4 as 2)."""
+        if self.view is None or not self.armed or self.landed:
+            return DENIED
+        if not (ORBIT_RADIUS_MIN <= abs(radius) <= self.params["MC_ORBIT_RAD_MAX"]) or yaw_behaviour not in range(5):
+            return DENIED
+        speed = ORBIT_SPEED_DEFAULT if not math.isfinite(speed) or speed <= 0 else speed
+        speed = min(speed, self.params["MPC_XY_VEL_MAX"])
+        self._take_control()
+        self._enter(now, ORBIT, "orbit")
+        offset = self.view.p_W[:2] - centre_W[:2]
+        angle = math.atan2(offset[1], offset[0]) if float(np.linalg.norm(offset)) > 1e-6 else 0.0
+        self._hold_yaw = self.view.yaw
+        self._orbit = (np.asarray(centre_W, float).copy(), float(radius), float(speed), int(yaw_behaviour), angle, now)
+        self._fly_orbit(now)
+        return ACCEPTED
+
+    def orbit_point(self, now: float) -> tuple[np.ndarray, float]:
+        """The orbit's target now, W (3,) m, and the yaw it asks for (ENU, rad)."""
+        centre, radius, speed, behaviour, angle0, t0 = self._orbit
+        r = abs(radius)
+        # clockwise seen from above (MAVLink's positive radius) is a decreasing ENU angle
+        angle = angle0 - math.copysign(speed / r * (now - t0), radius)
+        p = np.array([centre[0] + r * math.cos(angle), centre[1] + r * math.sin(angle), centre[2]])
+        if behaviour == ORBIT_FACE_CENTER:
+            yaw = angle + math.pi
+        elif behaviour == ORBIT_FACE_TANGENT:
+            yaw = angle - math.copysign(math.pi / 2, radius)
+        else:
+            yaw = self._hold_yaw
+        return p, yaw
+
+    def _fly_orbit(self, now: float) -> None:
+        if now - self._last_resend < RESEND_PERIOD:
+            return
+        p, yaw = self.orbit_point(now)
+        self._send_setpoint(now, {"position_W": p, "yaw": yaw})
+
+    def pause(self, now: float, pause: bool) -> int:
+        """MAV_CMD_DO_PAUSE_CONTINUE: 0 pause (hold where it is: a mission, a go-to, an orbit,
+        RTL); 1 continue what was paused (DENIED if nothing was)."""
+        if self.view is None or not self.armed or self.landed:
+            return DENIED
+        if pause:
+            if self.mode == HOLD and self._ramps:
+                self._paused = (HOLD, self._hold_W.copy(), self._hold_yaw)
+            elif self.mode in (MISSION, RTL, ORBIT):
+                self._paused = (self.mode, self._orbit)
+            elif self.mode == HOLD:
+                self._paused = None  # holding already: nothing to continue
+            else:
+                return DENIED  # Position and Offboard: the operator's own input, nothing to pause
+            self._take_control()
+            self._enter_hold(now, "pause")
+            return ACCEPTED
+        paused, self._paused = self._paused, None
+        if paused is None or self.mode != HOLD:
+            return DENIED
+        if paused[0] == MISSION:
+            return self.start_mission(now)
+        if paused[0] == RTL:
+            return self.rtl(now)
+        if paused[0] == ORBIT:
+            centre, radius, speed, behaviour, _, _ = paused[1]
+            return self.orbit(now, centre, radius, speed, behaviour)
+        return self.go_to(now, paused[1], paused[2], reason="continue")
 
     def set_arm_target(self, now: float, actuator: list[float]) -> int:
         """MAV_CMD_DO_SET_ACTUATOR: actuator i in -1..1 maps joint i linearly over its
@@ -464,6 +666,23 @@ class Px4Machine:
         self._arm_target = target
         return target
 
+    def gripper(self, now: float, grab: bool) -> int:
+        """MAV_CMD_DO_GRIPPER: close (grab) or open the gripper; in a world it holds the
+        graspable object within reach of the tool tip (nothing to grip without a world: DENIED)."""
+        if self.view is None:
+            return TEMPORARILY_REJECTED
+        if self.view.landed is None:
+            return DENIED
+        self._take_control()
+        self.outbox.append(("grip" if grab else "ungrip", {}))
+        self._event(now, "gripper " + ("grab" if grab else "release"))
+        return ACCEPTED
+
+    @property
+    def ground_target_z(self) -> float:
+        """Where the ground targets are, m (W): the ground; in a world LAND_PRESS below standing."""
+        return self.ground_z - LAND_PRESS if self.world else self.ground_z
+
     @property
     def arm_target(self) -> np.ndarray | None:
         return None if self._arm_target is None else self._arm_target.copy()
@@ -474,7 +693,7 @@ class Px4Machine:
         version = self.plans.version[mission.MISSION]
         if self._run is None or self._run_version != version:
             was_flying = self._run is not None and self.mode == MISSION
-            self._run = mission.MissionRun(self.plans.items[mission.MISSION], self._place, self.params, self.ground_z)
+            self._run = mission.MissionRun(self.plans.items[mission.MISSION], self._place, self.params, self.ground_target_z)
             self._run_version = version
             if was_flying:
                 self._run.resume()  # a new mission in AUTO.MISSION: flown from its start
@@ -528,6 +747,9 @@ class Px4Machine:
             self.reached_log.append((view.t, seq, view.p_W.copy()))
         if step.actuators is not None:
             self._set_arm_actuators(step.actuators)
+        if step.grab is not None and self.world:
+            self.outbox.append(("grip" if step.grab else "ungrip", {}))
+            self._event(now, "mission gripper " + ("grab" if step.grab else "release"))
         if step.takeoff and self.landed:
             self.landed = False
             self._event(now, "mission takeoff")
@@ -578,6 +800,28 @@ class Px4Machine:
         elif action in (GF_TERMINATE, GF_LAND):
             self.land(now)  # no flight termination here: a simulated manipulator lands instead
 
+    def _check_battery(self, now: float, view: VehicleView) -> None:
+        """The pack drawn since the last state; each worse charge state acts once (PX4's
+        battery failsafe): low warns; critical acts by COM_LOW_BAT_ACT (0 warning, 2 land,
+        3 return); emergency lands (unless 0)."""
+        self.battery.update(view.t, self.armed, view.rotor_thrusts)
+        state = self.battery.charge_state
+        if state <= self._battery_acted or not self.armed:
+            self._battery_acted = min(self._battery_acted, state) if self.armed else CHARGE_OK
+            return
+        self._battery_acted = state
+        action = int(self.params["COM_LOW_BAT_ACT"])
+        percent = round(100 * self.battery.remaining)
+        if state == CHARGE_LOW or action not in (2, 3) or self.landed:
+            self._event(now, f"battery {CHARGE_NAMES[state]}: {percent}% remaining")
+        elif state == CHARGE_CRITICAL and action == 3:
+            self._event(now, f"battery critical: {percent}%, return")
+            self.rtl(now)
+        else:
+            self._event(now, f"battery {CHARGE_NAMES[state]}: {percent}%, land")
+            if self.mode != LAND:
+                self.land(now)
+
     # -- operator streams -------------------------------------------------------------------------
     def offboard_setpoint(self, now: float, fields: dict) -> None:
         """A SET_POSITION_TARGET_LOCAL_NED already converted to setpoint fields (ENU)."""
@@ -594,8 +838,9 @@ class Px4Machine:
             return
         yaw = self.view.yaw
         c, s = math.cos(yaw), math.sin(yaw)
-        v_fwd = forward * self.params["MPC_VEL_MANUAL"]
-        v_left = -right * self.params["MPC_VEL_MANUAL"]
+        full_stick = min(self.params["MPC_VEL_MANUAL"], self.params["MPC_XY_VEL_MAX"])
+        v_fwd = forward * full_stick
+        v_left = -right * full_stick
         v_up = up * (self.params["MPC_Z_VEL_MAX_UP"] if up > 0 else self.params["MPC_Z_VEL_MAX_DN"])
         if self.landed:
             if v_up <= 0.0:
@@ -620,23 +865,33 @@ class Px4Machine:
             self._failsafe(now, "offboard setpoints lost (COM_OF_LOSS_T)")
         elif self.mode == POSITION and now - self._last_manual > self.params["COM_RC_LOSS_T"]:
             self._failsafe(now, "manual control lost (COM_RC_LOSS_T)")
+        if self.mode == HOLD and self._yaw_turn is not None:
+            self._turn(now)
         if self.mode == MISSION and self.has_control():
             self._fly_mission(now)
-        elif self.mode in (TAKEOFF, LAND, RTL):
+        elif self.mode in (TAKEOFF, LAND, RTL) or (self.mode == HOLD and self._ramps):
             self._fly_ramp(now)
+        elif self.mode == ORBIT:
+            self._fly_orbit(now)
+        elif self.mode == OFFBOARD and self._offboard_fields and self._offboard_fields.get("mixed"):
+            self._forward_offboard(now)  # the position axes' loop runs at the tick, not at the client's rate
         elif self.mode == HOLD and self._hold_W is not None and now - self._last_resend >= RESEND_PERIOD:
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
         self._check_fence(now, view)
+        self._check_battery(now, view)
         self._detect_landing(now, view)
         self._auto_disarm(now)
 
     def _start(self, now: float, view: VehicleView) -> None:
         """First state: home on the ground below; a vehicle in the air is armed, holding."""
         self._started = True
+        self.world = self.world or view.landed is not None
         self.home_W = np.array([view.p_W[0], view.p_W[1], self.ground_z])
-        self.landed = view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT
+        self.landed = view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT or bool(view.landed)
         self.armed = not self.landed
         self._event(now, "start " + ("landed" if self.landed else "in the air, armed"))
+        if self.landed and self.world:
+            self._enter_hold(now, "standing on the ground")  # the feet carry it (ground_target_z)
 
     # -- helpers ------------------------------------------------------------------------------------
     def _enter(self, now: float, mode: tuple[int, int], reason: str) -> None:
@@ -647,6 +902,9 @@ class Px4Machine:
         self._ramps = []
         self._rtl_phase = ""
         self._hold_W = None
+        self._yaw_turn = None
+        if mode != ORBIT:
+            self._orbit = None
         self._event(now, reason)
 
     def _enter_hold(self, now: float, reason: str, at_W: np.ndarray | None = None) -> None:
@@ -655,7 +913,7 @@ class Px4Machine:
         if self.view is not None:
             self._hold_W = self.view.p_W.copy() if at_W is None else np.array(at_W, float)
             if self.landed:
-                self._hold_W[2] = self.ground_z
+                self._hold_W[2] = self.ground_target_z
             self._hold_yaw = self.view.yaw
             self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
 
@@ -671,7 +929,7 @@ class Px4Machine:
             return
         self._hold_W = (self.view.p_W if self.view.p_ref_W is None else self.view.p_ref_W).copy()
         if self.landed:
-            self._hold_W[2] = self.ground_z
+            self._hold_W[2] = self.ground_target_z
         self._hold_yaw = self.view.yaw
         self._send_setpoint(now, {"position_W": self._hold_W.copy(), "yaw": self._hold_yaw})
 
@@ -685,16 +943,37 @@ class Px4Machine:
         if self._offboard_fields is None or not self.armed:
             return
         fields = dict(self._offboard_fields, timeout=self.params["COM_OF_LOSS_T"])
+        if fields.pop("mixed", False):
+            fields["velocity_W"] = self._mixed_velocity(fields.pop("position_W"), fields["velocity_W"])
         if "position_W" in fields:
             fields["position_W"] = fields["position_W"].copy()
             fields["position_W"][2] = max(fields["position_W"][2], self.ground_z)
             if self.landed and fields["position_W"][2] > self.ground_z + LAND_DETECT_HEIGHT:
                 self.landed = False
+        if "velocity_W" in fields:  # PX4 limits an offboard velocity to MPC_XY_VEL_MAX horizontally
+            v = np.array(fields["velocity_W"], float)
+            horizontal = float(np.linalg.norm(v[:2]))
+            if horizontal > self.params["MPC_XY_VEL_MAX"]:
+                v[:2] *= self.params["MPC_XY_VEL_MAX"] / horizontal
+            fields["velocity_W"] = v
         if self.landed and "velocity_W" in fields:
             if fields["velocity_W"][2] <= 0.0:
                 return
             self.landed = False
         self._send_setpoint(now, fields)
+
+    def _mixed_velocity(self, position_W: np.ndarray, velocity_W: np.ndarray) -> np.ndarray:
+        """A target with a position on some axes and a velocity on the others (NaN: the other
+        kind) as one velocity, m/s (W): PX4's position loop on the position axes (MPC_XY_P,
+        MPC_Z_P), within MPC_XY_VEL_MAX and MPC_Z_VEL_MAX_UP/DN."""
+        p = self.view.p_W
+        target_z = max(position_W[2], self.ground_z) if math.isfinite(position_W[2]) else math.nan
+        v = np.array(velocity_W, float)
+        if math.isfinite(position_W[0]):
+            v[:2] = self.params["MPC_XY_P"] * (position_W[:2] - p[:2])
+        if math.isfinite(target_z):
+            v[2] = np.clip(self.params["MPC_Z_P"] * (target_z - p[2]), -self.params["MPC_Z_VEL_MAX_DN"], self.params["MPC_Z_VEL_MAX_UP"])
+        return v
 
     def _fly_ramp(self, now: float) -> None:
         if not self._ramps:
@@ -710,13 +989,17 @@ class Px4Machine:
             return
         if self.mode == TAKEOFF:
             self._enter_hold(now, "takeoff done", at_W=ramp.goal)
+        elif self.mode == HOLD:
+            self._ramps = []  # a go-to arrived: hold there (_hold_W is its goal)
         elif self.mode == RTL and len(self._ramps) > 1:
             self._ramps.pop(0)
             self._rtl_phase = "cruise" if len(self._ramps) == 2 else "land"
 
     def _detect_landing(self, now: float, view: VehicleView) -> None:
         descending_mode = self._descending()
-        low = (view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT and float(np.linalg.norm(view.v_W)) < LAND_DETECT_SPEED)
+        slow = float(np.linalg.norm(view.v_W)) < LAND_DETECT_SPEED
+        # in a world, landing is a fact of contact (the feet carry the vehicle); else the ground's height
+        low = slow and (bool(view.landed) if view.landed is not None else view.p_W[2] - self.ground_z < LAND_DETECT_HEIGHT)
         if self.landed or not descending_mode or not low:
             self._low_since = None
             return

@@ -32,7 +32,7 @@ import signal
 import sys
 import time
 from collections import deque
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -89,6 +89,16 @@ def live_scenario(scenario: Scenario | None = None, **overrides) -> Scenario:
     if scenario is None:
         return hover_scenario(**changes)
     return scenario.replace(duration=LIVE_DURATION, **changes)
+
+
+def world_limits(scenario: Scenario, limits: CommandLimits) -> CommandLimits:
+    """In a world with a ground, the fence's floor no higher than the ground (the default
+    floor, 0.2 m, is above a vehicle standing on its feet: it could not land)."""
+    ground = None if scenario.world is None else scenario.world.ground
+    if ground is None or limits.geofence_min_W[2] <= ground.height:
+        return limits
+    low = limits.geofence_min_W
+    return replace(limits, geofence_min_W=(low[0], low[1], ground.height))
 
 
 def default_record_dir() -> Path:
@@ -182,10 +192,10 @@ class SessionCore:
             self.references.hold(t, failsafe=True, reason=message.reason or f"the operator {client_id}'s input ended")
         elif kind == "stop":
             self.stop_requested = message.reason or f"stopped by {client_id}"
-        elif kind in ("gripper_close", "gripper_open"):
-            if self.operator != client_id:
+        elif kind in ("gripper_close", "gripper_open"):  # the gripper (MAVLink's DO_GRIPPER): the operator's alone
+            if self.operator not in (None, client_id):
                 self.refused += 1
-                return f"{self.operator} has control" if self.operator else "take control before using the gripper"
+                return f"{self.operator} has control; send a takeover to take it"
             if self.sim.world is None:
                 return "no world: there is nothing to grip (fly a scenario with a [world] table)"
             held = self.sim.grip() if kind == "gripper_close" else self.sim.release()
@@ -207,13 +217,15 @@ class SessionCore:
         rotor_thrusts N; rotor_saturated; p_ref_W m, yaw_ref rad, q_arm_ref rad (the
         operator's references); ee_target_W m or None; mode ("flying", "hold",
         "failsafe"), mode_since s and mode_reason (why it holds or failed safe, "" while
-        flying); source and input_t s (of the last input, None
-        before any); operator (client id or None);
-        status ("running", or why the simulation ended); in a world (else None): landed,
-        held (the held object's name or None), contact_force_W N (on the robot, W) and
-        objects (each free object's name, p_W m and quat (x, y, z, w)); and from
-        ``pacing``: rtf, lateness_p50_ms, lateness_p99_ms, overruns, slowdowns, keeping_up
-        (False when the session runs slower than the wall clock, :meth:`Pacer.keeping_up`).
+        flying); source and input_t s (of the last input, None before any); operator
+        (client id or None); world (the scenario has a world), landed (standing on its
+        feet: a fact of contact, False without a world) and held (the held object's name
+        or None); in a world (else None) contact_force_W N (on the robot, W) and objects
+        (each free object's name, p_W m and quat (x, y, z, w)); flying on sensors, sensing
+        (:meth:`~aerialmanip.sensing.sensing.Sensing.latest`); status ("running", or why
+        the simulation ended); and from ``pacing``: rtf, lateness_p50_ms, lateness_p99_ms,
+        overruns, slowdowns, keeping_up (False when the session runs slower than the wall
+        clock, :meth:`Pacer.keeping_up`).
         """
         sim, robot, references = self.sim, self.robot, self.references
         q, v = sim.q, sim.v
@@ -235,10 +247,13 @@ class SessionCore:
             "mode": references.mode, "mode_since": references.mode_since, "mode_reason": references.mode_reason,
             "source": references.source,
             "input_t": references.last_input_t if math.isfinite(references.last_input_t) else None, "operator": self.operator,
+            "world": sim.world is not None, "landed": bool(sim.landed), "held": sim.held,
             "status": sim.status.value if sim.status else "running",
             "rtf": 1.0, "lateness_p50_ms": 0.0, "lateness_p99_ms": 0.0, "overruns": 0, "slowdowns": 0, "keeping_up": True,
             **self._world_state(q),
         }
+        if sim.sensing is not None:  # flying on sensors: the last IMU sample and the estimator's uncertainty
+            snapshot["sensing"] = sim.sensing.latest()
         if pacing:
             snapshot.update(pacing)
         return snapshot
@@ -246,11 +261,10 @@ class SessionCore:
     def _world_state(self, q: np.ndarray) -> dict:
         world = self.sim.world
         if world is None:
-            return {"landed": None, "held": None, "contact_force_W": None, "objects": None}
+            return {"contact_force_W": None, "objects": None}
         objects = [{"name": obj.name, "p_W": _plain(world.q_objects[7 * i:7 * i + 3]),
                     "quat": _plain(world.q_objects[7 * i + 3:7 * i + 7])} for i, obj in enumerate(world.free)]
-        return {"landed": self.sim.landed, "held": self.sim.held,
-                "contact_force_W": _plain(world.contact_wrench_W(q[:3])[0]), "objects": objects}
+        return {"contact_force_W": _plain(world.contact_wrench_W(q[:3])[0]), "objects": objects}
 
     # -- recording ------------------------------------------------------------------------------
     def save(self, out_dir: str | os.PathLike, reason: str = "", pacing: dict | None = None, mcap: bool = False) -> Path:
@@ -595,6 +609,7 @@ class LiveSession:
         if not (math.isfinite(state_rate) and 1.0 <= state_rate <= 1000.0):
             raise ConfigError(f"state_rate must be in [1, 1000] Hz, got {state_rate!r}")
         self.scenario = live_scenario(scenario, **overrides)
+        limits = world_limits(self.scenario, limits)
         self.record = Path(record) if record is not None else default_record_dir()
         if mcap:
             from ..export.mcap_file import require_mcap
