@@ -447,3 +447,43 @@ def socket_to(port):
 
 def test_on_loopback_no_token_is_needed_and_none_is_printed(console):
     assert console.token is None and "token" not in console.url and "WARNING" not in console.description
+
+
+def test_in_a_world_the_console_draws_it_and_its_operator_grips_the_box_in_reach(tmp_path):
+    """A world session behind the console (docs/world.md): the 3D feed sets the world's nodes;
+    the page's gripper messages (key g, a gamepad button, the XR trigger send them) reach the
+    session, and the states say what is held."""
+    import aerialmanip
+    from aerialmanip import scenarios
+    from aerialmanip.console.server import ConsoleServer
+    from aerialmanip.live.session import LiveSession
+    from aerialmanip.scenarios.world import _over
+    from aerialmanip.sim.scenario import InitialState
+
+    at_the_box = scenarios.get("pick-and-place").replace(events=(), initial=InitialState(p_WB=_over((1.0, 0.0), 0.476)))
+    session = LiveSession(at_the_box, record=tmp_path / "rec", quiet=True)
+    server = ConsoleServer(session, aerialmanip.load(), port=0)
+    server.start()
+    session.start()
+    try:
+        scene = server.scene.feed.whole_scene()  # what a page that connects receives first
+        assert b"/meshcat/world/static/table" in scene and b"/meshcat/world/objects/box" in scene
+        assert b"/meshcat/world/contact" in scene
+
+        async def grip():
+            websocket, client = await connect(server)
+            async with websocket:
+                await websocket.send(json.dumps({"type": "takeover"}))
+                await next_of(websocket, "state", lambda m: m["operator"] == client)
+                await websocket.send(json.dumps({"type": "gripper_close"}))
+                held = await next_of(websocket, "state", lambda m: m["held"] is not None)
+                await websocket.send(json.dumps({"type": "gripper_open"}))
+                released = await next_of(websocket, "state", lambda m: m["held"] is None and m["t"] > held["t"])
+                return held, released
+
+        held, released = run(grip())
+        assert held["held"] == "box" and held["world"] and [obj["name"] for obj in held["objects"]] == ["box"]
+        assert released["held"] is None
+    finally:
+        server.stop()
+        session.stop()

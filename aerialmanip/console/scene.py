@@ -89,7 +89,7 @@ class SceneFeed:
 class ConsoleScene:
     """Vehicle, arm, body axes, flown path, operator's targets and the arm-reaction arrows."""
 
-    def __init__(self, robot):
+    def __init__(self, robot, world=None):
         import meshcat
         import meshcat.geometry as mg
 
@@ -112,6 +112,8 @@ class ConsoleScene:
         self._m_B = robot.base_mass
         self._J_B = robot.base_inertia_B
         self._ee_visible = False
+        if world is not None:  # the world's ground, static and free objects, the contact arrow (docs/world.md)
+            self.scene.draw_world(world.to_dict(), [obj.name for obj in world.objects if not obj.static])
         self.feed.flush()
 
     def _frame_around(self, p_W) -> None:
@@ -141,7 +143,7 @@ class ConsoleScene:
     def update(self, state: dict) -> bytes:
         """Draw a state snapshot; returns the batch of commands to send."""
         q = np.concatenate([state["p_WB"], state["quat_WB"], state["q_arm"]])
-        self.scene.display(q, self.wrench(state))
+        self.scene.display(q, self.wrench(state), self._world_state(state))
         self.vis["operator"]["position_target"].set_transform(_translation(state["p_ref_W"]))
         target = state.get("ee_target_W")
         if (target is not None) != self._ee_visible:
@@ -157,6 +159,15 @@ class ConsoleScene:
             self._next_paths = state["t"] + PATH_PERIOD
             self.scene.draw_paths(np.array(self.trail), np.array(self.reference))
         return self.feed.flush()
+
+
+    @staticmethod
+    def _world_state(state: dict):
+        """(objects_q (n, 7), contact force (3,) N, its anchor (3,) m) of a state in a world, else None."""
+        if state.get("objects") is None:
+            return None
+        objects_q = np.array([obj["p_W"] + obj["quat"] for obj in state["objects"]]).reshape(-1, 7)
+        return objects_q, np.array(state["contact_force_W"]), np.array(state["p_WB"])
 
 
 def _translation(p_W) -> np.ndarray:

@@ -69,6 +69,8 @@ MESSAGES = {
     "takeover": set(),
     "release": set(),
     "failsafe": {"reason"},
+    "gripper_close": set(),
+    "gripper_open": set(),
     "ping": {"id"},
 }
 CLIENT_SOURCES = ("ws", "keyboard", "gamepad", "xr")
@@ -334,7 +336,7 @@ class ConsoleServer:
         if self.with_scene and self.scene is None:
             from .scene import ConsoleScene
 
-            self.scene = ConsoleScene(self.robot)
+            self.scene = ConsoleScene(self.robot, world=getattr(getattr(self.session, "scenario", None), "world", None))
         self._thread = threading.Thread(target=self._run, name="aerialmanip-console", daemon=True)
         self._thread.start()
         self._ready.wait(timeout)
@@ -499,7 +501,7 @@ class ConsoleServer:
         kind = message["type"]
         if kind == "ping":
             return {"type": "pong", "id": message.get("id"), "t": self.latest["t"] if self.latest else 0.0}
-        if kind in ("hold", "takeover", "release", "failsafe"):
+        if kind in ("hold", "takeover", "release", "failsafe", "gripper_close", "gripper_open"):
             if kind in ("release", "failsafe") and self.operator != client_id:
                 holder = f"{self.operator} has control" if self.operator else "nobody has control"
                 raise MessageError(f"{kind} is the operator's: {holder}, not {client_id}; nothing changed")

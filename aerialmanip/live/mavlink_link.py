@@ -140,7 +140,11 @@ class Link:
                 pass  # nobody listening yet (udpout/tcp): telemetry is best effort
 
     def local_port(self) -> int | None:
+        """The port this link receives on (tcpin: its listening socket until a client connects);
+        None while a udpout link has not sent yet."""
         sock = getattr(self.conn, "port", None)
+        if not hasattr(sock, "getsockname"):
+            sock = getattr(self.conn, "listen", None)
         return sock.getsockname()[1] if hasattr(sock, "getsockname") else None
 
     def close(self) -> None:

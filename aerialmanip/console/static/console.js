@@ -302,6 +302,7 @@
     consoleState.keys.shift = event.shiftKey;
     if (key === " ") { stopSending(); send({ type: "hold" }); event.preventDefault(); return; }
     if (key === "t") { send({ type: "takeover" }); return; }
+    if (key === "g") { toggleGripper(); return; }
     if (KEYS[key]) consoleState.keys[key] = true;
   });
   window.addEventListener("keyup", function (event) {
@@ -343,11 +344,17 @@
                    j1: buttonValue(pad, 5) - buttonValue(pad, 4), j2: buttonValue(pad, 7) - buttonValue(pad, 6) };
       edge(pad, 0, function () { send({ type: "takeover" }); });
       edge(pad, 1, function () { stopSending(); send({ type: "hold" }); });
+      edge(pad, 2, toggleGripper);   // X (xbox) / square: the gripper
       var any = false;
       for (var a in axes) if (Math.abs(axes[a]) > 0) any = true;
       return any ? axes : null;
     }
     return null;
+  }
+  // The gripper (in a world, docs/world.md): close on the object in reach, or open if holding one.
+  function toggleGripper() {
+    var held = consoleState.state && consoleState.state.held;
+    send({ type: held ? "gripper_open" : "gripper_close" });
   }
   function edge(pad, index, action) {
     var pressed = buttonValue(pad, index) > 0.5, key = pad.index + ":" + index;
@@ -416,6 +423,10 @@
       else { axes.x += -sy; axes.y += -sx; }
       if (sx || sy) any = true;
       if (source.handedness === "right") {
+        // xr-standard buttons[0] is the trigger: it works the gripper (an edge, as the gamepad's button)
+        var trigger = buttonValue(pad, 0) > 0.5;
+        if (trigger && !xr.triggerBefore) toggleGripper();
+        xr.triggerBefore = trigger;
         var grip = buttonValue(pad, 1) > 0.5;
         if (grip && !xr.gripping && source.position && consoleState.state && consoleState.state.p_ee_W) {
           xr.gripOrigin = source.position.slice();
