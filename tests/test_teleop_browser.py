@@ -98,6 +98,12 @@ def test_a_key_moves_the_vehicle_forward_and_the_hud_shows_it(browser, console):
     assert page.locator("#mode").text_content() == "flying"
     assert "m/s" in page.locator("#hud-v").text_content()
     assert "W / S" in page.locator("#controls-table").text_content()
+    # G works the gripper (a world's; this session has none, so it only refuses): the page sends it
+    page.evaluate("""(() => { window.__sent = []; const send = WebSocket.prototype.send;
+        WebSocket.prototype.send = function (data) { window.__sent.push(JSON.parse(data).type); return send.call(this, data); };
+    })()""")
+    page.keyboard.press("g")
+    page.wait_for_function("window.__sent.includes('gripper_close')", timeout=WAIT_MS)
     page.close()
     assert errors == []
 
