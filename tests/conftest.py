@@ -8,6 +8,22 @@ import pytest
 import aerialmanip
 
 
+LIVE_FILES = ("test_teleop_browser", "test_teleop_cli", "test_teleop_ws", "test_live_session", "test_mavlink",
+              "test_mavlink_guided", "test_mavlink_mission", "test_mavlink_vehicle", "test_mavlink_world",
+              "test_mavlink_clock", "test_viz_server", "test_viz_browser", "test_sweep_dask", "test_loopback", "test_mcap")
+"""Test files whose tests wait on the wall clock beside real-time sessions, servers, browsers or a
+cluster: marked ``live``.  The README's command runs the others on two workers
+(``-m "not live" -n 2``), then these alone on one (``-m live``): beside a busy worker, a
+paced session's 50 Hz streams and acknowledgements came late (measured: 5 MAVLink tests
+failed so)."""
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if item.path.stem in LIVE_FILES:
+            item.add_marker(pytest.mark.live)
+
+
 @pytest.fixture(scope="session")
 def robot() -> aerialmanip.Robot:
     """The shipped vehicle: 2.5 kg quadrotor with the thesis's 2-DoF arm."""
