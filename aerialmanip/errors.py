@@ -16,3 +16,8 @@ class ModelError(AerialManipError):
 
 class ConfigError(AerialManipError):
     """An invalid parameter, gain, scenario or option."""
+
+
+class ContactError(AerialManipError):
+    """A contact the world's solver cannot resolve (its impulses are not finite): a run ends
+    diverged with this message, which names the bodies (aerialmanip.world.contact)."""

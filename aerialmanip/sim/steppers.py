@@ -27,8 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import ContactError
 from ..stack.layout import pack_reference, reference_size
-from ..world.contact import ContactError
 from .result import ExitStatus
 from .run import Run
 

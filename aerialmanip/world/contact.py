@@ -23,13 +23,14 @@ Cholesky structure is kept and the solver is warm-started with the last impulses
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cached_property
 
 import coal
 import numpy as np
 import pinocchio as pin
 
-from ..errors import AerialManipError
+from ..errors import ContactError
 from ..frames import GRAVITY
 from .spec import ContactParameters, World, WorldObject
 
@@ -42,10 +43,6 @@ MU_PROX = 1e-6
 # solve, as long as the problem by default: 3 steps give the same impulses at rest and cut a
 # five-object step by a third (benchmarks/bench_contact.py); rho only sets ADMM's pace.
 LANCZOS_SIZE = 3
-
-
-class ContactError(AerialManipError):
-    """A contact the model cannot resolve (the solver's impulses are not finite)."""
 
 
 class Contacts:
@@ -325,6 +322,57 @@ def _pose(obj: WorldObject) -> pin.SE3:
     return pin.SE3(pin.rpy.rpyToMatrix(*obj.rpy), np.array(obj.p_W))
 
 
+@dataclass
+class WorldShapes:
+    """What :func:`add_world` put in a model and its geometry.  free: the world's free objects;
+    joints, moving: each one's free-flyer joint and shape index; fixed: the ground's and the
+    static objects' shape indices (on the universe); friction_of: each shape's Coulomb
+    coefficient, by name."""
+
+    free: list
+    joints: list
+    moving: list
+    fixed: list
+    friction_of: dict
+
+
+def add_world(model: pin.Model, geometry: pin.GeometryModel, world: World) -> WorldShapes:
+    """Add a world to ``model`` and ``geometry``: a free-flyer joint (after the model's own) with
+    its body and shape per free object, and the ground's and static objects' shapes on the universe."""
+    shapes = WorldShapes([obj for obj in world.objects if not obj.static], [], [], [], {})
+    for obj in shapes.free:
+        joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), obj.name)
+        model.appendBodyToJoint(joint, pin.Inertia(obj.mass, np.zeros(3), obj.rotational_inertia()), pin.SE3.Identity())
+        shapes.joints.append(joint)
+        shapes.moving.append(geometry.addGeometryObject(pin.GeometryObject(obj.name, joint, pin.SE3.Identity(), _shape(obj))))
+        shapes.friction_of[obj.name] = obj.friction
+    if world.ground is not None:
+        plane = coal.Halfspace(np.array(world.ground.normal), world.ground.offset)
+        shapes.fixed.append(geometry.addGeometryObject(pin.GeometryObject(GROUND, 0, pin.SE3.Identity(), plane)))
+        shapes.friction_of[GROUND] = world.ground.friction
+    for obj in world.objects:
+        if obj.static:
+            shapes.fixed.append(geometry.addGeometryObject(pin.GeometryObject(obj.name, 0, _pose(obj), _shape(obj))))
+            shapes.friction_of[obj.name] = obj.friction
+    return shapes
+
+
+def add_pairs(geometry: pin.GeometryModel, pairs, friction_of: dict) -> list[float]:
+    """Make ``pairs`` (shape indices) collision pairs of ``geometry``; returns each pair's Coulomb
+    coefficient, the geometric mean of its two shapes' (``friction_of``, by name)."""
+    for a, b in pairs:
+        geometry.addCollisionPair(pin.CollisionPair(a, b))
+    names = [obj.name for obj in geometry.geometryObjects]
+    return [np.sqrt(friction_of[names[a]] * friction_of[names[b]]) for a, b in pairs]
+
+
+def object_configurations(free) -> np.ndarray:
+    """The free objects' initial configurations, (7 n,): [p_WO, quat_WO (x, y, z, w)] each."""
+    if not free:
+        return np.zeros(0)
+    return np.concatenate([pin.SE3ToXYZQUAT(_pose(obj)) for obj in free])
+
+
 class ContactWorld:
     """A world's free objects, each a free-flyer joint, stepped with contact.
 
@@ -338,36 +386,15 @@ class ContactWorld:
         model = pin.Model()
         model.gravity = pin.Motion(np.array([0.0, 0.0, -gravity, 0.0, 0.0, 0.0]))
         geometry = pin.GeometryModel()
-        friction_of = {}
-        self.free = [obj for obj in world.objects if not obj.static]
-        for obj in self.free:
-            joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), obj.name)
-            model.appendBodyToJoint(joint, pin.Inertia(obj.mass, np.zeros(3), obj.rotational_inertia()), pin.SE3.Identity())
-            geometry.addGeometryObject(pin.GeometryObject(obj.name, joint, pin.SE3.Identity(), _shape(obj)))
-            friction_of[obj.name] = obj.friction
-        fixed = []
-        if world.ground is not None:
-            ground = world.ground
-            plane = coal.Halfspace(np.array(ground.normal), ground.offset)
-            fixed.append(geometry.addGeometryObject(pin.GeometryObject(GROUND, 0, pin.SE3.Identity(), plane)))
-            friction_of[GROUND] = ground.friction
-        for obj in world.objects:
-            if obj.static:
-                fixed.append(geometry.addGeometryObject(pin.GeometryObject(obj.name, 0, _pose(obj), _shape(obj))))
-                friction_of[obj.name] = obj.friction
-        moving = list(range(len(self.free)))
+        shapes = add_world(model, geometry, world)
+        self.free = shapes.free
+        moving, fixed = shapes.moving, shapes.fixed
         pairs = [(a, b) for a in fixed for b in moving] + [(a, b) for i, a in enumerate(moving) for b in moving[i + 1:]]
-        for a, b in pairs:
-            geometry.addCollisionPair(pin.CollisionPair(a, b))
-        names = [geometry.geometryObjects[i].name for i in range(len(geometry.geometryObjects))]
-        friction = [np.sqrt(friction_of[names[a]] * friction_of[names[b]]) for a, b in pairs]
+        friction = add_pairs(geometry, pairs, shapes.friction_of)
         self.model, self.geometry = model, geometry
         self.data = model.createData()
         self.solver = ContactSolver(model, geometry, friction, world.contact)
-        self.q = pin.neutral(model)
-        for i, obj in enumerate(self.free):
-            pose = _pose(obj)
-            self.q[7 * i:7 * i + 7] = pin.SE3ToXYZQUAT(pose)
+        self.q = object_configurations(self.free)
         self.v = np.zeros(model.nv)
         self.t = 0.0
         self._zero = np.zeros(model.nv)

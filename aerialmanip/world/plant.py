@@ -26,7 +26,7 @@ import numpy as np
 import pinocchio as pin
 
 from ..errors import ModelError
-from .contact import GROUND, ContactError, Contacts, ContactSolver, _pose, _shape
+from .contact import ContactError, Contacts, ContactSolver, _shape, add_pairs, add_world, object_configurations
 from .spec import World
 
 LANDED_SUPPORT = 0.1
@@ -55,34 +55,15 @@ class WorldPlant:
         model = robot.model.copy()
         geometry = robot_collision_model(robot)
         self.robot_shapes = list(range(len(geometry.geometryObjects)))
-        self.free = [obj for obj in world.objects if not obj.static]
-        self._object_joints = []
-        friction_of = {}
         robot_friction = world.ground.friction if world.ground is not None else 0.5
+        shapes = add_world(model, geometry, world)
         for index in self.robot_shapes:
-            friction_of[geometry.geometryObjects[index].name] = robot_friction
-        moving = []
-        for obj in self.free:
-            joint = model.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), obj.name)
-            model.appendBodyToJoint(joint, pin.Inertia(obj.mass, np.zeros(3), obj.rotational_inertia()), pin.SE3.Identity())
-            moving.append(geometry.addGeometryObject(pin.GeometryObject(obj.name, joint, pin.SE3.Identity(), _shape(obj))))
-            self._object_joints.append(joint)
-            friction_of[obj.name] = obj.friction
-        fixed = []
-        if world.ground is not None:
-            plane = coal.Halfspace(np.array(world.ground.normal), world.ground.offset)
-            fixed.append(geometry.addGeometryObject(pin.GeometryObject(GROUND, 0, pin.SE3.Identity(), plane)))
-            friction_of[GROUND] = world.ground.friction
-        for obj in world.objects:
-            if obj.static:
-                fixed.append(geometry.addGeometryObject(pin.GeometryObject(obj.name, 0, _pose(obj), _shape(obj))))
-                friction_of[obj.name] = obj.friction
+            shapes.friction_of[geometry.geometryObjects[index].name] = robot_friction
+        self.free, self._object_joints = shapes.free, shapes.joints
+        moving, fixed = shapes.moving, shapes.fixed
         pairs = ([(a, b) for a in fixed for b in self.robot_shapes] + [(a, b) for a in moving for b in self.robot_shapes]
                  + [(a, b) for a in fixed for b in moving] + [(a, b) for i, a in enumerate(moving) for b in moving[i + 1:]])
-        for a, b in pairs:
-            geometry.addCollisionPair(pin.CollisionPair(a, b))
-        names = [geometry.geometryObjects[i].name for i in range(len(geometry.geometryObjects))]
-        friction = [np.sqrt(friction_of[names[a]] * friction_of[names[b]]) for a, b in pairs]
+        friction = add_pairs(geometry, pairs, shapes.friction_of)
         self._pairs = pairs
         self._moving = moving
         on_base = [obj.parentJoint == 1 for obj in geometry.geometryObjects]  # joint 1: the free flyer, the base
@@ -91,16 +72,16 @@ class WorldPlant:
         self.data = model.createData()
         self.solver = ContactSolver(model, geometry, friction, world.contact)
         self.nq, self.nv = robot.nq, robot.nv
-        self.q_objects = np.concatenate([pin.SE3ToXYZQUAT(_pose(obj)) for obj in self.free]) if self.free else np.zeros(0)
+        self.q_objects = object_configurations(self.free)
         self.v_objects = np.zeros(6 * len(self.free))
         self._tau = np.zeros(model.nv)
-        self._f_ext = [pin.Force.Zero() for _ in range(model.njoints)]
+        self._objects_no_force = [pin.Force.Zero() for _ in range(model.njoints - robot.model.njoints)]
         self._tip_joint, self._tip_placement = self._tip()
         self.held: int | None = None      # index into self.free
         self._held_pose = pin.SE3.Identity()  # the held object's pose in the tip joint's frame
         self.last_contacts = Contacts(self.solver.names)
         self._robot_sign = self._signs()
-        self.weight = robot.total_mass * 9.81
+        self.weight = robot.total_mass * float(np.linalg.norm(model.gravity.linear))  # N, the model's own g
 
     def _tip(self):
         frame_name = self.robot.ee_frame_name
@@ -145,10 +126,8 @@ class WorldPlant:
         tau_c = self._tau
         tau_c[:self.nv] = tau
         args = (model, data, q_c, v_c, tau_c)
-        if f_ext is not None:
-            for j, force in enumerate(f_ext):
-                self._f_ext[j] = force
-            args = args + (self._f_ext,)
+        if f_ext is not None:  # the robot's joints' forces, none on the objects' joints
+            args = args + (list(f_ext) + self._objects_no_force,)
         self.solver.detect(data, q_c)
         touching = self.solver.touching()
         if touching:
@@ -161,9 +140,6 @@ class WorldPlant:
             impulse = J.T @ (lam / dt)
             v_next = v_c + dt * pin.aba(model, data, q_c, v_c, tau_c + impulse, *args[5:])
         q_next = pin.integrate(model, q_c, v_next * dt)
-        if f_ext is not None:
-            for j in range(len(f_ext)):
-                self._f_ext[j] = pin.Force.Zero()
         self.last_contacts = contacts
         self.q_objects, self.v_objects = q_next[self.nq:].copy(), v_next[self.nv:].copy()
         a = (v_next[:self.nv] - v) / dt
