@@ -106,7 +106,7 @@ class Run:
             m_B = self.robot.base_mass
             self.references = AdmittanceReferences(self.references, scenario.force_task,
                                                    lambda: m_B * self.stack.output().F_hat_W,
-                                                   lambda: self.stack_state(self.t, self.q, self.v).q[:3])
+                                                   lambda: self.measured.q[:3])
         self.total_steps = int(round(scenario.duration / self.config.dt))
         self.schedule = Schedule(self.config, self.total_steps, scenario.events)
         self._timed = sorted((e for e in scenario.events if isinstance(e, TIMED_EVENTS)), key=lambda e: e.time)
@@ -152,16 +152,22 @@ class Run:
     def batchable(self) -> bool:
         """True when a batch engine can step this run: the compiled stack reads the truth,
         the plant has no lag or drag and no world, and no 'model' oracle is needed between ticks."""
-        return self.compiled and not self.stack.needs_oracle
+        return self.unbatchable_reason is None
 
     @property
     def unbatchable_reason(self) -> str | None:
-        """Why a batch engine cannot step this run (None: it can)."""
-        reasons = ((self.world is not None, "a world with contact"), (self.sensing is not None, "sensors"),
-                   (self.plant_effects is not None, "motor lag or drag"),
-                   (not isinstance(self.stack, CompiledStack), "a stack that is not compiled"),
-                   (self.stack.needs_oracle, "'model' compensation"))
-        return next((why for cond, why in reasons if cond), None)
+        """Why a batch engine cannot step this run (None: it can), the first reason that holds."""
+        if self.world is not None:
+            return "a world with contact"
+        if self.sensing is not None:
+            return "sensors"
+        if self.plant_effects is not None:
+            return "motor lag or drag"
+        if not isinstance(self.stack, CompiledStack):
+            return "a stack that is not compiled"  # (a Python stack has no needs_oracle to ask)
+        if self.stack.needs_oracle:
+            return "'model' compensation"
+        return None
 
     def _initial_state(self):
         init = self.scenario.initial
@@ -173,14 +179,17 @@ class Run:
         v = self.robot.velocity(v_B=R_WB.T @ np.array(init.v_W), w_B=init.w_B)
         return q, v
 
-    # -- SENSING HOOK: the one place the stack's state is formed --------------------------------
+    # -- SENSING HOOK: the one place the stack's state is formed (kept as ``measured``: what the
+    #    tick in progress reads, a force task's admittance loop included) --------------------------
     def stack_state(self, t: float, q: np.ndarray, v: np.ndarray) -> VehicleState:
         """What the stack reads at t: the plant's (q, v) with sensing 'truth'; with sensors,
         the estimator's and encoders' state, sampled from the plant's q, v and the
         acceleration of the step that ended at t (the accelerometer reads the past)."""
         if self.sensing is None:
-            return VehicleState(q, v)
-        return VehicleState(*self.sensing.measure(t, q, v, self.last_a))
+            self.measured = VehicleState(q, v)
+        else:
+            self.measured = VehicleState(*self.sensing.measure(t, q, v, self.last_a))
+        return self.measured
 
     # -- events (the handlers of the schedule's events) ----------------------------------------------
     def handle_events(self, k: int) -> bool:
@@ -530,6 +539,13 @@ def log_channel_shapes(n_arm: int, nq: int, nv: int, n_rotors: int) -> dict[str,
     }
 
 
+def _double(arrays: dict) -> None:
+    """Double the length of each of a log's arrays, in place: runs without a fixed end (a live
+    session) grow their log when it is full."""
+    for key, array in arrays.items():
+        arrays[key] = np.concatenate([array, np.zeros_like(array)])
+
+
 class _Log:
     """Preallocated time-first arrays: memory grows with duration x log rate only.  They are
     made at the first sample, so a run whose log lives in a lane stepper's block
@@ -567,14 +583,9 @@ class _Log:
     def last_time(self) -> float:
         return float(self._arrays["t"][self.size - 1]) if self.size else -math.inf
 
-    def _grow(self) -> None:
-        # Runs without a fixed end (a live session) double the capacity when it is reached.
-        for key, array in self._arrays.items():
-            self._arrays[key] = np.concatenate([array, np.zeros_like(array)])
-
     def append(self, t, q, v, reference_row, output, truth, payload_mass) -> None:
         if self.size == len(self._arrays["t"]):
-            self._grow()
+            _double(self._arrays)
         i, arrays = self.size, self._arrays
         arrays["t"][i] = t
         arrays["q"][i] = q
@@ -631,8 +642,7 @@ class _WorldLog:
 
     def append(self, q: np.ndarray) -> None:
         if self.size == len(self._arrays["landed"]):
-            for key, array in self._arrays.items():
-                self._arrays[key] = np.concatenate([array, np.zeros_like(array)])
+            _double(self._arrays)
         i, arrays, world = self.size, self._arrays, self.world
         force_W, torque_W = world.contact_wrench_W(q[:3])
         R_WB = np.array(rotation_of_normalised_quaternion(q, 3)).reshape(3, 3)
