@@ -9,6 +9,7 @@ machine's load changes how fast they come, not what they say.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import http.client
 import json
 import re
@@ -20,19 +21,29 @@ import pytest
 CONTROL_DT = 1e-3  # s, the live scenario's control period
 
 
-@pytest.fixture(scope="module")
-def console(tmp_path_factory):
+@contextlib.contextmanager
+def served(record, scenario=None):
+    """A live session (its own process) of ``scenario`` (None: the hover) behind a console
+    server on an ephemeral loopback port; yields the server."""
     import aerialmanip
     from aerialmanip.console.server import ConsoleServer
     from aerialmanip.live.session import LiveSession
 
-    session = LiveSession(record=tmp_path_factory.mktemp("teleop") / "rec", quiet=True)
+    session = LiveSession(scenario, record=record, quiet=True)
     server = ConsoleServer(session, aerialmanip.load(), port=0)
     server.start()
     session.start()
-    yield server
-    server.stop()
-    session.stop()
+    try:
+        yield server
+    finally:
+        server.stop()
+        session.stop()
+
+
+@pytest.fixture(scope="module")
+def console(tmp_path_factory):
+    with served(tmp_path_factory.mktemp("teleop") / "rec") as server:
+        yield server
 
 
 def run(coroutine, timeout=60.0):
@@ -453,19 +464,12 @@ def test_in_a_world_the_console_draws_it_and_its_operator_grips_the_box_in_reach
     """A world session behind the console (docs/world.md): the 3D feed sets the world's nodes;
     the page's gripper messages (key g, a gamepad button, the XR trigger send them) reach the
     session, and the states say what is held."""
-    import aerialmanip
     from aerialmanip import scenarios
-    from aerialmanip.console.server import ConsoleServer
-    from aerialmanip.live.session import LiveSession
     from aerialmanip.scenarios.world import _over
     from aerialmanip.sim.scenario import InitialState
 
     at_the_box = scenarios.get("pick-and-place").replace(events=(), initial=InitialState(p_WB=_over((1.0, 0.0), 0.476)))
-    session = LiveSession(at_the_box, record=tmp_path / "rec", quiet=True)
-    server = ConsoleServer(session, aerialmanip.load(), port=0)
-    server.start()
-    session.start()
-    try:
+    with served(tmp_path / "rec", at_the_box) as server:
         scene = server.scene.feed.whole_scene()  # what a page that connects receives first
         assert b"/meshcat/world/static/table" in scene and b"/meshcat/world/objects/box" in scene
         assert b"/meshcat/world/contact" in scene
@@ -482,8 +486,5 @@ def test_in_a_world_the_console_draws_it_and_its_operator_grips_the_box_in_reach
                 return held, released
 
         held, released = run(grip())
-        assert held["held"] == "box" and held["world"] and [obj["name"] for obj in held["objects"]] == ["box"]
-        assert released["held"] is None
-    finally:
-        server.stop()
-        session.stop()
+    assert held["held"] == "box" and held["world"] and [obj["name"] for obj in held["objects"]] == ["box"]
+    assert released["held"] is None

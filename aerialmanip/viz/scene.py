@@ -681,6 +681,8 @@ class _WorldDrawing:
     """The world's nodes under ``world/`` (see :meth:`FlightScene.draw_world`)."""
 
     def __init__(self, scene: "FlightScene", table: dict, free_names: list[str]):
+        import pinocchio as pin
+
         mg = scene._mg
         vis = scene.vis["world"]
         ground = table.get("ground")
@@ -697,8 +699,6 @@ class _WorldDrawing:
             if "mass" in obj:
                 vis["objects"][obj["name"]].set_object(geometry, mg.MeshPhongMaterial(color=COLOURS["free_object"]))
                 continue
-            import pinocchio as pin
-
             R = pin.rpy.rpyToMatrix(*obj.get("rpy", (0.0, 0.0, 0.0)))
             vis["static"][obj["name"]].set_object(
                 geometry, mg.MeshLambertMaterial(color=COLOURS["static_object"], opacity=0.85, transparent=True))
